@@ -1,0 +1,213 @@
+"""The `exosim` command.
+
+  exosim run --scenario {isotonic,active-assistive} --controller {haipc,hipc,hipcsw} [--json]
+  exosim paper [--out DIR] [--json] [--no-figures]
+
+Bad input (an unknown scenario, controller or key, a missing file, a non-numeric or wrong-length
+parameter) gives one line `exosim: error: ...` on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import pathlib
+import sys
+import time
+
+from exosim.errors import ConfigError, ExosimError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, no usage dump
+        raise ConfigError(message)
+
+
+def _parse_number_list(text: str, what: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"{what} must be numbers separated by commas, got '{text}'") from None
+    if not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"{what} must be finite numbers, got '{text}'")
+    return values
+
+
+def _apply_settings(settings: list[str], controller, scenario):
+    """Apply `--set KEY=VALUE` overrides: controller fields by name, scenario fields as scenario.NAME."""
+    from exosim.control.hybrid import ControllerConfig
+    from exosim.scenarios import Scenario, TorqueWindow
+
+    c_fields = {f.name for f in dataclasses.fields(ControllerConfig)} - {"kind"}
+    s_fields = {f.name for f in dataclasses.fields(Scenario)} - {"name"}
+    c_over, s_over = {}, {}
+    for item in settings:
+        if "=" not in item:
+            raise ConfigError(f"--set expects KEY=VALUE, got '{item}'")
+        key, value = item.split("=", 1)
+        key = key.strip()
+        if key.startswith("scenario."):
+            name = key[len("scenario."):]
+            if name not in s_fields:
+                raise ConfigError(f"unknown scenario key '{name}' (known: {', '.join(sorted(s_fields))})")
+            if name == "human_torque":
+                windows = []
+                for part in filter(None, value.split(",")):
+                    bits = part.split(":")
+                    if len(bits) != 3:
+                        raise ConfigError(f"scenario.human_torque takes START:END:NM[,...], got '{value}'")
+                    a, b, tq = _parse_number_list(",".join(bits), "scenario.human_torque")
+                    windows.append(TorqueWindow(a, b, tq))
+                s_over[name] = tuple(windows)
+            else:
+                nums = _parse_number_list(value, f"scenario.{name}")
+                s_over[name] = nums[0] if name in ("duration_s", "sine_period_s") else nums
+        else:
+            if key not in c_fields:
+                raise ConfigError(f"unknown controller key '{key}' (known: {', '.join(sorted(c_fields))})")
+            if value.strip().lower() == "none":
+                c_over[key] = None
+            else:
+                nums = _parse_number_list(value, key)
+                c_over[key] = nums if key in ("kp", "kd") else nums[0] if len(nums) == 1 else None
+                if c_over[key] is None:
+                    raise ConfigError(f"{key} takes one number, got '{value}'")
+    return dataclasses.replace(controller, **c_over), dataclasses.replace(scenario, **s_over)
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
+    p.add_argument("--kp", default=None, help="PD proportional gains, one per joint, e.g. 600,570 (Nm/rad)")
+    p.add_argument("--kd", default=None, help="PD derivative gains, one per joint, e.g. 100,70 (Nm s/rad)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a controller parameter (e.g. rls_forgetting=0.995) or a scenario "
+                        "one (e.g. scenario.sine_period_s=10); see docs/fidelity.md")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout only")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="exosim", description="MuJoCo simulation of HAIPC/HIPC/HIPC_SW exoskeleton control")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = sub.add_parser("run", help="simulate one episode and print its metrics")
+    run.add_argument("--scenario", required=True, help="isotonic or active-assistive")
+    run.add_argument("--controller", required=True, help="haipc, hipc or hipcsw")
+    _add_common(run)
+    paper = sub.add_parser("paper", help="both exercises x three controllers; Tables 3 and 4; figures")
+    paper.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/paper"))
+    paper.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    _add_common(paper)
+    return parser
+
+
+def _base_config(args, ndof):
+    from exosim.control.hybrid import ControllerConfig
+    cfg = ControllerConfig()
+    if args.kp is not None:
+        cfg = dataclasses.replace(cfg, kp=_parse_number_list(args.kp, "--kp"))
+    if args.kd is not None:
+        cfg = dataclasses.replace(cfg, kd=_parse_number_list(args.kd, "--kd"))
+    return cfg
+
+
+def _progress(total: int, desc: str):
+    from tqdm import tqdm
+    bar = tqdm(total=total, desc=desc, unit="tick", disable=None, file=sys.stderr, leave=False)
+    state = {"done": 0}
+
+    def update(done: int):
+        bar.update(done - state["done"])
+        state["done"] = done
+    return bar, update
+
+
+def cmd_run(args) -> int:
+    from exosim.arm import PAPER_MODEL, load_arm
+    from exosim.control.hybrid import ControllerKind
+    from exosim.paper import result_json
+    from exosim.scenarios import ScenarioName, paper_scenario
+    from exosim.simulate import Episode, simulate
+
+    scenario_name = ScenarioName.parse(args.scenario)
+    kind = ControllerKind.parse(args.controller)
+    arm = load_arm(args.model or PAPER_MODEL)
+    cfg = dataclasses.replace(_base_config(args, arm.ndof), kind=kind)
+    cfg, scenario = _apply_settings(args.set, cfg, paper_scenario(scenario_name, arm.ndof))
+    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{kind.value}")
+    bar, update = _progress(round(scenario.duration_s * 1000), ep.name)
+    t0 = time.perf_counter()
+    result = simulate([ep], record=False, progress=update)
+    bar.close()
+    wall = time.perf_counter() - t0
+    data = result_json(result)
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        entry = data["scenarios"][scenario_name.value][kind.value]
+        print(f"{ep.name} on {arm.path.name}: {scenario.duration_s:g} s simulated in {wall:.2f} s")
+        for key in ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
+                    "stability_fraction"):
+            vals = ", ".join(f"{j} {'nan' if v is None else f'{v:.4f}'}" for j, v in zip(entry["joints"], entry[key]))
+            print(f"  {key:22s} {vals}")
+        if entry["diverged"]:
+            print(f"  DIVERGED at {entry['diverged_time_s']} s: {entry['diverged_reason']}")
+    return 1 if result.diverged.any() else 0
+
+
+def cmd_paper(args) -> int:
+    from exosim.arm import PAPER_MODEL, load_arm
+    from exosim.paper import comparison_episodes, reductions, result_json, tables_csv, tables_text, write_atomic
+    from exosim.scenarios import ScenarioName, paper_scenario
+    from exosim.simulate import simulate
+
+    arm = load_arm(args.model or PAPER_MODEL)
+    base = _base_config(args, arm.ndof)
+    scenarios = []
+    for name in ScenarioName:  # --set overrides apply to both exercises
+        cfg, scenario = _apply_settings(args.set, base, paper_scenario(name, arm.ndof))
+        scenarios.append(scenario)
+    episodes = comparison_episodes(arm, scenarios, cfg)
+    want_figures = not args.no_figures
+    nstep = max(round(e.scenario.duration_s * 1000) for e in episodes)
+    bar, update = _progress(nstep, f"{len(episodes)} episodes")
+    t0 = time.perf_counter()
+    result = simulate(episodes, record=want_figures, progress=update)
+    bar.close()
+    wall = time.perf_counter() - t0
+    out = args.out
+    write_atomic(out / "tables.csv", tables_csv(result))
+    data = result_json(result)
+    data["reductions_percent"] = reductions(result)
+    write_atomic(out / "metrics.json", json.dumps(data, indent=2) + "\n")
+    figures = []
+    if want_figures:
+        from exosim.figures import write_figures
+        figures = write_figures(result, out)
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        print(f"{len(episodes)} episodes x {nstep} ticks simulated in {wall:.2f} s on {arm.path.name}\n")
+        print(tables_text(result))
+        print(f"wrote {out / 'tables.csv'}, {out / 'metrics.json'}" + (f" and {len(figures)} figures" if figures else ""))
+    return 1 if result.diverged.any() else 0
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        handler = {"run": cmd_run, "paper": cmd_paper}[args.command]
+        return handler(args)
+    except ExosimError as exc:
+        print(f"exosim: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("exosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,148 @@
+"""The paper's comparison: both exercises with all three controllers, Tables 3 and 4 beside exosim's.
+
+The paper's values are copied from Tables 3 and 4 (where the text's rounded numbers disagree, the
+tables are the reference) and its reported MAV reductions from Sections 5.2.1-5.2.2. They are only
+printed beside exosim's results; nothing in the simulation reads them.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import pathlib
+from typing import Sequence
+
+import numpy as np
+
+from exosim.arm import Arm
+from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.metrics import reduction_percent
+from exosim.scenarios import Scenario, ScenarioName, paper_scenario
+from exosim.simulate import BatchResult, Episode
+
+METRICS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm")
+METRIC_TITLES = {"position_mae_deg": "Position MAE (deg)", "torque_mae_nm": "Torque MAE (Nm)",
+                 "control_mav_nm": "Control MAV (Nm)"}
+
+PAPER_TABLES = {
+    "isotonic": {  # Table 3, Case I
+        "haipc": {"position_mae_deg": (0.1412, 0.1388), "torque_mae_nm": (0.2345, 0.2783), "control_mav_nm": (1.2685, 1.2112)},
+        "hipc": {"position_mae_deg": (0.1232, 0.1198), "torque_mae_nm": (0.2352, 0.2801), "control_mav_nm": (1.4692, 1.4093)},
+        "hipcsw": {"position_mae_deg": (0.2045, 0.2610), "torque_mae_nm": (0.2348, 0.2755), "control_mav_nm": (8.1502, 13.6272)},
+    },
+    "active-assistive": {  # Table 4, Case II
+        "haipc": {"position_mae_deg": (0.1258, 0.1212), "torque_mae_nm": (0.1829, 0.2409), "control_mav_nm": (1.0625, 1.0025)},
+        "hipc": {"position_mae_deg": (0.1101, 0.1075), "torque_mae_nm": (0.1836, 0.2413), "control_mav_nm": (1.2604, 1.2000)},
+        "hipcsw": {"position_mae_deg": (0.2784, 0.2996), "torque_mae_nm": (0.1820, 0.2407), "control_mav_nm": (13.3488, 23.4849)},
+    },
+}
+PAPER_REDUCTIONS = {  # the paper's reported HAIPC control-MAV reductions, %, (shoulder, elbow)
+    "isotonic": {"hipc": (13.7, 14.0), "hipcsw": (84.0, 91.0)},
+    "active-assistive": {"hipc": (15.6, 17.0), "hipcsw": (92.0, 96.0)},
+}
+TABLE_NAMES = {"isotonic": "Table 3 (Case I, isotonic)", "active-assistive": "Table 4 (Case II, active-assistive)"}
+CONTROLLER_LABELS = {"haipc": "HAIPC", "hipc": "HIPC", "hipcsw": "HIPC_SW"}
+
+
+def comparison_episodes(arm: Arm, scenarios: Sequence[Scenario] | None = None,
+                        base: ControllerConfig = ControllerConfig()) -> list[Episode]:
+    """Every scenario (default: Case I and Case II) with each of the three controllers."""
+    import dataclasses
+    scenarios = scenarios or [paper_scenario(s, arm.ndof) for s in ScenarioName]
+    return [Episode(arm, s, dataclasses.replace(base, kind=k), f"{s.name}/{k.value}")
+            for s in scenarios for k in ControllerKind]
+
+
+def result_json(result: BatchResult) -> dict:
+    """{"scenarios": {SCENARIO: {CONTROLLER: {...}}}} with one value per joint per metric."""
+    out: dict = {"scenarios": {}}
+    for i, name in enumerate(result.names):
+        scenario, controller = name.split("/")
+        entry = {"joints": list(result.joint_names)}
+        for key, values in result.metrics.items():
+            entry[key] = [_finite_or_none(v) for v in values[i]]
+        entry["diverged"] = bool(result.diverged[i])
+        entry["diverged_time_s"] = _finite_or_none(result.diverged_time_s[i])
+        entry["diverged_reason"] = result.diverged_reason[i] or None
+        out["scenarios"].setdefault(scenario, {})[controller] = entry
+    return out
+
+
+def _finite_or_none(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def reductions(result: BatchResult) -> dict:
+    """HAIPC's control-MAV reduction against HIPC and HIPC_SW per scenario, %, per joint."""
+    data = result_json(result)["scenarios"]
+    out = {}
+    for scenario, ctrls in data.items():
+        if "haipc" not in ctrls:
+            continue
+        h = np.array(ctrls["haipc"]["control_mav_nm"], dtype=float)
+        out[scenario] = {other: reduction_percent(np.array(ctrls[other]["control_mav_nm"], dtype=float), h).tolist()
+                         for other in ("hipc", "hipcsw") if other in ctrls}
+    return out
+
+
+def tables_text(result: BatchResult) -> str:
+    """Tables 3 and 4 with the paper's values beside exosim's, and the MAV reductions."""
+    data = result_json(result)["scenarios"]
+    joints = result.joint_names
+    lines = []
+    for scenario, ctrls in data.items():
+        paper = PAPER_TABLES.get(scenario) if len(joints) == 2 else None
+        lines.append(f"{TABLE_NAMES.get(scenario, scenario)}: exosim" + (" | paper" if paper else ""))
+        head = f"  {'controller':10s}"
+        for m in METRICS:
+            for j in joints:
+                head += f" {METRIC_TITLES[m].split(' (')[0][:8] + ' ' + j[:8]:>18s}"
+        lines.append(head)
+        for ctrl, entry in ctrls.items():
+            row = f"  {CONTROLLER_LABELS[ctrl]:10s}"
+            for m in METRICS:
+                for jj in range(len(joints)):
+                    v = entry[m][jj]
+                    cell = "nan" if v is None else f"{v:.4f}"
+                    if paper:
+                        cell += f" | {paper[ctrl][m][jj]:.4f}"
+                    row += f" {cell:>18s}"
+            if entry["diverged"]:
+                row += f"  DIVERGED at {entry['diverged_time_s']} s: {entry['diverged_reason']}"
+            lines.append(row)
+        red = reductions(result).get(scenario, {})
+        for other, vals in red.items():
+            txt = ", ".join(f"{j} {v:+.1f} %" for j, v in zip(joints, vals))
+            ref = PAPER_REDUCTIONS.get(scenario, {}).get(other) if paper else None
+            ptxt = f"   (paper: {', '.join(f'{v:.1f} %' for v in ref)})" if ref else ""
+            lines.append(f"  HAIPC control-MAV reduction vs {CONTROLLER_LABELS[other]}: {txt}{ptxt}")
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def tables_csv(result: BatchResult) -> str:
+    """One row per scenario, controller, joint and metric, with the paper's value where known."""
+    data = result_json(result)["scenarios"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["scenario", "controller", "joint", "metric", "exosim", "paper"])
+    for scenario, ctrls in data.items():
+        for ctrl, entry in ctrls.items():
+            for jj, joint in enumerate(entry["joints"]):
+                for m in METRICS:
+                    paper = PAPER_TABLES.get(scenario, {}).get(ctrl, {}).get(m) if len(entry["joints"]) == 2 else None
+                    v = entry[m][jj]
+                    w.writerow([scenario, ctrl, joint, m, "" if v is None else repr(v),
+                                "" if paper is None else paper[jj]])
+    return buf.getvalue()
+
+
+def write_atomic(path: pathlib.Path, text: str) -> None:
+    """Write a text file under a temporary name and rename it when complete."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(text)
+    tmp.replace(path)
