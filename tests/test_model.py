@@ -1,0 +1,77 @@
+"""The MJCF model against the paper's corrected Eqs. 2-4, and the batched model terms against MuJoCo."""
+
+import mujoco
+import numpy as np
+
+from exosim import analytic
+
+TOL = 1e-10  # analytic and MuJoCo evaluate the same closed forms; differences are rounding only
+
+
+def _random_states(rng, n=200):
+    return rng.uniform(-np.pi, np.pi, (n, 2)), rng.uniform(-5, 5, (n, 2))
+
+
+def test_table2_masses_and_timestep(arm):
+    m = arm.model
+    p = analytic.TwoLinkParams()
+    assert m.opt.timestep == 0.001
+    np.testing.assert_array_equal(m.body_mass[1:], [p.m1, p.m2])
+    np.testing.assert_array_equal(m.body_inertia[1:, 1], [p.i1, p.i2])
+    np.testing.assert_array_equal(m.body_ipos[1:, 0], [p.lc1, p.lc2])
+    assert m.body_pos[2, 0] == p.l1
+    assert arm.joint_names == ("shoulder", "elbow")
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_AUTORESET
+
+
+def test_mass_matrix_equals_corrected_eq2(arm, rng):
+    m, d = arm.model, mujoco.MjData(arm.model)
+    q, _ = _random_states(rng)
+    expected = analytic.mass_matrix(analytic.TwoLinkParams(), q)
+    for i in range(len(q)):
+        d.qpos[:] = q[i]
+        mujoco.mj_forward(m, d)
+        full = np.zeros((2, 2))
+        mujoco.mj_fullM(m, d, full)
+        np.testing.assert_allclose(full, expected[i], atol=TOL, rtol=0)
+
+
+def test_gravity_and_coriolis_equal_corrected_eqs3_4(arm, rng):
+    m, d = arm.model, mujoco.MjData(arm.model)
+    p = analytic.TwoLinkParams()
+    q, qd = _random_states(rng)
+    g = analytic.gravity(p, q)
+    c = analytic.coriolis_matrix(p, q, qd)
+    for i in range(len(q)):
+        d.qpos[:], d.qvel[:] = q[i], 0.0
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(d.qfrc_bias, g[i], atol=TOL, rtol=0)
+        d.qvel[:] = qd[i]
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(d.qfrc_bias - g[i], c[i] @ qd[i], atol=TOL, rtol=0)
+
+
+def test_paper_eq2_as_printed_is_not_mujocos(arm):
+    """The typo is real: Eq. 2's off-diagonal with the factor 2 differs from the physics."""
+    p = analytic.TwoLinkParams()
+    q = np.array([[0.0, 0.3]])
+    printed_m12 = p.i2 + p.m2 * (p.lc2**2 + 2 * p.l1 * p.lc2 * np.cos(0.3))
+    assert abs(printed_m12 - analytic.mass_matrix(p, q)[0, 0, 1]) > 1e-2
+
+
+def test_batched_model_terms_equal_mujoco(arm, rng):
+    m, d = arm.model, mujoco.MjData(arm.model)
+    q, _ = _random_states(rng)
+    gravity, mass_diag = arm.gravity_and_mass_diagonal(q)
+    for i in range(len(q)):
+        d.qpos[:], d.qvel[:] = q[i], 0.0
+        mujoco.mj_forward(m, d)
+        full = np.zeros((2, 2))
+        mujoco.mj_fullM(m, d, full)
+        np.testing.assert_allclose(gravity[i], d.qfrc_bias, atol=TOL, rtol=0)
+        np.testing.assert_allclose(mass_diag[i], np.diag(full), atol=TOL, rtol=0)
+
+
+def test_torque_limits_and_ranges_from_model(arm):
+    np.testing.assert_array_equal(arm.torque_limits, [[-60, 60], [-40, 40]])
+    np.testing.assert_allclose(np.degrees(arm.joint_ranges), [[-90, 150], [-20, 145]])
