@@ -1,18 +1,23 @@
-"""The batched 1 kHz closed loop: the controller stack on whole arrays, MuJoCo stepping in C.
+"""The batched 1 kHz closed loop: the controller stack and MuJoCo's step for many episodes at once.
 
-At every tick k (time k * 1 ms), for all episodes of the batch at once:
-  1. read theta, theta' from the MuJoCo states; compute tau_G(theta), M_ii(theta) from the models;
+At every tick k (time k * 1 ms), for every episode of the batch:
+  1. read theta, theta' from the episode's MuJoCo state; compute tau_G(theta), M_ii(theta) from its
+     model;
   2. evaluate the exercise: theta_r, theta_r', and the human torque tau_ext;
   3. run the controller stack (control.hybrid), which returns the saturated motor torque;
-  4. step every episode's MuJoCo model by one timestep in one `mujoco.rollout` call (nstep=1,
-     a thread pool), with the motor torque as `ctrl` and the human torque as `qfrc_applied`
-     (the human never acts through the motors);
-  5. check each new state; a diverged episode stops there (see below) while the rest go on.
+  4. step MuJoCo by one timestep with the motor torque as `ctrl` and the human torque as
+     `qfrc_applied` (the human never acts through the motors);
+  5. check the new state; a diverged episode stops there while the rest go on.
+
+Two engines run this loop. "compiled" (the default, exosim.kernel) runs blocks of ticks in numba,
+calling MuJoCo's C step directly, one thread per chunk of the batch. "reference" runs the numpy
+modules one array operation at a time over the batch and steps each episode with `mujoco.mj_step`
+from Python: slow, plain, and what the tests compare the compiled engine with.
 
 An episode that diverges (a non-finite torque or state, or |theta'| above `DIVERGENCE_SPEED`) is
-marked with the time and the reason. From then on MuJoCo is handed its last good state with zero
-torque, so it never sees a bad value (which it would otherwise warn about and, with auto-reset on,
-silently reset); its traces are NaN and its metrics cover the ticks before the divergence.
+marked with the time and the reason and is not stepped again: MuJoCo never sees a bad value (which
+it would warn about and, with auto-reset on, silently reset). Its traces are NaN from then on and
+its metrics cover the ticks before the divergence.
 
 A single episode is a batch of one, through the same code.
 """
@@ -24,7 +29,6 @@ import os
 from typing import Callable, Sequence
 
 import mujoco
-import mujoco.rollout
 import numpy as np
 
 from exosim.arm import CONTROL_TIMESTEP_S, Arm
@@ -79,52 +83,31 @@ class BatchResult:
     time_s: np.ndarray
 
 
-class BatchStepper:
-    """Steps a batch of MuJoCo models one timestep at a time with `mujoco.rollout`."""
+def _check_compatible(models: Sequence[mujoco.MjModel]) -> None:
+    m0 = models[0]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    for m in models[1:]:
+        if (mujoco.mj_stateSize(m, spec) != mujoco.mj_stateSize(m0, spec) or m.nu != m0.nu
+                or m.nv != m0.nv or m.nq != m0.nq):
+            raise ConfigError("all arms of one batch must have the same numbers of joints and actuators")
 
-    def __init__(self, models: Sequence[mujoco.MjModel], nthread: int | None = None):
-        self.models = list(models)
-        m0 = self.models[0]
-        spec = mujoco.mjtState
-        self.state_size = mujoco.mj_stateSize(m0, spec.mjSTATE_FULLPHYSICS)
-        self.control_spec = int(spec.mjSTATE_CTRL | spec.mjSTATE_QFRC_APPLIED)
-        for m in self.models[1:]:
-            if (mujoco.mj_stateSize(m, spec.mjSTATE_FULLPHYSICS) != self.state_size
-                    or m.nu != m0.nu or m.nv != m0.nv or m.nsensordata != m0.nsensordata):
-                raise ConfigError("all arms of one batch must have the same numbers of joints, "
-                                  "actuators and sensors")
-        self.qpos_at = mujoco.mj_stateSize(m0, spec.mjSTATE_TIME)
-        self.qvel_at = self.qpos_at + m0.nq
-        n = len(self.models)
-        self.nthread = max(1, min(nthread or os.cpu_count() or 1, n))
-        self.pool = mujoco.rollout.Rollout(nthread=self.nthread)
-        self.datas = [mujoco.MjData(m0) for _ in range(self.nthread)]
-        self.control = np.zeros((n, 1, m0.nu + m0.nv))
-        self.next_state = np.zeros((n, 1, self.state_size))
-        self.sensordata = np.zeros((n, 1, m0.nsensordata))
 
-    def initial_state(self, qpos: np.ndarray) -> np.ndarray:
-        """Full physics states (nbatch, nstate) at rest at the given joint angles."""
-        out = np.empty((len(self.models), self.state_size))
-        for i, m in enumerate(self.models):
-            d = mujoco.MjData(m)
-            d.qpos[:] = qpos[i]
-            mujoco.mj_forward(m, d)
-            mujoco.mj_getState(m, d, out[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        return out
+def _initial_datas(models, qpos) -> list[mujoco.MjData]:
+    """One mjData per episode, at rest at the given joint angles, kinematics computed."""
+    datas = []
+    for m, q in zip(models, qpos):
+        d = mujoco.MjData(m)
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        datas.append(d)
+    return datas
 
-    def step(self, state: np.ndarray) -> np.ndarray:
-        """Advance every state by one timestep with `self.control`; returns (nbatch, nstate)."""
-        self.pool.rollout(self.models, self.datas, state, self.control, control_spec=self.control_spec,
-                          skip_checks=True, nstep=1, state=self.next_state, sensordata=self.sensordata)
-        return self.next_state[:, 0, :]
 
-    def close(self) -> None:
-        self.pool.close()
+ENGINES = ("compiled", "reference")
 
 
 def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int | None = None,
-             progress: Callable[[int], None] | None = None) -> BatchResult:
+             progress: Callable[[int], None] | None = None, engine: str = "compiled") -> BatchResult:
     """Run a batch of episodes together, tick by tick.
 
     Args:
@@ -132,9 +115,13 @@ def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int |
       record: keep per-tick traces of `TRACE_SIGNALS` (memory nbatch * nstep * ndof * 15 * 8 B).
       nthread: MuJoCo stepping threads (default: all cores).
       progress: called with the number of ticks done, every 100 ticks.
+      engine: "compiled" (exosim.kernel, numba) or "reference" (the numpy modules, one array
+        operation at a time; slower, kept to check the kernel against).
     """
     if not episodes:
         raise ConfigError("no episodes to simulate")
+    if engine not in ENGINES:
+        raise ConfigError(f"unknown engine '{engine}' (choose from {', '.join(ENGINES)})")
     arms = [e.arm for e in episodes]
     ndof = arms[0].ndof
     if any(a.ndof != ndof for a in arms):
@@ -146,28 +133,94 @@ def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int |
     nominal_m = np.stack([a.mass_diagonal_at() for a in arms])
     limits = np.stack([a.torque_limits for a in arms])
     controller = HybridController([e.controller for e in episodes], nominal_m, limits, dt)
-    stepper = BatchStepper([a.model for a in arms], nthread)
-    tree_groups = _group_by_tree(arms)
-    act_of_joint = np.stack([a.actuator_of_joint for a in arms])
-    gear = np.stack([a.gear for a in arms])
-    rows = np.arange(nbatch)[:, None]
+    models = [a.model for a in arms]
+    _check_compatible(models)
+    datas = _initial_datas(models, scen.initial)
+    run = _run_compiled if engine == "compiled" else _run_reference
+    metrics, traces, diverged, diverged_step, reasons = run(
+        arms, scen, controller, models, datas, nstep, record, progress, nthread)
+    return BatchResult(
+        names=tuple(e.name for e in episodes), joint_names=arms[0].joint_names, dt=dt, nstep=nstep,
+        metrics=metrics, diverged=diverged,
+        diverged_time_s=np.where(diverged, diverged_step * dt, np.nan),
+        diverged_reason=tuple(reasons), traces=traces, time_s=np.arange(nstep) * dt)
 
-    state = stepper.initial_state(scen.initial)
-    qpos = slice(stepper.qpos_at, stepper.qpos_at + ndof)
-    qvel = slice(stepper.qvel_at, stepper.qvel_at + ndof)
-    controller.reset(state[:, qpos], state[:, qvel])
+
+BLOCK_TICKS = 1000
+"""The compiled engine returns to Python every this many ticks (progress, Ctrl-C)."""
+
+
+def _run_compiled(arms, scen, controller, models, datas, nstep, record, progress, nthread):
+    import numba
+
+    from exosim import kernel
+
+    nbatch, ndof = controller.kp.shape
+    m0 = models[0]
+    qpos_at = mujoco.mj_stateSize(m0, mujoco.mjtState.mjSTATE_TIME)
+    qvel_at = qpos_at + m0.nq
+    nstate = mujoco.mj_stateSize(m0, kernel.STATE_SPEC)
+    state = np.empty((nbatch, nstate))
+    for i, (m, d) in enumerate(zip(models, datas)):
+        mujoco.mj_getState(m, d, state[i], kernel.STATE_SPEC)
+    nthread = max(1, min(nthread or os.cpu_count() or 1, nbatch, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(nthread)
+    chunk_start = np.linspace(0, nbatch, nthread + 1).round().astype(np.int64)
+    chunk_data = [mujoco.MjData(models[chunk_start[c]]) for c in range(nthread)]
+    packed = kernel.PackedBatch(arms, controller, scen)
+    cstate = packed.initial_controller_state(state[:, qpos_at:qpos_at + ndof],
+                                             state[:, qvel_at:qvel_at + ndof], controller.rls_beta0)
+    acc = np.zeros((nbatch, ndof, kernel.NACC))
+    traces = np.full((nbatch, nstep, ndof, kernel.NSIG), np.nan) if record else np.zeros((1, 1, 1, kernel.NSIG))
+    diverged = np.zeros(nbatch, dtype=np.bool_)
+    diverged_step = np.full(nbatch, -1, dtype=np.int64)
+    reason = np.zeros(nbatch, dtype=np.int64)
+    nu = m0.nu
+    control = np.zeros((nbatch, nu + ndof))
+    t = packed.tree
+    model_ptr = np.array([m._address for m in models], dtype=np.int64)
+    data_ptr = np.array([d._address for d in chunk_data], dtype=np.int64)
+    args = (model_ptr, data_ptr, chunk_start, state, np.empty_like(state), qpos_at, qvel_at,
+            DIVERGENCE_SPEED, packed.params, packed.flags, cstate, acc, packed.win_start, packed.win_end,
+            packed.win_torque, packed.act_of_joint, nu, control, traces, record, diverged,
+            diverged_step, reason, t["parent"], t["pos"], t["rot"], t["dof"], t["jpos"], t["jaxis"],
+            t["qpos0"], t["mass"], t["com"], t["inertia"], t["moved"], t["armature"], t["gravity"],
+            controller.dt)
+    for k0 in range(0, nstep, BLOCK_TICKS):
+        k1 = min(nstep, k0 + BLOCK_TICKS)
+        kernel.run_block(k0, k1, *args)
+        if progress is not None:
+            progress(k1)
+    n = np.maximum(acc[..., kernel.A_COUNT], 1.0)
+    metrics = {
+        "position_mae_deg": np.degrees(acc[..., kernel.A_POS] / n),
+        "torque_mae_nm": acc[..., kernel.A_TORQUE] / n,
+        "control_mav_nm": acc[..., kernel.A_CONTROL] / n,
+        "saturation_fraction": acc[..., kernel.A_SAT] / n,
+        "stability_fraction": acc[..., kernel.A_STABLE] / n,
+    }
+    trace_dict = {name: traces[..., c] for c, name in enumerate(TRACE_SIGNALS)} if record else None
+    reasons = [kernel.REASONS[r].format(limit=DIVERGENCE_SPEED) for r in reason]
+    return metrics, trace_dict, diverged, diverged_step, reasons
+
+
+def _run_reference(arms, scen, controller, models, datas, nstep, record, progress, nthread):
+    nbatch, ndof = controller.kp.shape
+    tree_groups = _group_by_tree(arms)
+    theta = np.array([d.qpos[:ndof] for d in datas])
+    theta_dot = np.array([d.qvel[:ndof] for d in datas])
+    controller.reset(theta, theta_dot)
     acc = MetricAccumulator(nbatch, ndof)
     traces = {s: np.full((nbatch, nstep, ndof), np.nan) for s in TRACE_SIGNALS} if record else None
     diverged = np.zeros(nbatch, dtype=bool)
     diverged_step = np.full(nbatch, -1)
     reasons = [""] * nbatch
-    frozen = state.copy()
     episode_len = scen.nstep[:, None]
-    nu = stepper.control.shape[2] - ndof
 
     with np.errstate(all="ignore"):
         for k in range(nstep):
-            theta, theta_dot = state[:, qpos], state[:, qvel]
+            theta = np.array([d.qpos[:ndof] for d in datas])
+            theta_dot = np.array([d.qvel[:ndof] for d in datas])
             gravity, mass_diag = _model_terms(tree_groups, arms, theta, nbatch, ndof)
             theta_r, theta_r_dot = scen.reference(k)
             tau_human = scen.human_torque(k)
@@ -189,34 +242,19 @@ def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int |
                                     ("damping", out.damping), ("stiffness", out.stiffness),
                                     ("switch_state", out.switch_state)):
                     traces[name][live, k] = value[live]
-
-            ctrl = np.zeros((nbatch, nu))
-            ctrl[rows, act_of_joint] = out.tau / gear
-            stepper.control[:, 0, :nu] = np.where(diverged[:, None], 0.0, ctrl)
-            stepper.control[:, 0, nu:] = np.where(diverged[:, None], 0.0, tau_human)
-            state_in = np.where(diverged[:, None], frozen, state)
-            new_state = stepper.step(state_in)
-
-            speed = np.abs(new_state[:, qvel])
-            bad_state = ~np.all(np.isfinite(new_state), axis=1) & ~diverged
-            too_fast = np.any(speed > DIVERGENCE_SPEED, axis=1) & ~diverged & ~bad_state
-            if bad_state.any():
-                _mark(bad_state, k + 1, "non-finite joint state", diverged, diverged_step, reasons)
-            if too_fast.any():
-                _mark(too_fast, k + 1, f"joint speed above {DIVERGENCE_SPEED:g} rad/s", diverged,
-                      diverged_step, reasons)
-            ok = ~diverged
-            frozen[ok] = state_in[ok]
-            state = np.where(diverged[:, None], frozen, new_state)
+            for i in np.flatnonzero(valid[:, 0]):
+                arm, d = arms[i], datas[i]
+                d.ctrl[arm.actuator_of_joint] = out.tau[i] / arm.gear
+                d.qfrc_applied[:ndof] = tau_human[i]
+                mujoco.mj_step(arm.model, d)
+                if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+                    _mark(np.arange(nbatch) == i, k + 1, "non-finite joint state", diverged, diverged_step, reasons)
+                elif np.any(np.abs(d.qvel) > DIVERGENCE_SPEED):
+                    _mark(np.arange(nbatch) == i, k + 1, f"joint speed above {DIVERGENCE_SPEED:g} rad/s", diverged,
+                          diverged_step, reasons)
             if progress is not None and (k + 1) % 100 == 0:
                 progress(k + 1)
-    stepper.close()
-    metrics = acc.result()
-    return BatchResult(
-        names=tuple(e.name for e in episodes), joint_names=arms[0].joint_names, dt=dt, nstep=nstep,
-        metrics=metrics, diverged=diverged,
-        diverged_time_s=np.where(diverged, diverged_step * dt, np.nan),
-        diverged_reason=tuple(reasons), traces=traces, time_s=np.arange(nstep) * dt)
+    return acc.result(), traces, diverged, diverged_step, reasons
 
 
 def _mark(which, k, reason, diverged, diverged_step, reasons) -> None:

@@ -1,0 +1,441 @@
+"""The compiled closed loop: model terms, exercise, the whole controller stack and MuJoCo's step.
+
+This is the fast path of `simulate`. `run_block` advances every episode of a batch through a block
+of 1 ms ticks without returning to Python: per episode and tick it evaluates the model terms, the
+exercise and the controller stack (numba), then calls MuJoCo's own C `mj_setState`, `mj_step` and
+`mj_getState` (linked by symbol from the libmujoco that the mujoco package ships). Episodes are
+independent, so the batch is split into one contiguous chunk per thread (numba `prange`), each
+with its own mjData; an episode's result does not depend on its chunk, its thread or the batch.
+The stored state includes MuJoCo's warm start, so stepping equals a plain `mj_step` loop bit for
+bit.
+
+The numpy modules (arm.py, scenarios.py, control/*) are the reference: `tests/test_kernel.py`
+runs both on mixed batches and requires the same trajectories. Each block below names the module
+and equation it implements; change both together.
+
+Layouts (nbatch episodes, ndof joints):
+  params  (nbatch, ndof, NPARAM) float64   per-joint parameters, columns P_*
+  flags   (nbatch, NFLAG) int64            per-episode integers, columns F_*
+  cstate  (nbatch, ndof, NCSTATE) float64  controller state, columns S_*
+  acc     (nbatch, ndof, NACC) float64     metric sums, columns A_*
+  traces  (nbatch, nstep, ndof, NSIG)      per-tick signals in simulate.TRACE_SIGNALS order
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import llvmlite.binding
+import mujoco
+import numba
+import numpy as np
+from numba import types
+
+_LIBMUJOCO = [f for f in os.listdir(os.path.dirname(mujoco.__file__)) if f.startswith("libmujoco.so")]
+llvmlite.binding.load_library_permanently(os.path.join(os.path.dirname(mujoco.__file__), sorted(_LIBMUJOCO)[0]))
+_f64p = types.CPointer(types.float64)
+mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
+mj_setState = types.ExternalFunction("mj_setState", types.void(types.intp, types.intp, _f64p, types.uint32))
+mj_getState = types.ExternalFunction("mj_getState", types.void(types.intp, types.intp, _f64p, types.uint32))
+STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART)
+CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED)
+
+# params columns
+(P_KP, P_KD, P_A00, P_A01, P_A10, P_A11, P_AG0, P_AG1, P_KA, P_L1, P_L2, P_L3, P_DFIX, P_KFIX,
+ P_RLS_P, P_RLS_Q, P_DMAX, P_KMAX, P_DRATE, P_KRATE, P_TLO, P_THI, P_GEAR, P_STEP, P_HALF_AMP,
+ P_OMEGA) = range(26)
+NPARAM = 26
+# flags columns
+F_ADAPTIVE, F_SWITCHED, F_PERIOD, F_IMP_STEPS, F_MODEL, F_NSTEP = range(6)
+NFLAG = 6
+# controller state columns
+(S_Z1, S_Z2, S_Z3, S_XD, S_VD, S_SIG_D, S_SIG_K, S_B11, S_B12, S_B22, S_DHAT, S_KHAT, S_ACC_IN,
+ S_PREV_D, S_PREV_K) = range(15)
+NCSTATE = 15
+# metric accumulators
+A_POS, A_TORQUE, A_CONTROL, A_SAT, A_STABLE, A_COUNT = range(6)
+NACC = 6
+# divergence reasons
+R_NONE, R_TORQUE, R_STATE, R_SPEED = range(4)
+# trace columns, in simulate.TRACE_SIGNALS order
+(T_Q, T_QD, T_QREF, T_QREF_DOT, T_QDES, T_QDES_DOT, T_TAU_HUMAN, T_TAU_HAT, T_TAU, T_TAU_PD,
+ T_TAU_IMP, T_TAU_G, T_DAMPING, T_STIFFNESS, T_SWITCH) = range(15)
+NSIG = 15
+
+
+@numba.njit(cache=True, nogil=True)
+def _model_terms(m, q, parent, pos, rot, dof, jpos, jaxis, qpos0, mass, com, inertia, moved,
+                 armature, gravity, body_rot, body_pos, anchor, axis, com_w, gravity_out, mass_out):
+    """arm.tree_gravity_and_mass_diagonal for one episode (model m, angles q)."""
+    nb = parent.shape[1]
+    ndof = q.shape[0]
+    for b in range(nb):
+        p = parent[m, b]
+        for r in range(3):
+            for c in range(3):
+                if p < 0:
+                    body_rot[b, r, c] = rot[m, b, r, c]
+                else:
+                    s = 0.0
+                    for x in range(3):
+                        s += body_rot[p, r, x] * rot[m, b, x, c]
+                    body_rot[b, r, c] = s
+            if p < 0:
+                body_pos[b, r] = pos[m, b, r]
+            else:
+                s = body_pos[p, r]
+                for x in range(3):
+                    s += body_rot[p, r, x] * pos[m, b, x]
+                body_pos[b, r] = s
+        j = dof[m, b]
+        if j >= 0:
+            a0 = a1 = a2 = 0.0
+            n0 = n1 = n2 = 0.0
+            for x in range(3):
+                a0 += body_rot[b, 0, x] * jaxis[m, b, x]
+                a1 += body_rot[b, 1, x] * jaxis[m, b, x]
+                a2 += body_rot[b, 2, x] * jaxis[m, b, x]
+                n0 += body_rot[b, 0, x] * jpos[m, b, x]
+                n1 += body_rot[b, 1, x] * jpos[m, b, x]
+                n2 += body_rot[b, 2, x] * jpos[m, b, x]
+            n0 += body_pos[b, 0]
+            n1 += body_pos[b, 1]
+            n2 += body_pos[b, 2]
+            angle = q[j] - qpos0[m, b]
+            cs, sn = math.cos(angle), math.sin(angle)
+            omc = 1.0 - cs
+            t00 = cs + a0 * a0 * omc
+            t01 = a0 * a1 * omc - a2 * sn
+            t02 = a0 * a2 * omc + a1 * sn
+            t10 = a1 * a0 * omc + a2 * sn
+            t11 = cs + a1 * a1 * omc
+            t12 = a1 * a2 * omc - a0 * sn
+            t20 = a2 * a0 * omc - a1 * sn
+            t21 = a2 * a1 * omc + a0 * sn
+            t22 = cs + a2 * a2 * omc
+            for c in range(3):
+                r0, r1, r2 = body_rot[b, 0, c], body_rot[b, 1, c], body_rot[b, 2, c]
+                body_rot[b, 0, c] = t00 * r0 + t01 * r1 + t02 * r2
+                body_rot[b, 1, c] = t10 * r0 + t11 * r1 + t12 * r2
+                body_rot[b, 2, c] = t20 * r0 + t21 * r1 + t22 * r2
+            d0, d1, d2 = body_pos[b, 0] - n0, body_pos[b, 1] - n1, body_pos[b, 2] - n2
+            body_pos[b, 0] = n0 + (t00 * d0 + t01 * d1 + t02 * d2)
+            body_pos[b, 1] = n1 + (t10 * d0 + t11 * d1 + t12 * d2)
+            body_pos[b, 2] = n2 + (t20 * d0 + t21 * d1 + t22 * d2)
+            anchor[j, 0], anchor[j, 1], anchor[j, 2] = n0, n1, n2
+            axis[j, 0], axis[j, 1], axis[j, 2] = a0, a1, a2
+        for r in range(3):
+            s = body_pos[b, r]
+            for x in range(3):
+                s += body_rot[b, r, x] * com[m, b, x]
+            com_w[b, r] = s
+    for j in range(ndof):
+        g = 0.0
+        md = armature[m, j]
+        a0, a1, a2 = axis[j, 0], axis[j, 1], axis[j, 2]
+        for b in range(nb):
+            if not moved[m, j, b]:
+                continue
+            r0 = com_w[b, 0] - anchor[j, 0]
+            r1 = com_w[b, 1] - anchor[j, 1]
+            r2 = com_w[b, 2] - anchor[j, 2]
+            l0 = a1 * r2 - a2 * r1
+            l1 = a2 * r0 - a0 * r2
+            l2 = a0 * r1 - a1 * r0
+            g -= mass[m, b] * (l0 * gravity[m, 0] + l1 * gravity[m, 1] + l2 * gravity[m, 2])
+            md += mass[m, b] * (l0 * l0 + l1 * l1 + l2 * l2)
+            # a^T (R I R^T) a = (R^T a)^T I (R^T a)
+            u0 = body_rot[b, 0, 0] * a0 + body_rot[b, 1, 0] * a1 + body_rot[b, 2, 0] * a2
+            u1 = body_rot[b, 0, 1] * a0 + body_rot[b, 1, 1] * a1 + body_rot[b, 2, 1] * a2
+            u2 = body_rot[b, 0, 2] * a0 + body_rot[b, 1, 2] * a1 + body_rot[b, 2, 2] * a2
+            md += (
+                u0 * (inertia[m, b, 0, 0] * u0 + inertia[m, b, 0, 1] * u1 + inertia[m, b, 0, 2] * u2)
+                + u1 * (inertia[m, b, 1, 0] * u0 + inertia[m, b, 1, 1] * u1 + inertia[m, b, 1, 2] * u2)
+                + u2 * (inertia[m, b, 2, 0] * u0 + inertia[m, b, 2, 1] * u1 + inertia[m, b, 2, 2] * u2))
+        gravity_out[j] = g
+        mass_out[j] = md
+
+
+@numba.njit(cache=True, nogil=True)
+def _episode_tick(i, k, state, qpos_at, qvel_at, params, flags, cstate, acc, win_start, win_end,
+                  win_torque, act_of_joint, nu, control, traces, record, tree_parent, tree_pos,
+                  tree_rot, tree_dof, tree_jpos, tree_jaxis, tree_qpos0, tree_mass, tree_com,
+                  tree_inertia, tree_moved, tree_armature, tree_gravity, dt, body_rot, body_pos,
+                  anchor, axis, com_w, grav, mdiag, q, sig, sat, stab):
+    """Episode i at tick k: model terms, exercise, controller stack; writes control[i].
+
+    Returns False (and applies and counts nothing) if the motor torque is not finite.
+    """
+    ndof = params.shape[1]
+    m = flags[i, F_MODEL]
+    for j in range(ndof):
+        q[j] = state[i, qpos_at + j]
+    _model_terms(m, q, tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
+                 tree_qpos0, tree_mass, tree_com, tree_inertia, tree_moved, tree_armature,
+                 tree_gravity, body_rot, body_pos, anchor, axis, com_w, grav, mdiag)
+    impedance_phase = (flags[i, F_SWITCHED] != 0) and (k % flags[i, F_PERIOD] < flags[i, F_IMP_STEPS])
+    valid = k < flags[i, F_NSTEP]
+    bad_torque = False
+    for j in range(ndof):
+        pj = params[i, j]
+        cs = cstate[i, j]
+        theta = state[i, qpos_at + j]
+        theta_dot = state[i, qvel_at + j]
+        # scenarios.ScenarioBatch.reference / human_torque
+        phase = pj[P_OMEGA] * (k * dt)
+        theta_r = pj[P_STEP] + pj[P_HALF_AMP] * (1.0 - math.cos(phase))
+        theta_r_dot = pj[P_HALF_AMP] * pj[P_OMEGA] * math.sin(phase)
+        tau_human = 0.0
+        for w in range(win_start.shape[1]):
+            if win_start[i, w] <= k and k < win_end[i, w]:
+                tau_human += win_torque[i, w, j]
+        # control.eso.eso_step (Eqs. 23-29, current form)
+        acc_in = cs[S_Z3] + cs[S_ACC_IN]
+        p1 = cs[S_Z1] + dt * cs[S_Z2] + (0.5 * dt * dt) * acc_in
+        p2 = cs[S_Z2] + dt * acc_in
+        innovation = theta - p1
+        cs[S_Z1] = p1 + pj[P_L1] * innovation
+        cs[S_Z2] = p2 + pj[P_L2] * innovation
+        cs[S_Z3] = cs[S_Z3] + pj[P_L3] * innovation
+        tau_hat = mdiag[j] * cs[S_Z3]
+        # control.hybrid: HIPC_SW resets the admittance state in its impedance phase
+        if impedance_phase:
+            theta_d, theta_d_dot = theta, theta_dot
+        else:
+            theta_d, theta_d_dot = cs[S_XD], cs[S_VD]
+        e = theta_d - theta
+        e_dot = theta_d_dot - theta_dot
+        # control.rls.rls_step (Eq. 39 and the corrected Eq. 37), phi = [e', e]
+        rp, rq = pj[P_RLS_P], pj[P_RLS_Q]
+        reg = rq * (1.0 - rp)
+        b11 = rp * cs[S_B11] + e_dot * e_dot + reg
+        b12 = rp * cs[S_B12] + e_dot * e
+        b22 = rp * cs[S_B22] + e * e + reg
+        s1, s2 = cs[S_SIG_D], cs[S_SIG_K]
+        residual = tau_hat - (e_dot * s1 + e * s2)
+        g1 = e_dot * residual + reg * (0.0 - s1)
+        g2 = e * residual + reg * (0.0 - s2)
+        det = b11 * b22 - b12 * b12
+        raw_d = s1 + (b22 * g1 - b12 * g2) / det
+        raw_k = s2 + (b11 * g2 - b12 * g1) / det
+        # control.impedance.adaptive_impedance_step: rate limit, then bounds
+        step_d = pj[P_DRATE] * dt
+        step_k = pj[P_KRATE] * dt
+        d_hat = cs[S_DHAT] + min(max(raw_d - cs[S_DHAT], -step_d), step_d)
+        k_hat = cs[S_KHAT] + min(max(raw_k - cs[S_KHAT], -step_k), step_k)
+        d_hat = min(max(d_hat, 0.0), pj[P_DMAX])
+        k_hat = min(max(k_hat, 0.0), pj[P_KMAX])
+        cs[S_B11], cs[S_B12], cs[S_B22] = b11, b12, b22
+        cs[S_SIG_D], cs[S_SIG_K] = d_hat, k_hat
+        cs[S_DHAT], cs[S_KHAT] = d_hat, k_hat
+        if flags[i, F_ADAPTIVE] != 0:
+            damping, stiffness = d_hat, k_hat
+        else:
+            damping, stiffness = pj[P_DFIX], pj[P_KFIX]
+        # control.pd.pd_torque (Eq. 11) and control.impedance.impedance_torque (Eq. 32)
+        tau_pd = pj[P_KP] * e + pj[P_KD] * e_dot
+        if flags[i, F_SWITCHED] != 0:
+            if impedance_phase:
+                tau_imp = pj[P_DFIX] * (theta_r_dot - theta_dot) + pj[P_KFIX] * (theta_r - theta)
+                tau_pd = 0.0
+            else:
+                tau_imp = 0.0
+        else:
+            tau_imp = damping * e_dot + stiffness * e
+        command = tau_pd + tau_imp - tau_hat + grav[j]  # Eq. 10 plus tau_G
+        tau = min(max(command, pj[P_TLO]), pj[P_THI])
+        saturated = tau != command
+        # control.impedance.stability_condition (Section 4.4)
+        k_rate = (stiffness - cs[S_PREV_K]) / dt
+        d_rate = (damping - cs[S_PREV_D]) / dt
+        at_upper = k_rate + (damping / mdiag[j]) * (d_rate - 2.0 * stiffness)
+        stable = damping > 0.0 and (k_rate < 0.0 or at_upper < 0.0)
+        cs[S_PREV_D], cs[S_PREV_K] = damping, stiffness
+        cs[S_ACC_IN] = (tau - grav[j]) / mdiag[j]
+        # control.admittance.admittance_step (Eq. 14, zero-order hold)
+        wa = pj[P_KA] * theta_r + tau_hat
+        cs[S_XD] = pj[P_A00] * theta_d + pj[P_A01] * theta_d_dot + pj[P_AG0] * wa
+        cs[S_VD] = pj[P_A10] * theta_d + pj[P_A11] * theta_d_dot + pj[P_AG1] * wa
+        if not math.isfinite(tau):
+            bad_torque = True
+        sg = sig[j]
+        sg[T_Q], sg[T_QD], sg[T_QREF], sg[T_QREF_DOT] = theta, theta_dot, theta_r, theta_r_dot
+        sg[T_QDES], sg[T_QDES_DOT], sg[T_TAU_HUMAN], sg[T_TAU_HAT] = theta_d, theta_d_dot, tau_human, tau_hat
+        sg[T_TAU], sg[T_TAU_PD], sg[T_TAU_IMP], sg[T_TAU_G] = tau, tau_pd, tau_imp, grav[j]
+        sg[T_DAMPING], sg[T_STIFFNESS] = damping, stiffness
+        sg[T_SWITCH] = 1.0 if impedance_phase else 0.0
+        sat[j], stab[j] = saturated, stable
+    if bad_torque:
+        return False
+    for x in range(control.shape[1]):
+        control[i, x] = 0.0
+    for j in range(ndof):
+        sg = sig[j]
+        if valid:
+            acc[i, j, A_POS] += abs(sg[T_Q] - sg[T_QDES])
+            acc[i, j, A_TORQUE] += abs(sg[T_TAU_HAT] - sg[T_TAU_HUMAN])
+            acc[i, j, A_CONTROL] += abs(sg[T_TAU] - sg[T_TAU_G])
+            acc[i, j, A_SAT] += 1.0 if sat[j] else 0.0
+            acc[i, j, A_STABLE] += 1.0 if stab[j] else 0.0
+            acc[i, j, A_COUNT] += 1.0
+            if record:
+                for c in range(NSIG):
+                    traces[i, k, j, c] = sg[c]
+        control[i, act_of_joint[i, j]] = sg[T_TAU] / params[i, j, P_GEAR]
+        control[i, nu + j] = sg[T_TAU_HUMAN]
+    return True
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def run_block(k0, k1, model_ptr, data_ptr, chunk_start, state, scratch, qpos_at, qvel_at,
+              speed_limit, params, flags, cstate, acc, win_start, win_end, win_torque, act_of_joint,
+              nu, control, traces, record, diverged, diverged_step, reason, tree_parent, tree_pos,
+              tree_rot, tree_dof, tree_jpos, tree_jaxis, tree_qpos0, tree_mass, tree_com,
+              tree_inertia, tree_moved, tree_armature, tree_gravity, dt):
+    """Advance every episode through ticks [k0, k1).
+
+    Args:
+      model_ptr: (nbatch,) addresses of each episode's mjModel.
+      data_ptr: (nchunk,) addresses of one mjData per chunk; chunk c runs episodes
+        chunk_start[c] .. chunk_start[c+1]-1.
+      state: (nbatch, nstate) MuJoCo states (STATE_SPEC), updated in place; a diverged episode
+        keeps its last good state. scratch: same shape, workspace.
+      control: (nbatch, nu + ndof) motor ctrl then qfrc_applied (CONTROL_SPEC), workspace.
+      diverged, diverged_step, reason: (nbatch,) outputs, updated in place.
+    """
+    nbatch, ndof = params.shape[0], params.shape[1]
+    nb = tree_parent.shape[1]
+    nstate = state.shape[1]
+    for c in numba.prange(data_ptr.shape[0]):
+        body_rot = np.empty((nb, 3, 3))
+        body_pos = np.empty((nb, 3))
+        anchor = np.zeros((ndof, 3))
+        axis = np.zeros((ndof, 3))
+        com_w = np.empty((nb, 3))
+        grav = np.empty(ndof)
+        mdiag = np.empty(ndof)
+        q = np.empty(ndof)
+        sig = np.empty((ndof, NSIG))
+        sat = np.empty(ndof, dtype=np.bool_)
+        stab = np.empty(ndof, dtype=np.bool_)
+        d = data_ptr[c]
+        for i in range(chunk_start[c], chunk_start[c + 1]):
+            m = model_ptr[i]
+            for k in range(k0, k1):
+                if diverged[i] or k >= flags[i, F_NSTEP]:
+                    break
+                ok = _episode_tick(i, k, state, qpos_at, qvel_at, params, flags, cstate, acc, win_start,
+                                   win_end, win_torque, act_of_joint, nu, control, traces, record,
+                                   tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
+                                   tree_qpos0, tree_mass, tree_com, tree_inertia, tree_moved,
+                                   tree_armature, tree_gravity, dt, body_rot, body_pos, anchor, axis,
+                                   com_w, grav, mdiag, q, sig, sat, stab)
+                if not ok:
+                    diverged[i] = True
+                    diverged_step[i] = k
+                    reason[i] = R_TORQUE
+                    break
+                mj_setState(m, d, state[i].ctypes, STATE_SPEC)
+                mj_setState(m, d, control[i].ctypes, CONTROL_SPEC)
+                mj_step(m, d)
+                mj_getState(m, d, scratch[i].ctypes, STATE_SPEC)
+                bad = False
+                fast = False
+                for x in range(nstate):
+                    if not math.isfinite(scratch[i, x]):
+                        bad = True
+                for j in range(ndof):
+                    if abs(scratch[i, qvel_at + j]) > speed_limit:
+                        fast = True
+                if bad or fast:
+                    diverged[i] = True
+                    diverged_step[i] = k + 1
+                    reason[i] = R_STATE if bad else R_SPEED
+                    break
+                for x in range(nstate):
+                    state[i, x] = scratch[i, x]
+
+
+class PackedBatch:
+    """The numpy reference objects of a batch, packed into the kernel's flat arrays."""
+
+    def __init__(self, arms, controller, scenarios):
+        """Args: arms (nbatch Arms), controller (control.hybrid.HybridController), scenarios
+        (scenarios.ScenarioBatch), all for the same batch."""
+        nbatch, ndof = controller.kp.shape
+        c, a = controller, controller.admittance
+        p = np.zeros((nbatch, ndof, NPARAM))
+        columns = {
+            P_KP: c.kp, P_KD: c.kd, P_A00: a.phi00, P_A01: a.phi01, P_A10: a.phi10, P_A11: a.phi11,
+            P_AG0: a.gamma0, P_AG1: a.gamma1, P_KA: a.ka, P_L1: c.eso_gains.l1, P_L2: c.eso_gains.l2,
+            P_L3: c.eso_gains.l3, P_DFIX: c.fixed_damping, P_KFIX: c.fixed_stiffness,
+            P_RLS_P: c.rls_params.forgetting, P_RLS_Q: c.rls_params.regularization, P_DMAX: c.damping_max,
+            P_KMAX: c.stiffness_max, P_DRATE: c.damping_rate_max, P_KRATE: c.stiffness_rate_max,
+            P_TLO: c.lower, P_THI: c.upper, P_GEAR: np.stack([arm.gear for arm in arms]),
+            P_STEP: scenarios.step, P_HALF_AMP: 0.5 * scenarios.amplitude,
+            P_OMEGA: np.broadcast_to(scenarios.omega, (nbatch, ndof)),
+        }
+        for col, value in columns.items():
+            p[:, :, col] = value
+        self.params = p
+        models: dict[int, int] = {}
+        unique = []
+        for arm in arms:
+            if id(arm) not in models:
+                models[id(arm)] = len(unique)
+                unique.append(arm)
+        f = np.zeros((nbatch, NFLAG), dtype=np.int64)
+        f[:, F_ADAPTIVE] = c.adaptive[:, 0]
+        f[:, F_SWITCHED] = c.switched[:, 0]
+        f[:, F_PERIOD] = c.switch_period_steps[:, 0]
+        f[:, F_IMP_STEPS] = c.switch_impedance_steps[:, 0]
+        f[:, F_MODEL] = [models[id(arm)] for arm in arms]
+        f[:, F_NSTEP] = scenarios.nstep
+        self.flags = f
+        self.win_start, self.win_end, self.win_torque = scenarios.win_start, scenarios.win_end, scenarios.win_torque
+        if self.win_start.shape[1] == 0:  # numba needs a non-empty axis to type; an empty window
+            self.win_start = np.zeros((nbatch, 1), dtype=np.int64)
+            self.win_end = np.zeros((nbatch, 1), dtype=np.int64)
+            self.win_torque = np.zeros((nbatch, 1, ndof))
+        self.act_of_joint = np.stack([arm.actuator_of_joint for arm in arms]).astype(np.int64)
+        self.tree = _pack_trees([arm.tree for arm in unique], ndof)
+
+    def initial_controller_state(self, theta, theta_dot, beta0):
+        """Kernel controller state matching HybridController.reset: (nbatch, ndof, NCSTATE)."""
+        s = np.zeros(theta.shape + (NCSTATE,))
+        s[..., S_Z1], s[..., S_Z2] = theta, theta_dot
+        s[..., S_XD], s[..., S_VD] = theta, theta_dot
+        s[..., S_B11], s[..., S_B22] = beta0, beta0
+        s[..., S_PREV_D] = np.where(self.flags[:, F_ADAPTIVE, None] != 0, 0.0, self.params[..., P_DFIX])
+        s[..., S_PREV_K] = np.where(self.flags[:, F_ADAPTIVE, None] != 0, 0.0, self.params[..., P_KFIX])
+        return s
+
+
+def _pack_trees(trees, ndof):
+    """Stack TreeConstants of several models, padded to the largest body count."""
+    nm = len(trees)
+    nb = max(len(t.parent) for t in trees)
+    out = {
+        "parent": np.full((nm, nb), -1, dtype=np.int64), "pos": np.zeros((nm, nb, 3)),
+        "rot": np.tile(np.eye(3), (nm, nb, 1, 1)), "dof": np.full((nm, nb), -1, dtype=np.int64),
+        "jpos": np.zeros((nm, nb, 3)), "jaxis": np.zeros((nm, nb, 3)), "qpos0": np.zeros((nm, nb)),
+        "mass": np.zeros((nm, nb)), "com": np.zeros((nm, nb, 3)), "inertia": np.zeros((nm, nb, 3, 3)),
+        "moved": np.zeros((nm, ndof, nb), dtype=np.bool_), "armature": np.zeros((nm, ndof)),
+        "gravity": np.zeros((nm, 3)),
+    }
+    for m, t in enumerate(trees):
+        n = len(t.parent)
+        out["parent"][m, :n] = t.parent
+        out["pos"][m, :n], out["rot"][m, :n] = t.pos, t.rot
+        out["dof"][m, :n] = t.dof
+        out["jpos"][m, :n], out["jaxis"][m, :n], out["qpos0"][m, :n] = t.joint_pos, t.joint_axis, t.qpos0
+        out["mass"][m, :n], out["com"][m, :n], out["inertia"][m, :n] = t.mass, t.com, t.inertia
+        for j, bodies in enumerate(t.ancestors):
+            out["moved"][m, j, list(bodies)] = True
+        out["armature"][m], out["gravity"][m] = t.armature, t.gravity
+    return out
+
+
+REASONS = {R_NONE: "", R_TORQUE: "non-finite motor torque from the controller",
+           R_STATE: "non-finite joint state", R_SPEED: "joint speed above {limit:g} rad/s"}
