@@ -100,6 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/paper"))
     paper.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     _add_common(paper)
+    bench = sub.add_parser("bench", help="closed-loop speed against MuJoCo's own, as ratios")
+    bench.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
+    bench.add_argument("--batch-size", type=int, default=1024)
+    bench.add_argument("--ticks", type=int, default=2000, help="closed-loop ticks per batch run")
+    bench.add_argument("--repeats", type=int, default=3)
+    bench.add_argument("--json", action="store_true")
     return parser
 
 
@@ -195,11 +201,24 @@ def cmd_paper(args) -> int:
     return 1 if result.diverged.any() else 0
 
 
+def cmd_bench(args) -> int:
+    from exosim.arm import PAPER_MODEL, load_arm
+    from exosim.bench import format_bench, run_bench
+
+    for name in ("batch_size", "ticks", "repeats"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name.replace('_', '-')} must be at least 1")
+    arm = load_arm(args.model or PAPER_MODEL)
+    result = run_bench(arm, batch_size=args.batch_size, closed_loop_ticks=args.ticks, repeats=args.repeats)
+    print(json.dumps(result, indent=2) if args.json else format_bench(result))
+    return 0
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        handler = {"run": cmd_run, "paper": cmd_paper}[args.command]
+        handler = {"run": cmd_run, "paper": cmd_paper, "bench": cmd_bench}[args.command]
         return handler(args)
     except ExosimError as exc:
         print(f"exosim: error: {exc}", file=sys.stderr)

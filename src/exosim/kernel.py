@@ -34,10 +34,10 @@ from numba import types
 
 _LIBMUJOCO = [f for f in os.listdir(os.path.dirname(mujoco.__file__)) if f.startswith("libmujoco.so")]
 llvmlite.binding.load_library_permanently(os.path.join(os.path.dirname(mujoco.__file__), sorted(_LIBMUJOCO)[0]))
-_f64p = types.CPointer(types.float64)
+# pointers are passed as integer addresses (mjModel*, mjData*, mjtNum*)
 mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
-mj_setState = types.ExternalFunction("mj_setState", types.void(types.intp, types.intp, _f64p, types.uint32))
-mj_getState = types.ExternalFunction("mj_getState", types.void(types.intp, types.intp, _f64p, types.uint32))
+mj_setState = types.ExternalFunction("mj_setState", types.void(types.intp, types.intp, types.intp, types.uint32))
+mj_getState = types.ExternalFunction("mj_getState", types.void(types.intp, types.intp, types.intp, types.uint32))
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART)
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED)
 
@@ -64,7 +64,7 @@ R_NONE, R_TORQUE, R_STATE, R_SPEED = range(4)
 NSIG = 15
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _model_terms(m, q, parent, pos, rot, dof, jpos, jaxis, qpos0, mass, com, inertia, moved,
                  armature, gravity, body_rot, body_pos, anchor, axis, com_w, gravity_out, mass_out):
     """arm.tree_gravity_and_mass_diagonal for one episode (model m, angles q)."""
@@ -157,134 +157,173 @@ def _model_terms(m, q, parent, pos, rot, dof, jpos, jaxis, qpos0, mass, com, ine
         mass_out[j] = md
 
 
-@numba.njit(cache=True, nogil=True)
-def _episode_tick(i, k, state, qpos_at, qvel_at, params, flags, cstate, acc, win_start, win_end,
-                  win_torque, act_of_joint, nu, control, traces, record, tree_parent, tree_pos,
-                  tree_rot, tree_dof, tree_jpos, tree_jaxis, tree_qpos0, tree_mass, tree_com,
-                  tree_inertia, tree_moved, tree_armature, tree_gravity, dt, body_rot, body_pos,
-                  anchor, axis, com_w, grav, mdiag, q, sig, sat, stab):
-    """Episode i at tick k: model terms, exercise, controller stack; writes control[i].
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, speed_limit, params,
+                   flags, cstate, acc, win_start, win_end, win_torque, act_of_joint, nu, control,
+                   traces, record, diverged, diverged_step, reason, tree_parent, tree_pos, tree_rot,
+                   tree_dof, tree_jpos, tree_jaxis, tree_qpos0, tree_mass, tree_com, tree_inertia,
+                   tree_moved, tree_armature, tree_gravity, dt):
+    """Episode i through ticks [k0, k1): model terms, exercise, controller stack, MuJoCo step.
 
-    Returns False (and applies and counts nothing) if the motor torque is not finite.
+    One call per episode and block: numba's per-call cost (reference counts of every array
+    argument) is paid once per block, not once per tick.
     """
     ndof = params.shape[1]
-    m = flags[i, F_MODEL]
-    for j in range(ndof):
-        q[j] = state[i, qpos_at + j]
-    _model_terms(m, q, tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
-                 tree_qpos0, tree_mass, tree_com, tree_inertia, tree_moved, tree_armature,
-                 tree_gravity, body_rot, body_pos, anchor, axis, com_w, grav, mdiag)
-    impedance_phase = (flags[i, F_SWITCHED] != 0) and (k % flags[i, F_PERIOD] < flags[i, F_IMP_STEPS])
-    valid = k < flags[i, F_NSTEP]
-    bad_torque = False
-    for j in range(ndof):
-        pj = params[i, j]
-        cs = cstate[i, j]
-        theta = state[i, qpos_at + j]
-        theta_dot = state[i, qvel_at + j]
-        # scenarios.ScenarioBatch.reference / human_torque
-        phase = pj[P_OMEGA] * (k * dt)
-        theta_r = pj[P_STEP] + pj[P_HALF_AMP] * (1.0 - math.cos(phase))
-        theta_r_dot = pj[P_HALF_AMP] * pj[P_OMEGA] * math.sin(phase)
-        tau_human = 0.0
-        for w in range(win_start.shape[1]):
-            if win_start[i, w] <= k and k < win_end[i, w]:
-                tau_human += win_torque[i, w, j]
-        # control.eso.eso_step (Eqs. 23-29, current form)
-        acc_in = cs[S_Z3] + cs[S_ACC_IN]
-        p1 = cs[S_Z1] + dt * cs[S_Z2] + (0.5 * dt * dt) * acc_in
-        p2 = cs[S_Z2] + dt * acc_in
-        innovation = theta - p1
-        cs[S_Z1] = p1 + pj[P_L1] * innovation
-        cs[S_Z2] = p2 + pj[P_L2] * innovation
-        cs[S_Z3] = cs[S_Z3] + pj[P_L3] * innovation
-        tau_hat = mdiag[j] * cs[S_Z3]
-        # control.hybrid: HIPC_SW resets the admittance state in its impedance phase
-        if impedance_phase:
-            theta_d, theta_d_dot = theta, theta_dot
-        else:
-            theta_d, theta_d_dot = cs[S_XD], cs[S_VD]
-        e = theta_d - theta
-        e_dot = theta_d_dot - theta_dot
-        # control.rls.rls_step (Eq. 39 and the corrected Eq. 37), phi = [e', e]
-        rp, rq = pj[P_RLS_P], pj[P_RLS_Q]
-        reg = rq * (1.0 - rp)
-        b11 = rp * cs[S_B11] + e_dot * e_dot + reg
-        b12 = rp * cs[S_B12] + e_dot * e
-        b22 = rp * cs[S_B22] + e * e + reg
-        s1, s2 = cs[S_SIG_D], cs[S_SIG_K]
-        residual = tau_hat - (e_dot * s1 + e * s2)
-        g1 = e_dot * residual + reg * (0.0 - s1)
-        g2 = e * residual + reg * (0.0 - s2)
-        det = b11 * b22 - b12 * b12
-        raw_d = s1 + (b22 * g1 - b12 * g2) / det
-        raw_k = s2 + (b11 * g2 - b12 * g1) / det
-        # control.impedance.adaptive_impedance_step: rate limit, then bounds
-        step_d = pj[P_DRATE] * dt
-        step_k = pj[P_KRATE] * dt
-        d_hat = cs[S_DHAT] + min(max(raw_d - cs[S_DHAT], -step_d), step_d)
-        k_hat = cs[S_KHAT] + min(max(raw_k - cs[S_KHAT], -step_k), step_k)
-        d_hat = min(max(d_hat, 0.0), pj[P_DMAX])
-        k_hat = min(max(k_hat, 0.0), pj[P_KMAX])
-        cs[S_B11], cs[S_B12], cs[S_B22] = b11, b12, b22
-        cs[S_SIG_D], cs[S_SIG_K] = d_hat, k_hat
-        cs[S_DHAT], cs[S_KHAT] = d_hat, k_hat
-        if flags[i, F_ADAPTIVE] != 0:
-            damping, stiffness = d_hat, k_hat
-        else:
-            damping, stiffness = pj[P_DFIX], pj[P_KFIX]
-        # control.pd.pd_torque (Eq. 11) and control.impedance.impedance_torque (Eq. 32)
-        tau_pd = pj[P_KP] * e + pj[P_KD] * e_dot
-        if flags[i, F_SWITCHED] != 0:
+    nb = tree_parent.shape[1]
+    nstate = state.shape[1]
+    body_rot = np.empty((nb, 3, 3))
+    body_pos = np.empty((nb, 3))
+    anchor = np.zeros((ndof, 3))
+    axis = np.zeros((ndof, 3))
+    com_w = np.empty((nb, 3))
+    grav = np.empty(ndof)
+    mdiag = np.empty(ndof)
+    q = np.empty(ndof)
+    sig = np.empty((ndof, NSIG))
+    sat = np.empty(ndof, dtype=np.bool_)
+    stab = np.empty(ndof, dtype=np.bool_)
+    state_addr, scratch_addr, control_addr = state.ctypes.data, scratch.ctypes.data, control.ctypes.data
+    row_bytes = nstate * 8
+    control_row_bytes = control.shape[1] * 8
+    for k in range(k0, k1):
+        if diverged[i] or k >= flags[i, F_NSTEP]:
+            break
+        m = flags[i, F_MODEL]
+        for j in range(ndof):
+            q[j] = state[i, qpos_at + j]
+        _model_terms(m, q, tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
+                     tree_qpos0, tree_mass, tree_com, tree_inertia, tree_moved, tree_armature,
+                     tree_gravity, body_rot, body_pos, anchor, axis, com_w, grav, mdiag)
+        impedance_phase = (flags[i, F_SWITCHED] != 0) and (k % flags[i, F_PERIOD] < flags[i, F_IMP_STEPS])
+        valid = k < flags[i, F_NSTEP]
+        bad_torque = False
+        for j in range(ndof):
+            theta = state[i, qpos_at + j]
+            theta_dot = state[i, qvel_at + j]
+            # scenarios.ScenarioBatch.reference / human_torque
+            phase = params[i, j, P_OMEGA] * (k * dt)
+            theta_r = params[i, j, P_STEP] + params[i, j, P_HALF_AMP] * (1.0 - math.cos(phase))
+            theta_r_dot = params[i, j, P_HALF_AMP] * params[i, j, P_OMEGA] * math.sin(phase)
+            tau_human = 0.0
+            for w in range(win_start.shape[1]):
+                if win_start[i, w] <= k and k < win_end[i, w]:
+                    tau_human += win_torque[i, w, j]
+            # control.eso.eso_step (Eqs. 23-29, current form)
+            acc_in = cstate[i, j, S_Z3] + cstate[i, j, S_ACC_IN]
+            p1 = cstate[i, j, S_Z1] + dt * cstate[i, j, S_Z2] + (0.5 * dt * dt) * acc_in
+            p2 = cstate[i, j, S_Z2] + dt * acc_in
+            innovation = theta - p1
+            cstate[i, j, S_Z1] = p1 + params[i, j, P_L1] * innovation
+            cstate[i, j, S_Z2] = p2 + params[i, j, P_L2] * innovation
+            cstate[i, j, S_Z3] = cstate[i, j, S_Z3] + params[i, j, P_L3] * innovation
+            tau_hat = mdiag[j] * cstate[i, j, S_Z3]
+            # control.hybrid: HIPC_SW resets the admittance state in its impedance phase
             if impedance_phase:
-                tau_imp = pj[P_DFIX] * (theta_r_dot - theta_dot) + pj[P_KFIX] * (theta_r - theta)
-                tau_pd = 0.0
+                theta_d, theta_d_dot = theta, theta_dot
             else:
-                tau_imp = 0.0
-        else:
-            tau_imp = damping * e_dot + stiffness * e
-        command = tau_pd + tau_imp - tau_hat + grav[j]  # Eq. 10 plus tau_G
-        tau = min(max(command, pj[P_TLO]), pj[P_THI])
-        saturated = tau != command
-        # control.impedance.stability_condition (Section 4.4)
-        k_rate = (stiffness - cs[S_PREV_K]) / dt
-        d_rate = (damping - cs[S_PREV_D]) / dt
-        at_upper = k_rate + (damping / mdiag[j]) * (d_rate - 2.0 * stiffness)
-        stable = damping > 0.0 and (k_rate < 0.0 or at_upper < 0.0)
-        cs[S_PREV_D], cs[S_PREV_K] = damping, stiffness
-        cs[S_ACC_IN] = (tau - grav[j]) / mdiag[j]
-        # control.admittance.admittance_step (Eq. 14, zero-order hold)
-        wa = pj[P_KA] * theta_r + tau_hat
-        cs[S_XD] = pj[P_A00] * theta_d + pj[P_A01] * theta_d_dot + pj[P_AG0] * wa
-        cs[S_VD] = pj[P_A10] * theta_d + pj[P_A11] * theta_d_dot + pj[P_AG1] * wa
-        if not math.isfinite(tau):
-            bad_torque = True
-        sg = sig[j]
-        sg[T_Q], sg[T_QD], sg[T_QREF], sg[T_QREF_DOT] = theta, theta_dot, theta_r, theta_r_dot
-        sg[T_QDES], sg[T_QDES_DOT], sg[T_TAU_HUMAN], sg[T_TAU_HAT] = theta_d, theta_d_dot, tau_human, tau_hat
-        sg[T_TAU], sg[T_TAU_PD], sg[T_TAU_IMP], sg[T_TAU_G] = tau, tau_pd, tau_imp, grav[j]
-        sg[T_DAMPING], sg[T_STIFFNESS] = damping, stiffness
-        sg[T_SWITCH] = 1.0 if impedance_phase else 0.0
-        sat[j], stab[j] = saturated, stable
-    if bad_torque:
-        return False
-    for x in range(control.shape[1]):
-        control[i, x] = 0.0
-    for j in range(ndof):
-        sg = sig[j]
-        if valid:
-            acc[i, j, A_POS] += abs(sg[T_Q] - sg[T_QDES])
-            acc[i, j, A_TORQUE] += abs(sg[T_TAU_HAT] - sg[T_TAU_HUMAN])
-            acc[i, j, A_CONTROL] += abs(sg[T_TAU] - sg[T_TAU_G])
-            acc[i, j, A_SAT] += 1.0 if sat[j] else 0.0
-            acc[i, j, A_STABLE] += 1.0 if stab[j] else 0.0
-            acc[i, j, A_COUNT] += 1.0
-            if record:
-                for c in range(NSIG):
-                    traces[i, k, j, c] = sg[c]
-        control[i, act_of_joint[i, j]] = sg[T_TAU] / params[i, j, P_GEAR]
-        control[i, nu + j] = sg[T_TAU_HUMAN]
-    return True
+                theta_d, theta_d_dot = cstate[i, j, S_XD], cstate[i, j, S_VD]
+            e = theta_d - theta
+            e_dot = theta_d_dot - theta_dot
+            # control.rls.rls_step (Eq. 39 and the corrected Eq. 37), phi = [e', e]
+            rp, rq = params[i, j, P_RLS_P], params[i, j, P_RLS_Q]
+            reg = rq * (1.0 - rp)
+            b11 = rp * cstate[i, j, S_B11] + e_dot * e_dot + reg
+            b12 = rp * cstate[i, j, S_B12] + e_dot * e
+            b22 = rp * cstate[i, j, S_B22] + e * e + reg
+            s1, s2 = cstate[i, j, S_SIG_D], cstate[i, j, S_SIG_K]
+            residual = tau_hat - (e_dot * s1 + e * s2)
+            g1 = e_dot * residual + reg * (0.0 - s1)
+            g2 = e * residual + reg * (0.0 - s2)
+            det = b11 * b22 - b12 * b12
+            raw_d = s1 + (b22 * g1 - b12 * g2) / det
+            raw_k = s2 + (b11 * g2 - b12 * g1) / det
+            # control.impedance.adaptive_impedance_step: rate limit, then bounds
+            step_d = params[i, j, P_DRATE] * dt
+            step_k = params[i, j, P_KRATE] * dt
+            d_hat = cstate[i, j, S_DHAT] + min(max(raw_d - cstate[i, j, S_DHAT], -step_d), step_d)
+            k_hat = cstate[i, j, S_KHAT] + min(max(raw_k - cstate[i, j, S_KHAT], -step_k), step_k)
+            d_hat = min(max(d_hat, 0.0), params[i, j, P_DMAX])
+            k_hat = min(max(k_hat, 0.0), params[i, j, P_KMAX])
+            cstate[i, j, S_B11], cstate[i, j, S_B12], cstate[i, j, S_B22] = b11, b12, b22
+            cstate[i, j, S_SIG_D], cstate[i, j, S_SIG_K] = d_hat, k_hat
+            cstate[i, j, S_DHAT], cstate[i, j, S_KHAT] = d_hat, k_hat
+            if flags[i, F_ADAPTIVE] != 0:
+                damping, stiffness = d_hat, k_hat
+            else:
+                damping, stiffness = params[i, j, P_DFIX], params[i, j, P_KFIX]
+            # control.pd.pd_torque (Eq. 11) and control.impedance.impedance_torque (Eq. 32)
+            tau_pd = params[i, j, P_KP] * e + params[i, j, P_KD] * e_dot
+            if flags[i, F_SWITCHED] != 0:
+                if impedance_phase:
+                    tau_imp = params[i, j, P_DFIX] * (theta_r_dot - theta_dot) + params[i, j, P_KFIX] * (theta_r - theta)
+                    tau_pd = 0.0
+                else:
+                    tau_imp = 0.0
+            else:
+                tau_imp = damping * e_dot + stiffness * e
+            command = tau_pd + tau_imp - tau_hat + grav[j]  # Eq. 10 plus tau_G
+            tau = min(max(command, params[i, j, P_TLO]), params[i, j, P_THI])
+            saturated = tau != command
+            # control.impedance.stability_condition (Section 4.4)
+            k_rate = (stiffness - cstate[i, j, S_PREV_K]) / dt
+            d_rate = (damping - cstate[i, j, S_PREV_D]) / dt
+            at_upper = k_rate + (damping / mdiag[j]) * (d_rate - 2.0 * stiffness)
+            stable = damping > 0.0 and (k_rate < 0.0 or at_upper < 0.0)
+            cstate[i, j, S_PREV_D], cstate[i, j, S_PREV_K] = damping, stiffness
+            cstate[i, j, S_ACC_IN] = (tau - grav[j]) / mdiag[j]
+            # control.admittance.admittance_step (Eq. 14, zero-order hold)
+            wa = params[i, j, P_KA] * theta_r + tau_hat
+            cstate[i, j, S_XD] = params[i, j, P_A00] * theta_d + params[i, j, P_A01] * theta_d_dot + params[i, j, P_AG0] * wa
+            cstate[i, j, S_VD] = params[i, j, P_A10] * theta_d + params[i, j, P_A11] * theta_d_dot + params[i, j, P_AG1] * wa
+            if not math.isfinite(tau):
+                bad_torque = True
+            sig[j, T_Q], sig[j, T_QD], sig[j, T_QREF], sig[j, T_QREF_DOT] = theta, theta_dot, theta_r, theta_r_dot
+            sig[j, T_QDES], sig[j, T_QDES_DOT], sig[j, T_TAU_HUMAN], sig[j, T_TAU_HAT] = theta_d, theta_d_dot, tau_human, tau_hat
+            sig[j, T_TAU], sig[j, T_TAU_PD], sig[j, T_TAU_IMP], sig[j, T_TAU_G] = tau, tau_pd, tau_imp, grav[j]
+            sig[j, T_DAMPING], sig[j, T_STIFFNESS] = damping, stiffness
+            sig[j, T_SWITCH] = 1.0 if impedance_phase else 0.0
+            sat[j], stab[j] = saturated, stable
+        if bad_torque:  # nothing of this tick is applied or counted
+            diverged[i] = True
+            diverged_step[i] = k
+            reason[i] = R_TORQUE
+            break
+        for x in range(control.shape[1]):
+            control[i, x] = 0.0
+        for j in range(ndof):
+            if valid:
+                acc[i, j, A_POS] += abs(sig[j, T_Q] - sig[j, T_QDES])
+                acc[i, j, A_TORQUE] += abs(sig[j, T_TAU_HAT] - sig[j, T_TAU_HUMAN])
+                acc[i, j, A_CONTROL] += abs(sig[j, T_TAU] - sig[j, T_TAU_G])
+                acc[i, j, A_SAT] += 1.0 if sat[j] else 0.0
+                acc[i, j, A_STABLE] += 1.0 if stab[j] else 0.0
+                acc[i, j, A_COUNT] += 1.0
+                if record:
+                    for c in range(NSIG):
+                        traces[i, k, j, c] = sig[j, c]
+            control[i, act_of_joint[i, j]] = sig[j, T_TAU] / params[i, j, P_GEAR]
+            control[i, nu + j] = sig[j, T_TAU_HUMAN]
+        # MuJoCo's own step, on this chunk's mjData
+        # (raw row addresses: an array view per call would cost atomic reference counts)
+        mj_setState(m_ptr, d_ptr, state_addr + i * row_bytes, STATE_SPEC)
+        mj_setState(m_ptr, d_ptr, control_addr + i * control_row_bytes, CONTROL_SPEC)
+        mj_step(m_ptr, d_ptr)
+        mj_getState(m_ptr, d_ptr, scratch_addr + i * row_bytes, STATE_SPEC)
+        bad = False
+        fast = False
+        for x in range(nstate):
+            if not math.isfinite(scratch[i, x]):
+                bad = True
+        for j in range(ndof):
+            if abs(scratch[i, qvel_at + j]) > speed_limit:
+                fast = True
+        if bad or fast:
+            diverged[i] = True
+            diverged_step[i] = k + 1
+            reason[i] = R_STATE if bad else R_SPEED
+            break
+        for x in range(nstate):
+            state[i, x] = scratch[i, x]
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -298,63 +337,20 @@ def run_block(k0, k1, model_ptr, data_ptr, chunk_start, state, scratch, qpos_at,
     Args:
       model_ptr: (nbatch,) addresses of each episode's mjModel.
       data_ptr: (nchunk,) addresses of one mjData per chunk; chunk c runs episodes
-        chunk_start[c] .. chunk_start[c+1]-1.
+        chunk_start[c] .. chunk_start[c+1]-1, one after the other.
       state: (nbatch, nstate) MuJoCo states (STATE_SPEC), updated in place; a diverged episode
         keeps its last good state. scratch: same shape, workspace.
       control: (nbatch, nu + ndof) motor ctrl then qfrc_applied (CONTROL_SPEC), workspace.
       diverged, diverged_step, reason: (nbatch,) outputs, updated in place.
     """
-    nbatch, ndof = params.shape[0], params.shape[1]
-    nb = tree_parent.shape[1]
-    nstate = state.shape[1]
     for c in numba.prange(data_ptr.shape[0]):
-        body_rot = np.empty((nb, 3, 3))
-        body_pos = np.empty((nb, 3))
-        anchor = np.zeros((ndof, 3))
-        axis = np.zeros((ndof, 3))
-        com_w = np.empty((nb, 3))
-        grav = np.empty(ndof)
-        mdiag = np.empty(ndof)
-        q = np.empty(ndof)
-        sig = np.empty((ndof, NSIG))
-        sat = np.empty(ndof, dtype=np.bool_)
-        stab = np.empty(ndof, dtype=np.bool_)
-        d = data_ptr[c]
         for i in range(chunk_start[c], chunk_start[c + 1]):
-            m = model_ptr[i]
-            for k in range(k0, k1):
-                if diverged[i] or k >= flags[i, F_NSTEP]:
-                    break
-                ok = _episode_tick(i, k, state, qpos_at, qvel_at, params, flags, cstate, acc, win_start,
-                                   win_end, win_torque, act_of_joint, nu, control, traces, record,
-                                   tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
-                                   tree_qpos0, tree_mass, tree_com, tree_inertia, tree_moved,
-                                   tree_armature, tree_gravity, dt, body_rot, body_pos, anchor, axis,
-                                   com_w, grav, mdiag, q, sig, sat, stab)
-                if not ok:
-                    diverged[i] = True
-                    diverged_step[i] = k
-                    reason[i] = R_TORQUE
-                    break
-                mj_setState(m, d, state[i].ctypes, STATE_SPEC)
-                mj_setState(m, d, control[i].ctypes, CONTROL_SPEC)
-                mj_step(m, d)
-                mj_getState(m, d, scratch[i].ctypes, STATE_SPEC)
-                bad = False
-                fast = False
-                for x in range(nstate):
-                    if not math.isfinite(scratch[i, x]):
-                        bad = True
-                for j in range(ndof):
-                    if abs(scratch[i, qvel_at + j]) > speed_limit:
-                        fast = True
-                if bad or fast:
-                    diverged[i] = True
-                    diverged_step[i] = k + 1
-                    reason[i] = R_STATE if bad else R_SPEED
-                    break
-                for x in range(nstate):
-                    state[i, x] = scratch[i, x]
+            _episode_block(i, k0, k1, model_ptr[i], data_ptr[c], state, scratch, qpos_at, qvel_at,
+                           speed_limit, params, flags, cstate, acc, win_start, win_end, win_torque,
+                           act_of_joint, nu, control, traces, record, diverged, diverged_step, reason,
+                           tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
+                           tree_qpos0, tree_mass, tree_com, tree_inertia, tree_moved, tree_armature,
+                           tree_gravity, dt)
 
 
 class PackedBatch:

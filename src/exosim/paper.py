@@ -94,12 +94,15 @@ def tables_text(result: BatchResult) -> str:
     lines = []
     for scenario, ctrls in data.items():
         paper = PAPER_TABLES.get(scenario) if len(joints) == 2 else None
-        lines.append(f"{TABLE_NAMES.get(scenario, scenario)}: exosim" + (" | paper" if paper else ""))
+        lines.append(f"{TABLE_NAMES.get(scenario, scenario)}" + ("   cells: exosim | paper" if paper else ""))
+        width = 18 if paper else 10
+        group = f"  {'':10s}"
         head = f"  {'controller':10s}"
         for m in METRICS:
+            group += f" {METRIC_TITLES[m]:<{width * len(joints) + len(joints) - 1}s}"
             for j in joints:
-                head += f" {METRIC_TITLES[m].split(' (')[0][:8] + ' ' + j[:8]:>18s}"
-        lines.append(head)
+                head += f" {j[:width]:<{width}s}"
+        lines += [group.rstrip(), head.rstrip()]
         for ctrl, entry in ctrls.items():
             row = f"  {CONTROLLER_LABELS[ctrl]:10s}"
             for m in METRICS:
@@ -108,10 +111,10 @@ def tables_text(result: BatchResult) -> str:
                     cell = "nan" if v is None else f"{v:.4f}"
                     if paper:
                         cell += f" | {paper[ctrl][m][jj]:.4f}"
-                    row += f" {cell:>18s}"
+                    row += f" {cell:<{width}s}"
             if entry["diverged"]:
                 row += f"  DIVERGED at {entry['diverged_time_s']} s: {entry['diverged_reason']}"
-            lines.append(row)
+            lines.append(row.rstrip())
         red = reductions(result).get(scenario, {})
         for other, vals in red.items():
             txt = ", ".join(f"{j} {v:+.1f} %" for j, v in zip(joints, vals))

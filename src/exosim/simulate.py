@@ -92,15 +92,20 @@ def _check_compatible(models: Sequence[mujoco.MjModel]) -> None:
             raise ConfigError("all arms of one batch must have the same numbers of joints and actuators")
 
 
-def _initial_datas(models, qpos) -> list[mujoco.MjData]:
-    """One mjData per episode, at rest at the given joint angles, kinematics computed."""
-    datas = []
-    for m, q in zip(models, qpos):
-        d = mujoco.MjData(m)
-        d.qpos[:] = q
+def _initial_states(models, qpos, spec) -> np.ndarray:
+    """MuJoCo states (nbatch, nstate) for `spec`, at rest at the given joint angles, kinematics
+    computed. One mjData per distinct model serves every episode of it."""
+    scratch: dict[int, mujoco.MjData] = {}
+    out = np.empty((len(models), mujoco.mj_stateSize(models[0], spec)))
+    for i, (m, q) in enumerate(zip(models, qpos)):
+        d = scratch.get(id(m))
+        if d is None:
+            d = scratch[id(m)] = mujoco.MjData(m)
+        mujoco.mj_resetData(m, d)
+        d.qpos[:len(q)] = q
         mujoco.mj_forward(m, d)
-        datas.append(d)
-    return datas
+        mujoco.mj_getState(m, d, out[i], spec)
+    return out
 
 
 ENGINES = ("compiled", "reference")
@@ -130,15 +135,15 @@ def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int |
     nbatch = len(episodes)
     scen = ScenarioBatch([e.scenario for e in episodes], ndof, dt)
     nstep = int(scen.nstep.max())
-    nominal_m = np.stack([a.mass_diagonal_at() for a in arms])
+    nominal = {id(a): a.mass_diagonal_at() for a in arms}
+    nominal_m = np.stack([nominal[id(a)] for a in arms])
     limits = np.stack([a.torque_limits for a in arms])
     controller = HybridController([e.controller for e in episodes], nominal_m, limits, dt)
     models = [a.model for a in arms]
     _check_compatible(models)
-    datas = _initial_datas(models, scen.initial)
     run = _run_compiled if engine == "compiled" else _run_reference
     metrics, traces, diverged, diverged_step, reasons = run(
-        arms, scen, controller, models, datas, nstep, record, progress, nthread)
+        arms, scen, controller, models, nstep, record, progress, nthread)
     return BatchResult(
         names=tuple(e.name for e in episodes), joint_names=arms[0].joint_names, dt=dt, nstep=nstep,
         metrics=metrics, diverged=diverged,
@@ -150,7 +155,7 @@ BLOCK_TICKS = 1000
 """The compiled engine returns to Python every this many ticks (progress, Ctrl-C)."""
 
 
-def _run_compiled(arms, scen, controller, models, datas, nstep, record, progress, nthread):
+def _run_compiled(arms, scen, controller, models, nstep, record, progress, nthread):
     import numba
 
     from exosim import kernel
@@ -159,10 +164,7 @@ def _run_compiled(arms, scen, controller, models, datas, nstep, record, progress
     m0 = models[0]
     qpos_at = mujoco.mj_stateSize(m0, mujoco.mjtState.mjSTATE_TIME)
     qvel_at = qpos_at + m0.nq
-    nstate = mujoco.mj_stateSize(m0, kernel.STATE_SPEC)
-    state = np.empty((nbatch, nstate))
-    for i, (m, d) in enumerate(zip(models, datas)):
-        mujoco.mj_getState(m, d, state[i], kernel.STATE_SPEC)
+    state = _initial_states(models, scen.initial, kernel.STATE_SPEC)
     nthread = max(1, min(nthread or os.cpu_count() or 1, nbatch, numba.config.NUMBA_NUM_THREADS))
     numba.set_num_threads(nthread)
     chunk_start = np.linspace(0, nbatch, nthread + 1).round().astype(np.int64)
@@ -204,8 +206,14 @@ def _run_compiled(arms, scen, controller, models, datas, nstep, record, progress
     return metrics, trace_dict, diverged, diverged_step, reasons
 
 
-def _run_reference(arms, scen, controller, models, datas, nstep, record, progress, nthread):
+def _run_reference(arms, scen, controller, models, nstep, record, progress, nthread):
     nbatch, ndof = controller.kp.shape
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART
+    datas = []
+    for m, st in zip(models, _initial_states(models, scen.initial, full)):
+        d = mujoco.MjData(m)
+        mujoco.mj_setState(m, d, st, full)
+        datas.append(d)
     tree_groups = _group_by_tree(arms)
     theta = np.array([d.qpos[:ndof] for d in datas])
     theta_dot = np.array([d.qvel[:ndof] for d in datas])
