@@ -38,45 +38,17 @@ def _parse_number_list(text: str, what: str) -> tuple[float, ...]:
 
 
 def _apply_settings(settings: list[str], controller, scenario):
-    """Apply `--set KEY=VALUE` overrides: controller fields by name, scenario fields as scenario.NAME."""
-    from exosim.control.hybrid import ControllerConfig
-    from exosim.scenarios import Scenario, TorqueWindow
+    """Apply `--set KEY=VALUE` overrides (keys: exosim.config)."""
+    from exosim.config import apply_overrides, check_key, parse_cli_value
 
-    c_fields = {f.name for f in dataclasses.fields(ControllerConfig)} - {"kind"}
-    s_fields = {f.name for f in dataclasses.fields(Scenario)} - {"name"}
-    c_over, s_over = {}, {}
+    values = {}
     for item in settings:
         if "=" not in item:
             raise ConfigError(f"--set expects KEY=VALUE, got '{item}'")
-        key, value = item.split("=", 1)
-        key = key.strip()
-        if key.startswith("scenario."):
-            name = key[len("scenario."):]
-            if name not in s_fields:
-                raise ConfigError(f"unknown scenario key '{name}' (known: {', '.join(sorted(s_fields))})")
-            if name == "human_torque":
-                windows = []
-                for part in filter(None, value.split(",")):
-                    bits = part.split(":")
-                    if len(bits) != 3:
-                        raise ConfigError(f"scenario.human_torque takes START:END:NM[,...], got '{value}'")
-                    a, b, tq = _parse_number_list(",".join(bits), "scenario.human_torque")
-                    windows.append(TorqueWindow(a, b, tq))
-                s_over[name] = tuple(windows)
-            else:
-                nums = _parse_number_list(value, f"scenario.{name}")
-                s_over[name] = nums[0] if name in ("duration_s", "sine_period_s") else nums
-        else:
-            if key not in c_fields:
-                raise ConfigError(f"unknown controller key '{key}' (known: {', '.join(sorted(c_fields))})")
-            if value.strip().lower() == "none":
-                c_over[key] = None
-            else:
-                nums = _parse_number_list(value, key)
-                c_over[key] = nums if key in ("kp", "kd") else nums[0] if len(nums) == 1 else None
-                if c_over[key] is None:
-                    raise ConfigError(f"{key} takes one number, got '{value}'")
-    return dataclasses.replace(controller, **c_over), dataclasses.replace(scenario, **s_over)
+        key, text = (part.strip() for part in item.split("=", 1))
+        check_key(key, "--set")
+        values[key] = parse_cli_value(key, text)
+    return apply_overrides(controller, scenario, values, "--set")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -100,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/paper"))
     paper.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     _add_common(paper)
+    sweep = sub.add_parser("sweep", help="many episodes over grids and seeded draws; resumable")
+    sweep.add_argument("file", type=pathlib.Path, help="sweep file (TOML); keys in docs/sweeps.md")
+    sweep.add_argument("--out", type=pathlib.Path, default=None, help="default: results/sweeps/FILE-STEM")
     bench = sub.add_parser("bench", help="closed-loop speed against MuJoCo's own, as ratios")
     bench.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
     bench.add_argument("--batch-size", type=int, default=1024)
@@ -201,6 +176,30 @@ def cmd_paper(args) -> int:
     return 1 if result.diverged.any() else 0
 
 
+def cmd_sweep(args) -> int:
+    from tqdm import tqdm
+
+    from exosim.sweep import load_plan, run_sweep
+
+    plan = load_plan(args.file)
+    out = args.out or pathlib.Path("results/sweeps") / args.file.stem
+    bar = tqdm(total=len(plan.episodes), unit="episode", desc=args.file.stem, file=sys.stderr, disable=None,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} [{elapsed}<{remaining}]")
+    t0 = time.perf_counter()
+    try:
+        manifest = run_sweep(plan, out, progress=bar.update)
+    except KeyboardInterrupt:
+        bar.close()
+        done = json.loads((out / "manifest.json").read_text())
+        print(f"exosim: interrupted; {done['episodes_done']} of {done['episodes']} episodes kept in {out}; "
+              "run the same command again to finish", file=sys.stderr)
+        return 130
+    bar.close()
+    print(f"{manifest['episodes']} episodes in {manifest['batches']} batches, {time.perf_counter() - t0:.1f} s: "
+          f"{out / 'results.csv'}, {out / 'manifest.json'}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from exosim.arm import PAPER_MODEL, load_arm
     from exosim.bench import format_bench, run_bench
@@ -218,7 +217,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        handler = {"run": cmd_run, "paper": cmd_paper, "bench": cmd_bench}[args.command]
+        handler = {"run": cmd_run, "paper": cmd_paper, "bench": cmd_bench, "sweep": cmd_sweep}[args.command]
         return handler(args)
     except ExosimError as exc:
         print(f"exosim: error: {exc}", file=sys.stderr)

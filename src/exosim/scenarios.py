@@ -59,6 +59,7 @@ class Scenario:
     sine_period_s: float = 8.0
     human_torque: tuple[TorqueWindow, ...] = ()
     initial_angle_rad: tuple[float, ...] = (0.0, 0.0)
+    human_torque_scale: float = 1.0                     # multiplies every window's torque
 
     @property
     def ndof(self) -> int:
@@ -73,6 +74,8 @@ class Scenario:
                 raise ConfigError(f"scenario.{field} must be finite, got {v.tolist()}")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ConfigError(f"scenario.duration_s must be a positive number, got {self.duration_s!r}")
+        if not math.isfinite(self.human_torque_scale):
+            raise ConfigError(f"scenario.human_torque_scale must be finite, got {self.human_torque_scale!r}")
         if not (math.isfinite(self.sine_period_s) and self.sine_period_s > 0):
             raise ConfigError(f"scenario.sine_period_s must be a positive number, got {self.sine_period_s!r}")
         for w in self.human_torque:
@@ -122,7 +125,8 @@ class ScenarioBatch:
             for w, win in enumerate(s.human_torque):
                 self.win_start[i, w] = round(win.start_s / dt)
                 self.win_end[i, w] = round(win.end_s / dt)
-                self.win_torque[i, w] = np.broadcast_to(np.asarray(win.torque_nm, dtype=float), (ndof,))
+                self.win_torque[i, w] = s.human_torque_scale * np.broadcast_to(
+                    np.asarray(win.torque_nm, dtype=float), (ndof,))
         self.nstep = np.array([round(s.duration_s / dt) for s in scenarios])
 
     def reference(self, k: int) -> tuple[np.ndarray, np.ndarray]:

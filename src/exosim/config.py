@@ -1,0 +1,110 @@
+"""Named overrides of an episode's controller and exercise: one vocabulary for `--set` and sweeps.
+
+Keys are the fields of `control.hybrid.ControllerConfig` (e.g. `kp`, `rls_forgetting`) and, prefixed
+with `scenario.`, the fields of `scenarios.Scenario` (e.g. `scenario.human_torque_scale`).
+Per-joint keys take a list with one number per joint; `scenario.human_torque` takes a list of
+[start_s, end_s, torque_nm] windows; every other key takes one number. Unknown keys and values of
+the wrong kind are errors that name the key and where it came from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Mapping
+
+from exosim.control.hybrid import ControllerConfig
+from exosim.errors import ConfigError
+from exosim.scenarios import Scenario, TorqueWindow
+
+PER_JOINT_CONTROLLER_KEYS = ("kp", "kd")
+OPTIONAL_CONTROLLER_KEYS = ("admittance_damping", "rls_beta0", "stiffness_max", "damping_max")
+CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerConfig) if f.name != "kind")
+PER_JOINT_SCENARIO_KEYS = ("step_rad", "sine_amplitude_rad", "initial_angle_rad")
+SCENARIO_KEYS = tuple("scenario." + f.name for f in dataclasses.fields(Scenario) if f.name != "name")
+ALL_KEYS = CONTROLLER_KEYS + SCENARIO_KEYS
+
+
+def _number(value: Any, key: str, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: {key} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: {key} must be finite, got {value!r}")
+    return float(value)
+
+
+def _numbers(value: Any, key: str, where: str) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ConfigError(f"{where}: {key} must be a list of numbers, one per joint, got {value!r}")
+    return tuple(_number(v, key, where) for v in value)
+
+
+def check_key(key: str, where: str) -> None:
+    if key not in ALL_KEYS:
+        kind = "scenario" if key.startswith("scenario.") else "controller"
+        known = SCENARIO_KEYS if kind == "scenario" else CONTROLLER_KEYS
+        raise ConfigError(f"{where}: unknown {kind} key '{key}' (known: {', '.join(known)})")
+
+
+def apply_overrides(controller: ControllerConfig, scenario: Scenario, values: Mapping[str, Any],
+                    where: str) -> tuple[ControllerConfig, Scenario]:
+    """Return the controller and the scenario with `values` applied, validated by key.
+
+    Args:
+      values: key -> value, keys as described in the module doc; values are numbers, lists of
+        numbers, or None for the optional controller keys.
+      where: named in errors (a file, "--set").
+    """
+    c_over: dict[str, Any] = {}
+    s_over: dict[str, Any] = {}
+    for key, value in values.items():
+        check_key(key, where)
+        if key.startswith("scenario."):
+            name = key[len("scenario."):]
+            if name == "human_torque":
+                if not isinstance(value, (list, tuple)):
+                    raise ConfigError(f"{where}: {key} must be a list of [start_s, end_s, torque_nm]")
+                windows = []
+                for w in value:
+                    if not isinstance(w, (list, tuple)) or len(w) != 3:
+                        raise ConfigError(f"{where}: {key} windows are [start_s, end_s, torque_nm], got {w!r}")
+                    start, end = _number(w[0], key, where), _number(w[1], key, where)
+                    torque = _numbers(w[2], key, where) if isinstance(w[2], (list, tuple)) else _number(w[2], key, where)
+                    windows.append(TorqueWindow(start, end, torque))
+                s_over[name] = tuple(windows)
+            elif name in PER_JOINT_SCENARIO_KEYS:
+                s_over[name] = _numbers(value, key, where)
+            else:
+                s_over[name] = _number(value, key, where)
+        elif key in PER_JOINT_CONTROLLER_KEYS:
+            c_over[key] = None if value is None else _numbers(value, key, where)
+        elif value is None and key in OPTIONAL_CONTROLLER_KEYS:
+            c_over[key] = None
+        else:
+            c_over[key] = _number(value, key, where)
+    controller = dataclasses.replace(controller, **c_over)
+    scenario = dataclasses.replace(scenario, **s_over)
+    try:
+        controller.validate()
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    return controller, scenario
+
+
+def parse_cli_value(key: str, text: str) -> Any:
+    """A `--set KEY=VALUE` value: numbers separated by commas; windows as START:END:NM,...; none."""
+    text = text.strip()
+    if text.lower() == "none":
+        return None
+    try:
+        if key == "scenario.human_torque":
+            return [[float(x) for x in part.split(":")] for part in text.split(",") if part]
+        nums = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ConfigError(f"--set: {key} must be numbers separated by commas, got '{text}'") from None
+    per_joint = key in PER_JOINT_CONTROLLER_KEYS or key[len("scenario."):] in PER_JOINT_SCENARIO_KEYS
+    if per_joint:
+        return nums
+    if len(nums) != 1:
+        raise ConfigError(f"--set: {key} takes one number, got '{text}'")
+    return nums[0]

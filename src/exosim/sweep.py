@@ -1,0 +1,358 @@
+"""`exosim sweep FILE.toml`: many episodes over grids and seeded random draws, batched, resumable.
+
+The sweep file, key by key (every key optional unless said; unknown keys are errors):
+
+    name = "gains"                      # a label, copied into the manifest
+    seed = 7                            # required when [random] is present
+    batch_size = 256                    # episodes simulated together (memory ~ batch, not sweep)
+    scenarios = ["isotonic"]            # default: both exercises
+    controllers = ["haipc", "hipc"]     # default: all three
+    models = ["../exo_mjcf/shoulder_elbow.xml"]   # MJCF paths, relative to the sweep file;
+                                        # default: the paper's model. Same number of joints each.
+
+    [controller]                        # fixed overrides for every episode (exosim.config keys)
+    rls_forgetting = 0.999
+
+    [scenario]                          # fixed overrides of the exercise, without the prefix
+    duration_s = 10.0
+
+    [grid]                              # every combination of these lists
+    kp = [[600, 570], [500, 450]]       # per-joint keys: a list of per-joint lists
+    "scenario.human_torque_scale" = [0.5, 1.0, 1.5]
+
+    [random]
+    samples = 50                        # draws per grid point, shared by every model, scenario
+                                        # and controller (paired comparisons)
+    [random.uniform]                    # key = [low, high]; per-joint keys [[lows], [highs]]
+    impedance_stiffness = [100, 300]
+    [random.loguniform]                 # key = [low, high], both > 0
+    rls_regularization = [1e-6, 1e-2]
+
+Episodes are numbered in the order model, scenario, controller, grid point, sample; batch b holds
+episodes [b * batch_size, (b + 1) * batch_size). The output directory receives:
+
+    results.csv     one row per episode: its parameters, its per-joint metrics in columns named
+                    METRIC_JOINT, its divergence flag, time and reason
+    manifest.json   the sweep file's content and hash, versions, seed, counts, status
+    parts/          one CSV per finished batch (written atomically)
+
+Interrupted (Ctrl-C, SIGTERM), a sweep keeps the batches it finished; the same command again runs
+only the missing batches, so no episode is redone or duplicated. A directory holding another sweep's
+results is refused.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import itertools
+import json
+import math
+import pathlib
+import platform
+import signal
+import tomllib
+from typing import Any, Callable
+
+import numpy as np
+
+from exosim.arm import PAPER_MODEL, Arm, load_arm
+from exosim.config import PER_JOINT_CONTROLLER_KEYS, PER_JOINT_SCENARIO_KEYS, apply_overrides, check_key
+from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.errors import ConfigError, ExosimError
+from exosim.paper import write_atomic
+from exosim.scenarios import ScenarioName, paper_scenario
+from exosim.simulate import Episode, simulate
+
+TOP_KEYS = {"name", "seed", "batch_size", "scenarios", "controllers", "models", "controller",
+            "scenario", "grid", "random"}
+RANDOM_KEYS = {"samples", "uniform", "loguniform"}
+METRIC_COLUMNS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
+                  "stability_fraction")
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeSpec:
+    """One row of the sweep: where it comes from and the overrides that make it."""
+
+    index: int
+    model: str
+    scenario: str
+    controller: str
+    sample: int
+    values: dict  # key -> value of the grid and random keys
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepPlan:
+    path: pathlib.Path
+    raw: dict
+    sha256: str
+    batch_size: int
+    seed: int | None
+    arms: dict            # model label -> Arm
+    fixed: dict           # key -> value for every episode
+    swept_keys: tuple     # grid keys then random keys
+    episodes: tuple       # EpisodeSpec
+
+    @property
+    def nbatch(self) -> int:
+        return math.ceil(len(self.episodes) / self.batch_size)
+
+
+def _is_per_joint(key: str) -> bool:
+    return key in PER_JOINT_CONTROLLER_KEYS or key[len("scenario."):] in PER_JOINT_SCENARIO_KEYS
+
+
+def load_plan(path: pathlib.Path) -> SweepPlan:
+    """Parse and validate a sweep file; expand it into episodes. Raises ConfigError naming the key."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ConfigError(f"sweep file not found: {path}")
+    text = path.read_bytes()
+    try:
+        raw = tomllib.loads(text.decode())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    where = str(path)
+    for key in raw:
+        if key not in TOP_KEYS:
+            raise ConfigError(f"{where}: unknown key '{key}' (known: {', '.join(sorted(TOP_KEYS))})")
+
+    def table(name):
+        value = raw.get(name, {})
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: [{name}] must be a table")
+        return value
+
+    def str_list(name, default, parse):
+        value = raw.get(name, default)
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"{where}: {name} must be a non-empty list of names")
+        for v in value:
+            try:
+                parse(v)
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: {name}: {exc}") from None
+        return value
+
+    batch_size = raw.get("batch_size", 256)
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ConfigError(f"{where}: batch_size must be a positive integer, got {batch_size!r}")
+    if "name" in raw and not isinstance(raw["name"], str):
+        raise ConfigError(f"{where}: name must be a string")
+    scenarios = str_list("scenarios", [s.value for s in ScenarioName], ScenarioName.parse)
+    controllers = str_list("controllers", [k.value for k in ControllerKind], ControllerKind.parse)
+    models = raw.get("models", None)
+    if models is None:
+        arms = {"paper": load_arm(PAPER_MODEL)}
+    else:
+        if not isinstance(models, list) or not models or not all(isinstance(m, str) for m in models):
+            raise ConfigError(f"{where}: models must be a non-empty list of MJCF paths")
+        arms = {}
+        for m in models:
+            try:
+                arms[m] = load_arm((path.parent / m).resolve())
+            except ExosimError as exc:
+                raise ConfigError(f"{where}: models: {exc}") from None
+    ndofs = {a.ndof for a in arms.values()}
+    if len(ndofs) != 1:
+        raise ConfigError(f"{where}: models must all have the same number of joints, got {sorted(ndofs)}")
+
+    fixed = {}
+    for key, value in table("controller").items():
+        check_key(key, f"{where} [controller]")
+        fixed[key] = value
+    for key, value in table("scenario").items():
+        check_key("scenario." + key, f"{where} [scenario]")
+        fixed["scenario." + key] = value
+
+    grid = table("grid")
+    for key, values in grid.items():
+        check_key(key, f"{where} [grid]")
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{where} [grid]: {key} must be a non-empty list of values")
+    rnd = table("random")
+    for key in rnd:
+        if key not in RANDOM_KEYS:
+            raise ConfigError(f"{where} [random]: unknown key '{key}' (known: {', '.join(sorted(RANDOM_KEYS))})")
+    draws_spec = []
+    for dist in ("uniform", "loguniform"):
+        spec = rnd.get(dist, {})
+        if not isinstance(spec, dict):
+            raise ConfigError(f"{where} [random.{dist}] must be a table")
+        for key, bounds in spec.items():
+            check_key(key, f"{where} [random.{dist}]")
+            if key in grid:
+                raise ConfigError(f"{where}: {key} is both in [grid] and [random.{dist}]")
+            lo, hi = _bounds(bounds, key, f"{where} [random.{dist}]", dist)
+            draws_spec.append((key, dist, lo, hi))
+    samples = rnd.get("samples", 1 if draws_spec else 0) if rnd else 0
+    if rnd and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 1):
+        raise ConfigError(f"{where} [random]: samples must be a positive integer, got {samples!r}")
+    seed = raw.get("seed")
+    if draws_spec and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise ConfigError(f"{where}: seed must be a non-negative integer when [random] is used, got {seed!r}")
+
+    # seeded draws, shared by every model, scenario, controller and grid point
+    rng = np.random.default_rng(seed if seed is not None else 0)
+    draws = [dict() for _ in range(max(samples, 1))]
+    for key, dist, lo, hi in draws_spec:
+        u = rng.random((max(samples, 1),) + lo.shape)
+        vals = lo + u * (hi - lo) if dist == "uniform" else np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo)))
+        for s in range(max(samples, 1)):
+            draws[s][key] = vals[s].tolist()
+
+    grid_keys = list(grid)
+    points = [dict(zip(grid_keys, combo)) for combo in itertools.product(*(grid[k] for k in grid_keys))]
+    ndof = ndofs.pop()
+    episodes = []
+    for model, scenario, controller in itertools.product(arms, scenarios, controllers):
+        for point in points:
+            for s, draw in enumerate(draws):
+                values = {**point, **draw}
+                episodes.append(EpisodeSpec(len(episodes), model, scenario, controller, s, values))
+    plan = SweepPlan(path=path, raw=raw, sha256=hashlib.sha256(text).hexdigest(), batch_size=batch_size,
+                     seed=seed, arms=arms, fixed=fixed,
+                     swept_keys=tuple(grid_keys) + tuple(k for k, *_ in draws_spec), episodes=tuple(episodes))
+    # validate every distinct value once, before anything runs
+    for spec in episodes[: len(points) * len(draws)]:
+        _episode(plan, spec, ndof)
+    return plan
+
+
+def _bounds(bounds, key, where, dist):
+    if not isinstance(bounds, list) or len(bounds) != 2:
+        raise ConfigError(f"{where}: {key} must be [low, high]")
+    try:
+        lo, hi = (np.asarray(b, dtype=float) for b in bounds)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: {key} bounds must be numbers") from None
+    if lo.shape != hi.shape or (lo.ndim != (1 if _is_per_joint(key) else 0)):
+        raise ConfigError(f"{where}: {key} bounds must be {'[[lows], [highs]] per joint' if _is_per_joint(key) else '[low, high]'}")
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
+        raise ConfigError(f"{where}: {key} bounds must be finite with low <= high")
+    if dist == "loguniform" and np.any(lo <= 0):
+        raise ConfigError(f"{where}: {key} loguniform bounds must be positive")
+    return lo, hi
+
+
+def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
+    arm = plan.arms[spec.model]
+    base = ControllerConfig(kind=ControllerKind.parse(spec.controller))
+    scenario = paper_scenario(spec.scenario, arm.ndof)
+    controller, scenario = apply_overrides(base, scenario, {**plan.fixed, **spec.values}, str(plan.path))
+    try:
+        controller.per_joint("kp", ndof), controller.per_joint("kd", ndof)
+        scenario.validate(ndof)
+    except ConfigError as exc:
+        raise ConfigError(f"{plan.path}: {exc}") from None
+    return Episode(arm, scenario, controller, f"{spec.scenario}/{spec.controller}")
+
+
+def _columns(plan: SweepPlan, joints) -> list[str]:
+    cols = ["episode", "model", "scenario", "controller", "sample"]
+    for key in plan.swept_keys:
+        cols += [f"{key}_{j}" for j in joints] if _is_per_joint(key) else [key]
+    cols += [f"{m}_{j}" for m in METRIC_COLUMNS for j in joints]
+    return cols + ["diverged", "diverged_time_s", "diverged_reason"]
+
+
+def _rows(plan, specs, result) -> list[list]:
+    rows = []
+    for n, spec in enumerate(specs):
+        row: list[Any] = [spec.index, spec.model, spec.scenario, spec.controller, spec.sample]
+        for key in plan.swept_keys:
+            v = spec.values[key]
+            row += [repr(float(x)) for x in v] if _is_per_joint(key) else [repr(float(v))]
+        for m in METRIC_COLUMNS:
+            row += [repr(float(x)) for x in result.metrics[m][n]]
+        t = result.diverged_time_s[n]
+        row += [int(result.diverged[n]), "" if math.isnan(t) else repr(float(t)), result.diverged_reason[n]]
+        rows.append(row)
+    return rows
+
+
+def _csv(header, rows) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def _versions() -> dict:
+    import mujoco
+    import numba
+
+    import exosim
+    return {"exosim": exosim.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+            "numba": numba.__version__, "python": platform.python_version()}
+
+
+def run_sweep(plan: SweepPlan, out: pathlib.Path, *, progress: Callable[[float], None] | None = None,
+              nthread: int | None = None) -> dict:
+    """Run (or resume) the sweep into `out`. Returns the manifest. KeyboardInterrupt leaves a
+    consistent directory (finished batches, results.csv of them, status "interrupted")."""
+    out = pathlib.Path(out)
+    parts = out / "parts"
+    manifest_path = out / "manifest.json"
+    if manifest_path.exists():
+        old = json.loads(manifest_path.read_text())
+        if old.get("config_sha256") != plan.sha256:
+            raise ConfigError(f"{out} holds the results of another sweep (its file changed); "
+                              "choose another --out or remove it")
+    parts.mkdir(parents=True, exist_ok=True)
+    joints = next(iter(plan.arms.values())).joint_names
+    ndof = len(joints)
+    header = _columns(plan, joints)
+    manifest = {"sweep_file": str(plan.path), "config": plan.raw, "config_sha256": plan.sha256,
+                "seed": plan.seed, "episodes": len(plan.episodes), "batch_size": plan.batch_size,
+                "batches": plan.nbatch, "columns": header, "versions": _versions(), "status": "running"}
+
+    def finished():
+        return sorted(int(p.stem.split("-")[1]) for p in parts.glob("batch-*.csv"))
+
+    def write_results(status):
+        done = finished()
+        rows = []
+        for b in done:
+            with open(parts / f"batch-{b:06d}.csv", newline="") as f:
+                rows += list(csv.reader(f))[1:]
+        write_atomic(out / "results.csv", _csv(header, rows))
+        manifest.update(status=status, batches_done=len(done), episodes_done=len(rows))
+        write_atomic(manifest_path, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+
+    write_results("running")
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        done = set(finished())
+        if progress:
+            progress(sum(min(plan.batch_size, len(plan.episodes) - b * plan.batch_size) for b in done))
+        for b in range(plan.nbatch):
+            if b in done:
+                continue
+            specs = plan.episodes[b * plan.batch_size:(b + 1) * plan.batch_size]
+            episodes = [_episode(plan, s, ndof) for s in specs]
+            nstep = max(round(e.scenario.duration_s * 1000) for e in episodes)
+            last = [0]
+
+            def tick(k, n=len(specs), nstep=nstep):
+                if progress:
+                    progress(n * (k - last[0]) / nstep)
+                last[0] = k
+            result = simulate(episodes, record=False, nthread=nthread, progress=tick)
+            write_atomic(parts / f"batch-{b:06d}.csv", _csv(header, _rows(plan, specs, result)))
+        write_results("complete")
+    except KeyboardInterrupt:
+        write_results("interrupted")
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    return manifest
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt

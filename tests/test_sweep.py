@@ -1,0 +1,145 @@
+"""Sweeps: the file's keys, clear errors, seeded draws, and resuming after an interruption."""
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from exosim.errors import ConfigError
+from exosim.sweep import load_plan, run_sweep
+
+SMALL = """
+name = "t"
+seed = 3
+batch_size = 3
+scenarios = ["isotonic"]
+controllers = ["haipc", "hipc"]
+[scenario]
+duration_s = 0.3
+[grid]
+kp = [[600, 570], [400, 380]]
+[random]
+samples = 2
+[random.uniform]
+impedance_stiffness = [100, 300]
+"""
+
+
+def _write(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.reader(f))
+
+
+def test_expansion_and_columns(tmp_path):
+    plan = load_plan(_write(tmp_path, SMALL))
+    assert len(plan.episodes) == 1 * 2 * 2 * 2  # scenario x controller x grid x samples
+    assert plan.nbatch == 3
+    run_sweep(plan, tmp_path / "out")
+    rows = _rows(tmp_path / "out" / "results.csv")
+    header = rows[0]
+    assert header[:5] == ["episode", "model", "scenario", "controller", "sample"]
+    assert "kp_shoulder" in header and "impedance_stiffness" in header
+    assert "control_mav_nm_elbow" in header and header[-3:] == ["diverged", "diverged_time_s", "diverged_reason"]
+    assert [int(r[0]) for r in rows[1:]] == list(range(8))
+    k = header.index("impedance_stiffness")
+    draws = {r[4]: r[k] for r in rows[1:]}
+    assert len(set(draws.values())) == 2  # two samples, shared across grid points and controllers
+    assert all(100 <= float(v) <= 300 for v in draws.values())
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert manifest["status"] == "complete" and manifest["seed"] == 3 and manifest["episodes_done"] == 8
+
+
+def test_same_seed_same_results_other_seed_other_draws(tmp_path):
+    run_sweep(load_plan(_write(tmp_path, SMALL)), tmp_path / "a")
+    run_sweep(load_plan(_write(tmp_path, SMALL)), tmp_path / "b")
+    assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
+    other = load_plan(_write(tmp_path, SMALL.replace("seed = 3", "seed = 4"), "o.toml"))
+    assert other.episodes[0].values != load_plan(tmp_path / "s.toml").episodes[0].values
+
+
+def test_interrupted_sweep_resumes_without_redoing(tmp_path):
+    plan = load_plan(_write(tmp_path, SMALL))
+    run_sweep(plan, tmp_path / "whole")
+    seen = []
+
+    def interrupt_after_first_batch(n):
+        seen.append(n)
+        if sum(seen) > 3:
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(plan, tmp_path / "cut", progress=interrupt_after_first_batch)
+    kept = _rows(tmp_path / "cut" / "results.csv")
+    assert len(kept) - 1 == 3  # the finished batch only
+    assert json.loads((tmp_path / "cut" / "manifest.json").read_text())["status"] == "interrupted"
+    part = tmp_path / "cut" / "parts" / "batch-000000.csv"
+    mtime = part.stat().st_mtime_ns
+    run_sweep(plan, tmp_path / "cut")
+    assert part.stat().st_mtime_ns == mtime  # not redone
+    assert (tmp_path / "cut" / "results.csv").read_bytes() == (tmp_path / "whole" / "results.csv").read_bytes()
+
+
+def test_sigterm_then_same_command_completes(tmp_path):
+    text = SMALL.replace("duration_s = 0.3", "duration_s = 20.0").replace("batch_size = 3", "batch_size = 1")
+    text = text.replace("samples = 2", "samples = 8")
+    sweep = _write(tmp_path, text)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "exosim.cli", "sweep", str(sweep), "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not list((out / "parts").glob("batch-*.csv")) if (out / "parts").exists() else True:
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "run the same command again" in err
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted" and 0 < manifest["episodes_done"] < manifest["episodes"]
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    rows = _rows(out / "results.csv")
+    assert [int(r[0]) for r in rows[1:]] == list(range(32))
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("bogus = 1", "unknown key 'bogus'"),
+    ("[grid]\nkq = [1]", "unknown controller key 'kq'"),
+    ("[grid]\n'scenario.nope' = [1]", "unknown scenario key 'scenario.nope'"),
+    ("[grid]\nkp = [[1, 2, 3]]", "kp must have 2 values"),
+    ("[grid]\nkp = 5", "must be a non-empty list"),
+    ("[controller]\nrls_forgetting = 'high'", "rls_forgetting must be a number"),
+    ("[controller]\nrls_forgetting = nan", "rls_forgetting must be finite"),
+    ("seed = 1\n[random]\nsamples = 2\n[random.uniform]\nkp = [1, 2]", "kp bounds must be [[lows], [highs]]"),
+    ("[random]\nsamples = 2\n[random.uniform]\nimpedance_stiffness = [1, 2]", "seed must be a non-negative integer"),
+    ("seed = 1\n[random]\nsamples = 2\nfoo = 1", "[random]: unknown key 'foo'"),
+    ("batch_size = 0", "batch_size must be a positive integer"),
+    ("controllers = ['pid']", "unknown controller 'pid'"),
+    ("models = ['nowhere.xml']", "model file not found"),
+    ("this is not toml", "not valid TOML"),
+])
+def test_bad_sweep_files_name_the_key(tmp_path, text, needle):
+    with pytest.raises(ConfigError, match=None) as info:
+        load_plan(_write(tmp_path, text))
+    assert needle in str(info.value) and "s.toml" in str(info.value)
+
+
+def test_cli_error_is_one_line_exit_2(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "exosim.cli", "sweep", str(_write(tmp_path, "[grid]\nkq = [1]"))],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "kq" in r.stderr
+
+
+def test_other_sweep_in_the_same_directory_is_refused(tmp_path):
+    run_sweep(load_plan(_write(tmp_path, SMALL)), tmp_path / "out")
+    with pytest.raises(ConfigError, match="another sweep"):
+        run_sweep(load_plan(_write(tmp_path, SMALL.replace("seed = 3", "seed = 5"), "x.toml")), tmp_path / "out")
