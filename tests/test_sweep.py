@@ -143,3 +143,18 @@ def test_other_sweep_in_the_same_directory_is_refused(tmp_path):
     run_sweep(load_plan(_write(tmp_path, SMALL)), tmp_path / "out")
     with pytest.raises(ConfigError, match="another sweep"):
         run_sweep(load_plan(_write(tmp_path, SMALL.replace("seed = 3", "seed = 5"), "x.toml")), tmp_path / "out")
+
+
+def test_chosen_episodes_are_recorded(tmp_path):
+    from rerun.chunk import RrdReader
+    plan = load_plan(_write(tmp_path, SMALL.replace('name = "t"', 'name = "t"\nrecordings = [1, 6]')))
+    run_sweep(plan, tmp_path / "out")
+    files = sorted(p.name for p in (tmp_path / "out" / "recordings").iterdir())
+    assert files == ["episode-000001.rrd", "episode-000006.rrd"]
+    rows = _rows(tmp_path / "out" / "results.csv")
+    header = rows[0]
+    store = RrdReader(str(tmp_path / "out" / "recordings" / "episode-000006.rrd")).store()
+    chunk = next(iter(store.stream().filter(content="/run/metrics", components="TextDocument:text")))
+    text = chunk.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
+    value = rows[7][header.index("control_mav_nm_shoulder")]
+    assert value in text  # the recording's metrics are the sweep's, to the last digit

@@ -67,10 +67,14 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="simulate one episode and print its metrics")
     run.add_argument("--scenario", required=True, help="isotonic or active-assistive")
     run.add_argument("--controller", required=True, help="haipc, hipc or hipcsw")
+    run.add_argument("--rerun", type=pathlib.Path, default=None, metavar="FILE.rrd",
+                     help="write a Rerun recording of the episode (open it with `rerun FILE.rrd`)")
     _add_common(run)
     paper = sub.add_parser("paper", help="both exercises x three controllers; Tables 3 and 4; figures")
     paper.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/paper"))
     paper.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    paper.add_argument("--rerun", type=pathlib.Path, default=None, metavar="DIR",
+                       help="write one Rerun recording per episode into DIR")
     _add_common(paper)
     sweep = sub.add_parser("sweep", help="many episodes over grids and seeded draws; resumable")
     sweep.add_argument("file", type=pathlib.Path, help="sweep file (TOML); keys in docs/sweeps.md")
@@ -118,11 +122,16 @@ def cmd_run(args) -> int:
     cfg = dataclasses.replace(_base_config(args, arm.ndof), kind=kind)
     cfg, scenario = _apply_settings(args.set, cfg, paper_scenario(scenario_name, arm.ndof))
     ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{kind.value}")
+    if args.rerun is not None and args.rerun.suffix != ".rrd":
+        raise ConfigError(f"--rerun takes a file name ending in .rrd, got '{args.rerun}'")
     bar, update = _progress(round(scenario.duration_s * 1000), ep.name)
     t0 = time.perf_counter()
-    result = simulate([ep], record=False, progress=update)
+    result = simulate([ep], record=args.rerun is not None, progress=update)
     bar.close()
     wall = time.perf_counter() - t0
+    if args.rerun is not None:
+        from exosim.recording import write_recording
+        write_recording(result, 0, ep, args.rerun)
     data = result_json(result)
     if args.json:
         print(json.dumps(data, indent=2))
@@ -155,7 +164,7 @@ def cmd_paper(args) -> int:
     nstep = max(round(e.scenario.duration_s * 1000) for e in episodes)
     bar, update = _progress(nstep, f"{len(episodes)} episodes")
     t0 = time.perf_counter()
-    result = simulate(episodes, record=want_figures, progress=update)
+    result = simulate(episodes, record=want_figures or args.rerun is not None, progress=update)
     bar.close()
     wall = time.perf_counter() - t0
     out = args.out
@@ -167,9 +176,16 @@ def cmd_paper(args) -> int:
     if want_figures:
         from exosim.figures import write_figures
         figures = write_figures(result, out)
+    recordings = []
+    if args.rerun is not None:
+        from exosim.recording import write_recording
+        for i, ep in enumerate(episodes):
+            recordings.append(write_recording(result, i, ep, args.rerun / (ep.name.replace("/", "_") + ".rrd")))
     if args.json:
         print(json.dumps(data, indent=2))
     else:
+        if recordings:
+            print(f"wrote {len(recordings)} recordings in {args.rerun} (open one with `rerun FILE.rrd`)")
         print(f"{len(episodes)} episodes x {nstep} ticks simulated in {wall:.2f} s on {arm.path.name}\n")
         print(tables_text(result))
         print(f"wrote {out / 'tables.csv'}, {out / 'metrics.json'}" + (f" and {len(figures)} figures" if figures else ""))

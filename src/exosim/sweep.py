@@ -9,6 +9,7 @@ The sweep file, key by key (every key optional unless said; unknown keys are err
     controllers = ["haipc", "hipc"]     # default: all three
     models = ["../exo_mjcf/shoulder_elbow.xml"]   # MJCF paths, relative to the sweep file;
                                         # default: the paper's model. Same number of joints each.
+    recordings = [0, 17]                # episodes to also write as Rerun recordings
 
     [controller]                        # fixed overrides for every episode (exosim.config keys)
     rls_forgetting = 0.999
@@ -35,6 +36,7 @@ episodes [b * batch_size, (b + 1) * batch_size). The output directory receives:
                     METRIC_JOINT, its divergence flag, time and reason
     manifest.json   the sweep file's content and hash, versions, seed, counts, status
     parts/          one CSV per finished batch (written atomically)
+    recordings/     episode-NNNNNN.rrd for the episodes listed in `recordings`
 
 Interrupted (Ctrl-C, SIGTERM), a sweep keeps the batches it finished; the same command again runs
 only the missing batches, so no episode is redone or duplicated. A directory holding another sweep's
@@ -67,7 +69,7 @@ from exosim.scenarios import ScenarioName, paper_scenario
 from exosim.simulate import Episode, simulate
 
 TOP_KEYS = {"name", "seed", "batch_size", "scenarios", "controllers", "models", "controller",
-            "scenario", "grid", "random"}
+            "scenario", "grid", "random", "recordings"}
 RANDOM_KEYS = {"samples", "uniform", "loguniform"}
 METRIC_COLUMNS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
                   "stability_fraction")
@@ -96,6 +98,7 @@ class SweepPlan:
     fixed: dict           # key -> value for every episode
     swept_keys: tuple     # grid keys then random keys
     episodes: tuple       # EpisodeSpec
+    recordings: tuple = ()  # episode indices to record
 
     @property
     def nbatch(self) -> int:
@@ -214,7 +217,11 @@ def load_plan(path: pathlib.Path) -> SweepPlan:
             for s, draw in enumerate(draws):
                 values = {**point, **draw}
                 episodes.append(EpisodeSpec(len(episodes), model, scenario, controller, s, values))
-    plan = SweepPlan(path=path, raw=raw, sha256=hashlib.sha256(text).hexdigest(), batch_size=batch_size,
+    recordings = raw.get("recordings", [])
+    if (not isinstance(recordings, list) or any(isinstance(r, bool) or not isinstance(r, int) for r in recordings)
+            or any(not 0 <= r < len(episodes) for r in recordings)):
+        raise ConfigError(f"{where}: recordings must be a list of episode numbers in [0, {len(episodes)})")
+    plan = SweepPlan(path=path, recordings=tuple(sorted(set(recordings))), raw=raw, sha256=hashlib.sha256(text).hexdigest(), batch_size=batch_size,
                      seed=seed, arms=arms, fixed=fixed,
                      swept_keys=tuple(grid_keys) + tuple(k for k, *_ in draws_spec), episodes=tuple(episodes))
     # validate every distinct value once, before anything runs
@@ -345,6 +352,7 @@ def run_sweep(plan: SweepPlan, out: pathlib.Path, *, progress: Callable[[float],
                 last[0] = k
             result = simulate(episodes, record=False, nthread=nthread, progress=tick)
             write_atomic(parts / f"batch-{b:06d}.csv", _csv(header, _rows(plan, specs, result)))
+        _write_recordings(plan, out / "recordings", ndof, nthread)
         write_results("complete")
     except KeyboardInterrupt:
         write_results("interrupted")
@@ -352,6 +360,20 @@ def run_sweep(plan: SweepPlan, out: pathlib.Path, *, progress: Callable[[float],
     finally:
         signal.signal(signal.SIGTERM, previous)
     return manifest
+
+
+def _write_recordings(plan: SweepPlan, folder: pathlib.Path, ndof: int, nthread) -> None:
+    """Re-run the chosen episodes with traces (identical to their batch run: episodes of a batch
+    are independent) and write one recording each."""
+    from exosim.recording import write_recording
+
+    todo = [i for i in plan.recordings if not (folder / f"episode-{i:06d}.rrd").exists()]
+    if not todo:
+        return
+    episodes = [_episode(plan, plan.episodes[i], ndof) for i in todo]
+    result = simulate(episodes, record=True, nthread=nthread)
+    for n, (i, ep) in enumerate(zip(todo, episodes)):
+        write_recording(result, n, ep, folder / f"episode-{i:06d}.rrd")
 
 
 def _raise_interrupt(signum, frame):

@@ -1,0 +1,136 @@
+"""Rerun recordings read back with the Rerun SDK: rows, values bit for bit, poses, determinism."""
+
+import dataclasses
+import pathlib
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.recording import SIGNALS, recording_id, write_recording
+from exosim.scenarios import TorqueWindow, paper_scenario
+from exosim.simulate import Episode, simulate
+
+NTICK = 1500
+
+
+@pytest.fixture(scope="module")
+def recorded(arm, tmp_path_factory):
+    scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=NTICK / 1000,
+                               human_torque=(TorqueWindow(0.5, 1.0, 3.0),))
+    ep = Episode(arm, scen, ControllerConfig(kind=ControllerKind.HAIPC), "isotonic/haipc")
+    result = simulate([ep], record=True)
+    path = write_recording(result, 0, ep, tmp_path_factory.mktemp("rec") / "ep.rrd")
+    return ep, result, path
+
+
+def _store(path):
+    return RrdReader(str(path)).store()
+
+
+def _column(store, entity, component, timeline="sim_time"):
+    """(times ns, values) of one component of an entity, sorted by time."""
+    times, values = [], []
+    for chunk in store.stream().filter(content=entity, has_timeline=timeline, components=component):
+        batch = chunk.to_record_batch()
+        times.append(batch.column(timeline).cast("int64").to_numpy())
+        col = batch.column(component)
+        flat = col.flatten().flatten() if "Transform3D" in component or "Capsules" in component else col.flatten()
+        values.append(np.asarray(flat.to_numpy(zero_copy_only=False)).reshape(len(batch), -1))
+    t = np.concatenate(times)
+    order = np.argsort(t, kind="stable")
+    return t[order], np.concatenate(values)[order]
+
+
+def test_every_signal_has_one_row_per_tick_equal_bit_for_bit(recorded):
+    ep, result, path = recorded
+    store = _store(path)
+    for name, (key, _) in SIGNALS.items():
+        t, v = _column(store, f"/signals/{name}", "Scalars:scalars")
+        np.testing.assert_array_equal(t, np.arange(NTICK) * 1_000_000)
+        want = result.traces["q_desired"][0] - result.traces["q"][0] if key is None else result.traces[key][0]
+        np.testing.assert_array_equal(v, want, err_msg=name)
+
+
+def test_series_named_after_joints(recorded):
+    ep, result, path = recorded
+    store = _store(path)
+    chunks = list(store.stream().filter(content="/signals/q", components="SeriesLines:names"))
+    names = chunks[0].to_record_batch().column("SeriesLines:names").flatten().to_pylist()
+    assert names == list(result.joint_names)
+
+
+def test_events_and_run_documents(recorded):
+    ep, result, path = recorded
+    store = _store(path)
+    texts = []
+    for chunk in store.stream().filter(content="/events", components="TextLog:text"):
+        texts += chunk.to_record_batch().column("TextLog:text").to_pylist()
+    flat = [t[0] if isinstance(t, list) else t for t in texts]
+    assert any("active mode" in t for t in flat) and any("passive mode" in t for t in flat)
+    docs = {}
+    for entity in ("/run/parameters", "/run/metrics", "/run/units"):
+        chunk = next(iter(store.stream().filter(content=entity, components="TextDocument:text")))
+        docs[entity] = chunk.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
+    assert '"position_mae_deg"' in docs["/run/metrics"] and '"rls_forgetting"' in docs["/run/parameters"]
+
+
+def test_body_poses_reproduce_mujoco_geom_poses(recorded):
+    """Rerun stores transforms in float32: poses agree with MuJoCo's to float32 precision
+    (relative 6e-8; 1e-6 m and 1e-6 in rotation entries at this arm's size)."""
+    ep, result, path = recorded
+    model = ep.arm.model
+    store = _store(path)
+    d = mujoco.MjData(model)
+    for b, body in ((1, "upper_arm"), (2, "forearm")):
+        t, trans = _column(store, f"/arm/{body}", "Transform3D:translation")
+        _, quat = _column(store, f"/arm/{body}", "Transform3D:quaternion")
+        assert len(t) == NTICK // 10
+        for f in (0, 60, 100, len(t) - 1):
+            k = int(t[f] // 1_000_000)
+            d.qpos[:] = result.traces["q"][0][k]
+            mujoco.mj_kinematics(model, d)
+            body_rot = np.zeros(9)
+            mujoco.mju_quat2Mat(body_rot, quat[f][[3, 0, 1, 2]])
+            for g in np.flatnonzero(model.geom_bodyid == b):
+                # the recorded body pose composed with the static geom offset = MuJoCo's geom pose
+                geom_pos = trans[f] + body_rot.reshape(3, 3) @ model.geom_pos[g]
+                np.testing.assert_allclose(geom_pos, d.geom_xpos[g], rtol=0, atol=1e-6)
+                gm = np.zeros(9)
+                mujoco.mju_quat2Mat(gm, model.geom_quat[g])
+                np.testing.assert_allclose(body_rot.reshape(3, 3) @ gm.reshape(3, 3), d.geom_xmat[g].reshape(3, 3), rtol=0, atol=1e-6)
+
+
+def test_same_run_same_recording(recorded, tmp_path):
+    ep, result, path = recorded
+    again = write_recording(simulate([ep], record=True), 0, ep, tmp_path / "again.rrd")
+    assert recording_id(ep) == recording_id(dataclasses.replace(ep))
+    rerun_cli = pathlib.Path(sys.executable).parent / "rerun"
+    r = subprocess.run([str(rerun_cli), "rrd", "compare", "--unordered", str(path), str(again)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    other = dataclasses.replace(ep, controller=dataclasses.replace(ep.controller, kp=(500.0, 400.0)))
+    assert recording_id(other) != recording_id(ep)
+
+
+def test_written_atomically(recorded, tmp_path, monkeypatch):
+    ep, result, path = recorded
+    import rerun as rr
+
+    def boom(*a, **k):
+        raise RuntimeError("disk full")
+    monkeypatch.setattr(rr.RecordingStream, "send_columns", boom)
+    target = tmp_path / "never.rrd"
+    with pytest.raises(RuntimeError):
+        write_recording(result, 0, ep, target)
+    assert not target.exists()
+
+
+def test_file_size_of_a_20s_episode_under_10mb(arm, tmp_path):
+    ep = Episode(arm, paper_scenario("active-assistive"), ControllerConfig(), "active-assistive/haipc")
+    path = write_recording(simulate([ep], record=True), 0, ep, tmp_path / "full.rrd")
+    assert path.stat().st_size < 10 * 1024 * 1024
