@@ -76,6 +76,7 @@ class Arm:
       torque_limits: (ndof, 2) lower/upper joint torque the motors can give, Nm.
       joint_ranges: (ndof, 2) mechanical range of each joint, rad.
       tree: constant kinematic data for the batched model terms.
+      rest_mass_diagonal: (ndof,) M_ii at qpos0, kg m^2 (sets the ESO's w_c and default gains).
     """
 
     path: pathlib.Path
@@ -86,6 +87,7 @@ class Arm:
     torque_limits: np.ndarray
     joint_ranges: np.ndarray
     tree: TreeConstants
+    rest_mass_diagonal: np.ndarray
 
     @property
     def ndof(self) -> int:
@@ -106,11 +108,6 @@ class Arm:
           gravity: (nbatch, ndof) Nm.  mass_diagonal: (nbatch, ndof) kg m^2.
         """
         return tree_gravity_and_mass_diagonal(self.tree, q)
-
-    def mass_diagonal_at(self, q: np.ndarray | None = None) -> np.ndarray:
-        """M_ii at one pose (default: the model's qpos0), shape (ndof,)."""
-        q = np.asarray(self.model.qpos0 if q is None else q, dtype=float).reshape(1, -1)
-        return self.gravity_and_mass_diagonal(q)[1][0]
 
 
 def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -285,9 +282,11 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
         j = joint_of_dof[dof]
         ranges[dof] = model.jnt_range[j] if model.jnt_limited[j] else (-np.inf, np.inf)
     names = tuple(_name(model, mujoco.mjtObj.mjOBJ_JOINT, joint_of_dof[d]) for d in range(ndof))
+    tree = _tree_constants(model)
+    rest = tree_gravity_and_mass_diagonal(tree, model.qpos0[None, :ndof].astype(float))[1][0]
     return Arm(path=pathlib.Path(path), model=model, joint_names=names,
                actuator_of_joint=actuator_of_joint, gear=gear, torque_limits=torque_limits,
-               joint_ranges=ranges, tree=_tree_constants(model))
+               joint_ranges=ranges, tree=tree, rest_mass_diagonal=rest)
 
 
 def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
