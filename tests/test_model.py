@@ -62,14 +62,14 @@ def test_paper_eq2_as_printed_is_not_mujocos(arm):
 def test_batched_model_terms_equal_mujoco(arm, rng):
     m, d = arm.model, mujoco.MjData(arm.model)
     q, _ = _random_states(rng)
-    gravity, mass_diag = arm.gravity_and_mass_diagonal(q)
+    gravity, mass = arm.gravity_and_mass_matrix(q)
     for i in range(len(q)):
         d.qpos[:], d.qvel[:] = q[i], 0.0
         mujoco.mj_forward(m, d)
         full = np.zeros((2, 2))
         mujoco.mj_fullM(m, d, full)
         np.testing.assert_allclose(gravity[i], d.qfrc_bias, atol=TOL, rtol=0)
-        np.testing.assert_allclose(mass_diag[i], np.diag(full), atol=TOL, rtol=0)
+        np.testing.assert_allclose(mass[i], full, atol=TOL, rtol=0)
 
 
 def test_torque_limits_and_ranges_from_model(arm):

@@ -5,11 +5,11 @@ torque motor. Everything downstream (number of joints, gravity compensation, the
 torque limits, joint ranges) is read from the loaded model, so another arm works unchanged.
 
 The controller stack needs two model terms at every 1 ms tick for every episode of a batch:
-the gravity torque G(theta) (Eq. 4, Eqs. 12-13) and the diagonal of the mass matrix M_ii(theta)
-(the ESO's b0 = 1/M_ii, Section 4.2). `mujoco.rollout` steps a whole batch in C but returns only
+the gravity torque G(theta) (Eq. 4, Eqs. 12-13) and the mass matrix M(theta) (Eq. 2; the ESO's
+input gain and torque scale, Section 4.2). `mujoco.rollout` steps a whole batch in C but returns only
 states, so these terms are computed here, batched, from the model's own kinematic tree (body
 frames, joint anchors and axes, masses, centres of mass, inertias). tests/test_model.py checks
-them against MuJoCo's `mj_rne` and `mj_fullM` at random states.
+them against MuJoCo's `qfrc_bias` and `mj_fullM` at random states.
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ class Arm:
       torque_limits: (ndof, 2) lower/upper joint torque the motors can give, Nm.
       joint_ranges: (ndof, 2) mechanical range of each joint, rad.
       tree: constant kinematic data for the batched model terms.
-      rest_mass_diagonal: (ndof,) M_ii at qpos0, kg m^2 (sets the ESO's w_c and default gains).
+      rest_mass_matrix: (ndof, ndof) M at qpos0, kg m^2 (sets the ESO's w_c and default gains).
     """
 
     path: pathlib.Path
@@ -87,7 +87,7 @@ class Arm:
     torque_limits: np.ndarray
     joint_ranges: np.ndarray
     tree: TreeConstants
-    rest_mass_diagonal: np.ndarray
+    rest_mass_matrix: np.ndarray
 
     @property
     def ndof(self) -> int:
@@ -95,19 +95,20 @@ class Arm:
 
     # -- model terms, batched --------------------------------------------------------------
 
-    def gravity_and_mass_diagonal(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Gravity torque G(q) and mass-matrix diagonal M_ii(q) for a batch of poses.
+    def gravity_and_mass_matrix(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gravity torque G(q) and mass matrix M(q) for a batch of poses.
 
         G is the joint torque that holds the arm still against gravity (MuJoCo's `qfrc_bias` at
-        zero velocity; the paper's Eq. 4 and Eqs. 12-13). M_ii includes joint armature.
+        zero velocity; the paper's Eq. 4 and Eqs. 12-13). M includes joint armature (Eq. 2 for
+        the paper's arm).
 
         Args:
           q: (nbatch, ndof) joint angles, rad.
 
         Returns:
-          gravity: (nbatch, ndof) Nm.  mass_diagonal: (nbatch, ndof) kg m^2.
+          gravity: (nbatch, ndof) Nm.  mass_matrix: (nbatch, ndof, ndof) kg m^2.
         """
-        return tree_gravity_and_mass_diagonal(self.tree, q)
+        return tree_gravity_and_mass_matrix(self.tree, q)
 
 
 def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -128,10 +129,11 @@ def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return r
 
 
-def tree_gravity_and_mass_diagonal(tree: TreeConstants, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Batched forward kinematics, then G_j = -sum_b m_b g . (a_j x (c_b - p_j)) and
-    M_jj = armature_j + sum_b [m_b |a_j x (c_b - p_j)|^2 + a_j^T I_b a_j] over the bodies b that
-    joint j moves. See `Arm.gravity_and_mass_diagonal`."""
+def tree_gravity_and_mass_matrix(tree: TreeConstants, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batched forward kinematics, then with the lever J_jb = a_j x (c_b - p_j) of joint j on the
+    centre of mass of body b: G_j = -sum_b m_b g . J_jb over the bodies b that joint j moves, and
+    M_ij = sum_b [m_b J_ib . J_jb + a_i^T I_b a_j] over the bodies both joints move (+ armature on
+    the diagonal). See `Arm.gravity_and_mass_matrix`."""
     q = np.asarray(q, dtype=float)
     n, ndof = q.shape
     nb = len(tree.parent)
@@ -161,14 +163,20 @@ def tree_gravity_and_mass_diagonal(tree: TreeConstants, q: np.ndarray) -> tuple[
         com[b] = pos + rot @ tree.com[b]
         inertia[b] = rot @ tree.inertia[b] @ np.swapaxes(rot, 1, 2)
     gravity = np.zeros((n, ndof))
-    mass_diag = np.broadcast_to(tree.armature, (n, ndof)).copy()
+    mass = np.zeros((n, ndof, ndof))
+    levers = {(j, b): np.cross(axis[j], com[b] - anchor[j]) for j in range(ndof) for b in tree.ancestors[j]}
     for j in range(ndof):
+        mass[:, j, j] += tree.armature[j]
         for b in tree.ancestors[j]:
-            lever = np.cross(axis[j], com[b] - anchor[j])
-            gravity[:, j] -= tree.mass[b] * (lever @ tree.gravity)
-            mass_diag[:, j] += tree.mass[b] * np.sum(lever * lever, axis=1)
-            mass_diag[:, j] += np.einsum("ni,nij,nj->n", axis[j], inertia[b], axis[j])
-    return gravity, mass_diag
+            gravity[:, j] -= tree.mass[b] * (levers[j, b] @ tree.gravity)
+        for i in range(j + 1):
+            for b in sorted(set(tree.ancestors[i]) & set(tree.ancestors[j])):
+                mij = tree.mass[b] * np.sum(levers[i, b] * levers[j, b], axis=1)
+                mij += np.einsum("ni,nij,nj->n", axis[i], inertia[b], axis[j])
+                mass[:, i, j] += mij
+                if i != j:
+                    mass[:, j, i] += mij
+    return gravity, mass
 
 
 # -- loading and validation -------------------------------------------------------------------
@@ -187,11 +195,17 @@ def load_arm(path: str | pathlib.Path = PAPER_MODEL, *, notify=None) -> Arm:
     path = pathlib.Path(path)
     if not path.is_file():
         raise ModelError(f"model file not found: {path}")
+    say = notify or (lambda msg: print(msg, file=sys.stderr))
+    previous = mujoco.get_mju_user_warning()
+    # MuJoCo's parser warnings (e.g. "XML contains a 'NaN'") go to stderr, never to stdout
+    mujoco.set_mju_user_warning(lambda msg: say(f"notice: MuJoCo: {msg.strip()}"))
     try:
         model = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else "unknown error"
         raise ModelError(f"cannot parse model {path}: {first}") from None
+    finally:
+        mujoco.set_mju_user_warning(previous)
     return arm_from_model(model, path, notify=notify)
 
 
@@ -283,10 +297,10 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
         ranges[dof] = model.jnt_range[j] if model.jnt_limited[j] else (-np.inf, np.inf)
     names = tuple(_name(model, mujoco.mjtObj.mjOBJ_JOINT, joint_of_dof[d]) for d in range(ndof))
     tree = _tree_constants(model)
-    rest = tree_gravity_and_mass_diagonal(tree, model.qpos0[None, :ndof].astype(float))[1][0]
+    rest = tree_gravity_and_mass_matrix(tree, model.qpos0[None, :ndof].astype(float))[1][0]
     return Arm(path=pathlib.Path(path), model=model, joint_names=names,
                actuator_of_joint=actuator_of_joint, gear=gear, torque_limits=torque_limits,
-               joint_ranges=ranges, tree=tree, rest_mass_diagonal=rest)
+               joint_ranges=ranges, tree=tree, rest_mass_matrix=rest)
 
 
 def _quat_to_mat(quat: np.ndarray) -> np.ndarray:

@@ -76,6 +76,14 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--rerun", type=pathlib.Path, default=None, metavar="DIR",
                        help="write one Rerun recording per episode into DIR")
     _add_common(paper)
+    model = sub.add_parser("model", help="generate an arm MJCF from anthropometric tables (de Leva 1996)")
+    model.add_argument("--height", type=float, required=True, help="stature, m")
+    model.add_argument("--mass", type=float, required=True, help="body mass, kg")
+    model.add_argument("--sex", default="male", help="male or female (de Leva's two tables)")
+    model.add_argument("--dof", type=int, default=2, help="2: shoulder-elbow, 3: shoulder-elbow-wrist")
+    model.add_argument("--exo-mass", default="0.25,0.20,0.10",
+                       help="exoskeleton link masses, upper arm, forearm, hand, kg")
+    model.add_argument("-o", "--output", type=pathlib.Path, required=True, help="the MJCF file to write")
     sweep = sub.add_parser("sweep", help="many episodes over grids and seeded draws; resumable")
     sweep.add_argument("file", type=pathlib.Path, help="sweep file (TOML); keys in docs/sweeps.md")
     sweep.add_argument("--out", type=pathlib.Path, default=None, help="default: results/sweeps/FILE-STEM")
@@ -168,7 +176,8 @@ def cmd_paper(args) -> int:
     bar.close()
     wall = time.perf_counter() - t0
     out = args.out
-    write_atomic(out / "tables.csv", tables_csv(result))
+    is_paper_arm = arm.path.resolve() == PAPER_MODEL.resolve()
+    write_atomic(out / "tables.csv", tables_csv(result, is_paper_arm))
     data = result_json(result)
     data["reductions_percent"] = reductions(result)
     write_atomic(out / "metrics.json", json.dumps(data, indent=2) + "\n")
@@ -187,9 +196,20 @@ def cmd_paper(args) -> int:
         if recordings:
             print(f"wrote {len(recordings)} recordings in {args.rerun} (open one with `rerun FILE.rrd`)")
         print(f"{len(episodes)} episodes x {nstep} ticks simulated in {wall:.2f} s on {arm.path.name}\n")
-        print(tables_text(result))
+        print(tables_text(result, is_paper_arm))
         print(f"wrote {out / 'tables.csv'}, {out / 'metrics.json'}" + (f" and {len(figures)} figures" if figures else ""))
     return 1 if result.diverged.any() else 0
+
+
+def cmd_model(args) -> int:
+    from exosim.anthropometry import link_table, write_model
+
+    exo = _parse_number_list(args.exo_mass, "--exo-mass")
+    links = write_model(args.output, args.height, args.mass, args.sex, args.dof, exo)
+    print(f"wrote {args.output}: {args.sex}, {args.height:g} m, {args.mass:g} kg, {args.dof} joints "
+          "(de Leva 1996 segment parameters + exoskeleton links)")
+    print(link_table(links))
+    return 0
 
 
 def cmd_sweep(args) -> int:
@@ -233,7 +253,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        handler = {"run": cmd_run, "paper": cmd_paper, "bench": cmd_bench, "sweep": cmd_sweep}[args.command]
+        handler = {"run": cmd_run, "paper": cmd_paper, "bench": cmd_bench, "sweep": cmd_sweep, "model": cmd_model}[args.command]
         return handler(args)
     except ExosimError as exc:
         print(f"exosim: error: {exc}", file=sys.stderr)

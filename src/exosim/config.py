@@ -18,6 +18,7 @@ from exosim.errors import ConfigError
 from exosim.scenarios import Scenario, TorqueWindow
 
 PER_JOINT_CONTROLLER_KEYS = ("kp", "kd")
+STRING_CONTROLLER_KEYS = ("observer_model",)
 OPTIONAL_CONTROLLER_KEYS = ("admittance_damping", "rls_beta0", "stiffness_max", "damping_max")
 CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerConfig) if f.name != "kind")
 PER_JOINT_SCENARIO_KEYS = ("step_rad", "sine_amplitude_rad", "initial_angle_rad")
@@ -80,6 +81,10 @@ def apply_overrides(controller: ControllerConfig, scenario: Scenario, values: Ma
             c_over[key] = None if value is None else _numbers(value, key, where)
         elif value is None and key in OPTIONAL_CONTROLLER_KEYS:
             c_over[key] = None
+        elif key in STRING_CONTROLLER_KEYS:
+            if not isinstance(value, str):
+                raise ConfigError(f"{where}: {key} must be a string, got {value!r}")
+            c_over[key] = value
         else:
             c_over[key] = _number(value, key, where)
     controller = dataclasses.replace(controller, **c_over)
@@ -94,6 +99,8 @@ def apply_overrides(controller: ControllerConfig, scenario: Scenario, values: Ma
 def parse_cli_value(key: str, text: str) -> Any:
     """A `--set KEY=VALUE` value: numbers separated by commas; windows as START:END:NM,...; none."""
     text = text.strip()
+    if key in STRING_CONTROLLER_KEYS:
+        return text
     if text.lower() == "none":
         return None
     try:

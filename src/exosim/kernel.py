@@ -47,8 +47,8 @@ CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_A
  P_OMEGA) = range(26)
 NPARAM = 26
 # flags columns
-F_ADAPTIVE, F_SWITCHED, F_PERIOD, F_IMP_STEPS, F_MODEL, F_NSTEP = range(6)
-NFLAG = 6
+F_ADAPTIVE, F_SWITCHED, F_PERIOD, F_IMP_STEPS, F_MODEL, F_NSTEP, F_COUPLED = range(7)
+NFLAG = 7
 # controller state columns
 (S_Z1, S_Z2, S_Z3, S_XD, S_VD, S_SIG_D, S_SIG_K, S_B11, S_B12, S_B22, S_DHAT, S_KHAT, S_ACC_IN,
  S_PREV_D, S_PREV_K) = range(15)
@@ -66,8 +66,9 @@ NSIG = 15
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _model_terms(m, q, parent, pos, rot, dof, jpos, jaxis, qpos0, mass, com, inertia, moved,
-                 armature, gravity, body_rot, body_pos, anchor, axis, com_w, gravity_out, mass_out):
-    """arm.tree_gravity_and_mass_diagonal for one episode (model m, angles q)."""
+                 armature, gravity, body_rot, body_pos, anchor, axis, com_w, lever, gravity_out, mass_out):
+    """arm.tree_gravity_and_mass_matrix for one episode (model m, angles q); writes gravity_out
+    (ndof,) and mass_out (ndof, ndof). `lever` (ndof, nb, 3) is workspace."""
     nb = parent.shape[1]
     ndof = q.shape[0]
     for b in range(nb):
@@ -132,7 +133,6 @@ def _model_terms(m, q, parent, pos, rot, dof, jpos, jaxis, qpos0, mass, com, ine
             com_w[b, r] = s
     for j in range(ndof):
         g = 0.0
-        md = armature[m, j]
         a0, a1, a2 = axis[j, 0], axis[j, 1], axis[j, 2]
         for b in range(nb):
             if not moved[m, j, b]:
@@ -140,21 +140,58 @@ def _model_terms(m, q, parent, pos, rot, dof, jpos, jaxis, qpos0, mass, com, ine
             r0 = com_w[b, 0] - anchor[j, 0]
             r1 = com_w[b, 1] - anchor[j, 1]
             r2 = com_w[b, 2] - anchor[j, 2]
-            l0 = a1 * r2 - a2 * r1
-            l1 = a2 * r0 - a0 * r2
-            l2 = a0 * r1 - a1 * r0
-            g -= mass[m, b] * (l0 * gravity[m, 0] + l1 * gravity[m, 1] + l2 * gravity[m, 2])
-            md += mass[m, b] * (l0 * l0 + l1 * l1 + l2 * l2)
-            # a^T (R I R^T) a = (R^T a)^T I (R^T a)
-            u0 = body_rot[b, 0, 0] * a0 + body_rot[b, 1, 0] * a1 + body_rot[b, 2, 0] * a2
-            u1 = body_rot[b, 0, 1] * a0 + body_rot[b, 1, 1] * a1 + body_rot[b, 2, 1] * a2
-            u2 = body_rot[b, 0, 2] * a0 + body_rot[b, 1, 2] * a1 + body_rot[b, 2, 2] * a2
-            md += (
-                u0 * (inertia[m, b, 0, 0] * u0 + inertia[m, b, 0, 1] * u1 + inertia[m, b, 0, 2] * u2)
-                + u1 * (inertia[m, b, 1, 0] * u0 + inertia[m, b, 1, 1] * u1 + inertia[m, b, 1, 2] * u2)
-                + u2 * (inertia[m, b, 2, 0] * u0 + inertia[m, b, 2, 1] * u1 + inertia[m, b, 2, 2] * u2))
+            lever[j, b, 0] = a1 * r2 - a2 * r1
+            lever[j, b, 1] = a2 * r0 - a0 * r2
+            lever[j, b, 2] = a0 * r1 - a1 * r0
+            g -= mass[m, b] * (lever[j, b, 0] * gravity[m, 0] + lever[j, b, 1] * gravity[m, 1]
+                               + lever[j, b, 2] * gravity[m, 2])
         gravity_out[j] = g
-        mass_out[j] = md
+    for j in range(ndof):
+        for i in range(j + 1):
+            mij = armature[m, j] if i == j else 0.0
+            for b in range(nb):
+                if not (moved[m, i, b] and moved[m, j, b]):
+                    continue
+                mij += mass[m, b] * (lever[i, b, 0] * lever[j, b, 0] + lever[i, b, 1] * lever[j, b, 1]
+                                     + lever[i, b, 2] * lever[j, b, 2])
+                # a_i^T (R I R^T) a_j = (R^T a_i)^T I (R^T a_j)
+                u0 = body_rot[b, 0, 0] * axis[i, 0] + body_rot[b, 1, 0] * axis[i, 1] + body_rot[b, 2, 0] * axis[i, 2]
+                u1 = body_rot[b, 0, 1] * axis[i, 0] + body_rot[b, 1, 1] * axis[i, 1] + body_rot[b, 2, 1] * axis[i, 2]
+                u2 = body_rot[b, 0, 2] * axis[i, 0] + body_rot[b, 1, 2] * axis[i, 1] + body_rot[b, 2, 2] * axis[i, 2]
+                w0 = body_rot[b, 0, 0] * axis[j, 0] + body_rot[b, 1, 0] * axis[j, 1] + body_rot[b, 2, 0] * axis[j, 2]
+                w1 = body_rot[b, 0, 1] * axis[j, 0] + body_rot[b, 1, 1] * axis[j, 1] + body_rot[b, 2, 1] * axis[j, 2]
+                w2 = body_rot[b, 0, 2] * axis[j, 0] + body_rot[b, 1, 2] * axis[j, 1] + body_rot[b, 2, 2] * axis[j, 2]
+                mij += (u0 * (inertia[m, b, 0, 0] * w0 + inertia[m, b, 0, 1] * w1 + inertia[m, b, 0, 2] * w2)
+                        + u1 * (inertia[m, b, 1, 0] * w0 + inertia[m, b, 1, 1] * w1 + inertia[m, b, 1, 2] * w2)
+                        + u2 * (inertia[m, b, 2, 0] * w0 + inertia[m, b, 2, 1] * w1 + inertia[m, b, 2, 2] * w2))
+            mass_out[i, j] = mij
+            mass_out[j, i] = mij
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _solve_spd(a, rhs, out, work):
+    """out = a^-1 rhs for a small symmetric positive definite a (Cholesky); work (n, n)."""
+    n = a.shape[0]
+    for j in range(n):
+        s = a[j, j]
+        for k in range(j):
+            s -= work[j, k] * work[j, k]
+        work[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            t = a[i, j]
+            for k in range(j):
+                t -= work[i, k] * work[j, k]
+            work[i, j] = t / work[j, j]
+    for i in range(n):
+        t = rhs[i]
+        for k in range(i):
+            t -= work[i, k] * out[k]
+        out[i] = t / work[i, i]
+    for i in range(n - 1, -1, -1):
+        t = out[i]
+        for k in range(i + 1, n):
+            t -= work[k, i] * out[k]
+        out[i] = t / work[i, i]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -178,6 +215,13 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
     com_w = np.empty((nb, 3))
     grav = np.empty(ndof)
     mdiag = np.empty(ndof)
+    mmat = np.empty((ndof, ndof))
+    lever = np.zeros((ndof, nb, 3))
+    work = np.zeros((ndof, ndof))
+    z3 = np.empty(ndof)
+    tau_hat_v = np.empty(ndof)
+    u_v = np.empty(ndof)
+    accel_v = np.empty(ndof)
     q = np.empty(ndof)
     sig = np.empty((ndof, NSIG))
     sat = np.empty(ndof, dtype=np.bool_)
@@ -193,7 +237,29 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
             q[j] = state[i, qpos_at + j]
         _model_terms(m, q, tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
                      tree_qpos0, tree_mass, tree_com, tree_inertia, tree_moved, tree_armature,
-                     tree_gravity, body_rot, body_pos, anchor, axis, com_w, grav, mdiag)
+                     tree_gravity, body_rot, body_pos, anchor, axis, com_w, lever, grav, mmat)
+        coupled = flags[i, F_COUPLED] != 0
+        # control.eso.eso_step (Eqs. 23-29, current form) for every joint first: the coupled
+        # observer's torque estimate needs all of z3
+        for j in range(ndof):
+            mdiag[j] = mmat[j, j]
+            theta = state[i, qpos_at + j]
+            acc_in = cstate[i, j, S_Z3] + cstate[i, j, S_ACC_IN]
+            p1 = cstate[i, j, S_Z1] + dt * cstate[i, j, S_Z2] + (0.5 * dt * dt) * acc_in
+            p2 = cstate[i, j, S_Z2] + dt * acc_in
+            innovation = theta - p1
+            cstate[i, j, S_Z1] = p1 + params[i, j, P_L1] * innovation
+            cstate[i, j, S_Z2] = p2 + params[i, j, P_L2] * innovation
+            cstate[i, j, S_Z3] = cstate[i, j, S_Z3] + params[i, j, P_L3] * innovation
+            z3[j] = cstate[i, j, S_Z3]
+        for j in range(ndof):  # control.eso: tau_hat = M_ii z3 (joint) or M z3 (coupled)
+            if coupled:
+                t = 0.0
+                for x in range(ndof):
+                    t += mmat[j, x] * z3[x]
+                tau_hat_v[j] = t
+            else:
+                tau_hat_v[j] = mdiag[j] * z3[j]
         impedance_phase = (flags[i, F_SWITCHED] != 0) and (k % flags[i, F_PERIOD] < flags[i, F_IMP_STEPS])
         valid = k < flags[i, F_NSTEP]
         bad_torque = False
@@ -208,15 +274,7 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
             for w in range(win_start.shape[1]):
                 if win_start[i, w] <= k and k < win_end[i, w]:
                     tau_human += win_torque[i, w, j]
-            # control.eso.eso_step (Eqs. 23-29, current form)
-            acc_in = cstate[i, j, S_Z3] + cstate[i, j, S_ACC_IN]
-            p1 = cstate[i, j, S_Z1] + dt * cstate[i, j, S_Z2] + (0.5 * dt * dt) * acc_in
-            p2 = cstate[i, j, S_Z2] + dt * acc_in
-            innovation = theta - p1
-            cstate[i, j, S_Z1] = p1 + params[i, j, P_L1] * innovation
-            cstate[i, j, S_Z2] = p2 + params[i, j, P_L2] * innovation
-            cstate[i, j, S_Z3] = cstate[i, j, S_Z3] + params[i, j, P_L3] * innovation
-            tau_hat = mdiag[j] * cstate[i, j, S_Z3]
+            tau_hat = tau_hat_v[j]
             # control.hybrid: HIPC_SW resets the admittance state in its impedance phase
             if impedance_phase:
                 theta_d, theta_d_dot = theta, theta_dot
@@ -270,7 +328,7 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
             at_upper = k_rate + (damping / mdiag[j]) * (d_rate - 2.0 * stiffness)
             stable = damping > 0.0 and (k_rate < 0.0 or at_upper < 0.0)
             cstate[i, j, S_PREV_D], cstate[i, j, S_PREV_K] = damping, stiffness
-            cstate[i, j, S_ACC_IN] = (tau - grav[j]) / mdiag[j]
+            u_v[j] = tau - grav[j]
             # control.admittance.admittance_step (Eq. 14, zero-order hold)
             wa = params[i, j, P_KA] * theta_r + tau_hat
             cstate[i, j, S_XD] = params[i, j, P_A00] * theta_d + params[i, j, P_A01] * theta_d_dot + params[i, j, P_AG0] * wa
@@ -283,6 +341,14 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
             sig[j, T_DAMPING], sig[j, T_STIFFNESS] = damping, stiffness
             sig[j, T_SWITCH] = 1.0 if impedance_phase else 0.0
             sat[j], stab[j] = saturated, stable
+        # the ESO's input for the next tick: b0 u with u the applied torque without gravity
+        if coupled:
+            _solve_spd(mmat, u_v, accel_v, work)
+        else:
+            for j in range(ndof):
+                accel_v[j] = u_v[j] / mdiag[j]
+        for j in range(ndof):
+            cstate[i, j, S_ACC_IN] = accel_v[j]
         if bad_torque:  # nothing of this tick is applied or counted
             diverged[i] = True
             diverged_step[i] = k
@@ -388,6 +454,7 @@ class PackedBatch:
         f[:, F_IMP_STEPS] = c.switch_impedance_steps[:, 0]
         f[:, F_MODEL] = [models[id(arm)] for arm in arms]
         f[:, F_NSTEP] = scenarios.nstep
+        f[:, F_COUPLED] = c.coupled_observer[:, 0]
         self.flags = f
         self.win_start, self.win_end, self.win_torque = scenarios.win_start, scenarios.win_end, scenarios.win_torque
         if self.win_start.shape[1] == 0:  # numba needs a non-empty axis to type; an empty window

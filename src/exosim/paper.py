@@ -87,13 +87,14 @@ def reductions(result: BatchResult) -> dict:
     return out
 
 
-def tables_text(result: BatchResult) -> str:
-    """Tables 3 and 4 with the paper's values beside exosim's, and the MAV reductions."""
+def tables_text(result: BatchResult, show_paper: bool = True) -> str:
+    """Tables 3 and 4 with exosim's values (and the paper's beside them if `show_paper`, for the
+    paper's own arm), and the MAV reductions."""
     data = result_json(result)["scenarios"]
     joints = result.joint_names
     lines = []
     for scenario, ctrls in data.items():
-        paper = PAPER_TABLES.get(scenario) if len(joints) == 2 else None
+        paper = PAPER_TABLES.get(scenario) if show_paper and len(joints) == 2 else None
         lines.append(f"{TABLE_NAMES.get(scenario, scenario)}" + ("   cells: exosim | paper" if paper else ""))
         width = 18 if paper else 10
         group = f"  {'':10s}"
@@ -125,8 +126,9 @@ def tables_text(result: BatchResult) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
-def tables_csv(result: BatchResult) -> str:
-    """One row per scenario, controller, joint and metric, with the paper's value where known."""
+def tables_csv(result: BatchResult, show_paper: bool = True) -> str:
+    """One row per scenario, controller, joint and metric, with the paper's value where known
+    (only for the paper's own arm: `show_paper`)."""
     data = result_json(result)["scenarios"]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -135,7 +137,8 @@ def tables_csv(result: BatchResult) -> str:
         for ctrl, entry in ctrls.items():
             for jj, joint in enumerate(entry["joints"]):
                 for m in METRICS:
-                    paper = PAPER_TABLES.get(scenario, {}).get(ctrl, {}).get(m) if len(entry["joints"]) == 2 else None
+                    paper = (PAPER_TABLES.get(scenario, {}).get(ctrl, {}).get(m)
+                             if show_paper and len(entry["joints"]) == 2 else None)
                     v = entry[m][jj]
                     w.writerow([scenario, ctrl, joint, m, "" if v is None else repr(v),
                                 "" if paper is None else paper[jj]])

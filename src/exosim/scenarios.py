@@ -24,6 +24,10 @@ import numpy as np
 from exosim.errors import ConfigError
 
 
+DISTAL_REFERENCE_RAD = 0.30
+"""Case I step / Case II amplitude of joints past the elbow (exosim's choice)."""
+
+
 class ScenarioName(enum.Enum):
     ISOTONIC = "isotonic"
     ACTIVE_ASSISTIVE = "active-assistive"
@@ -89,11 +93,12 @@ class Scenario:
 def paper_scenario(name: ScenarioName | str, ndof: int = 2) -> Scenario:
     """Case I or Case II with the paper's values (and exosim's choices where the paper is silent).
 
-    For an arm with more joints than the paper's two, the extra (distal) joints get the elbow's
-    reference; see docs/fidelity.md.
+    For an arm with more joints than the paper's two, the joints past the elbow (a wrist) get a
+    reference of 0.30 rad (17 degrees of wrist flexion, inside a first-stage rehabilitation range);
+    an arm with one joint gets the shoulder's. See docs/fidelity.md.
     """
     name = ScenarioName.parse(name) if isinstance(name, str) else name
-    pad = lambda v: tuple(v) + (v[-1],) * (ndof - len(v)) if ndof >= len(v) else tuple(v[:ndof])  # noqa: E731
+    pad = lambda v: (tuple(v) + (DISTAL_REFERENCE_RAD,) * max(0, ndof - len(v)))[:ndof]  # noqa: E731
     zeros = (0.0,) * ndof
     if name is ScenarioName.ISOTONIC:
         return Scenario(name=name.value, step_rad=pad((0.55, 0.75)), sine_amplitude_rad=zeros,

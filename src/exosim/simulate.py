@@ -135,7 +135,7 @@ def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int |
     nbatch = len(episodes)
     scen = ScenarioBatch([e.scenario for e in episodes], ndof, dt)
     nstep = int(scen.nstep.max())
-    nominal_m = np.stack([a.rest_mass_diagonal for a in arms])
+    nominal_m = np.stack([a.rest_mass_matrix for a in arms])
     limits = np.stack([a.torque_limits for a in arms])
     controller = HybridController([e.controller for e in episodes], nominal_m, limits, dt)
     models = [a.model for a in arms]
@@ -228,10 +228,10 @@ def _run_reference(arms, scen, controller, models, nstep, record, progress, nthr
         for k in range(nstep):
             theta = np.array([d.qpos[:ndof] for d in datas])
             theta_dot = np.array([d.qvel[:ndof] for d in datas])
-            gravity, mass_diag = _model_terms(tree_groups, arms, theta, nbatch, ndof)
+            gravity, mass_matrix = _model_terms(tree_groups, arms, theta, nbatch, ndof)
             theta_r, theta_r_dot = scen.reference(k)
             tau_human = scen.human_torque(k)
-            out = controller.step(k, theta, theta_dot, theta_r, theta_r_dot, gravity, mass_diag)
+            out = controller.step(k, theta, theta_dot, theta_r, theta_r_dot, gravity, mass_matrix)
 
             bad_torque = ~np.all(np.isfinite(out.tau), axis=1) & ~diverged
             if bad_torque.any():
@@ -281,9 +281,9 @@ def _group_by_tree(arms: Sequence[Arm]):
 
 def _model_terms(groups, arms, theta, nbatch, ndof):
     if len(groups) == 1:
-        return groups[0][0].gravity_and_mass_diagonal(theta)
+        return groups[0][0].gravity_and_mass_matrix(theta)
     gravity = np.empty((nbatch, ndof))
-    mass = np.empty((nbatch, ndof))
+    mass = np.empty((nbatch, ndof, ndof))
     for arm, idx in groups:
-        gravity[idx], mass[idx] = arm.gravity_and_mass_diagonal(theta[idx])
+        gravity[idx], mass[idx] = arm.gravity_and_mass_matrix(theta[idx])
     return gravity, mass

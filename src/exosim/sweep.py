@@ -252,7 +252,7 @@ def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
     scenario = paper_scenario(spec.scenario, arm.ndof)
     controller, scenario = apply_overrides(base, scenario, {**plan.fixed, **spec.values}, str(plan.path))
     try:
-        controller.per_joint("kp", ndof), controller.per_joint("kd", ndof)
+        controller.per_joint("kp", arm.rest_mass_matrix), controller.per_joint("kd", arm.rest_mass_matrix)
         scenario.validate(ndof)
     except ConfigError as exc:
         raise ConfigError(f"{plan.path}: {exc}") from None

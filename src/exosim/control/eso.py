@@ -11,6 +11,14 @@ a predictor with the zero-order-hold model of the chain of integrators, then a c
 newest measurement, the gains placing all three discrete poles at beta = exp(-w h), the image of -w.
 
 The interaction torque estimate is tau_hat = M_ii(theta) z3, in Nm.
+
+The per-joint form treats 1/M_ii as the joint's input gain, but the true direct gain is
+(M^-1)_ii = 1/(M_ii - coupling), larger for arms whose distal links are light against the
+coupling terms M_ij (realistic limbs more than the paper's Table 2 arm). exosim also offers the
+"coupled" observer (ControllerConfig.observer_model): the same three-state ESO per joint, fed with
+the joint accelerations the torques produce, b0 u = M(theta)^-1 u, and scaled back with the whole
+matrix, tau_hat = M(theta) z3. Its z3 then estimates M^-1 (tau_ext - C theta'), so tau_hat
+estimates the human torque up to the Coriolis torque.
 """
 
 from __future__ import annotations
@@ -71,6 +79,16 @@ def eso_step(state: ESOState, theta: np.ndarray, accel_input: np.ndarray, gains:
     p2 = z2 + h * acc
     innovation = theta - p1
     return ESOState(p1 + gains.l1 * innovation, p2 + gains.l2 * innovation, z3 + gains.l3 * innovation)
+
+
+def coupled_accel_input(u: np.ndarray, mass_matrix: np.ndarray) -> np.ndarray:
+    """b0 u = M^-1 u for the coupled observer: u (nbatch, ndof), M (nbatch, ndof, ndof)."""
+    return np.linalg.solve(mass_matrix, u[..., None])[..., 0]
+
+
+def coupled_torque_estimate(z3: np.ndarray, mass_matrix: np.ndarray) -> np.ndarray:
+    """tau_hat = M z3 for the coupled observer, (nbatch, ndof) Nm."""
+    return (mass_matrix @ z3[..., None])[..., 0]
 
 
 class ExtendedStateObserver:

@@ -25,7 +25,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from exosim.control.admittance import AdmittanceDiscretization, AdmittanceState, admittance_step
-from exosim.control.eso import ESOGains, ESOState, eso_step
+from exosim.control.eso import ESOGains, ESOState, coupled_accel_input, coupled_torque_estimate, eso_step
 from exosim.control.impedance import (AdaptiveImpedanceState, adaptive_impedance_step,
                                       impedance_torque, stability_condition)
 from exosim.control.pd import pd_torque
@@ -46,8 +46,36 @@ class ControllerKind(enum.Enum):
         raise ConfigError(f"unknown controller '{name}' (choose from {', '.join(k.value for k in cls)})")
 
 
+OBSERVER_MODELS = ("joint", "coupled")
 PAPER_KP = (600.0, 570.0)   # Nm/rad, shoulder, elbow (Section 5.2, GA_PD)
 PAPER_KD = (100.0, 70.0)    # Nm s/rad
+
+
+def effective_inertia(mass_matrix: np.ndarray) -> np.ndarray:
+    """1 / (M^-1)_jj: the inertia joint j moves against when the other joints are free, (..., ndof)."""
+    return 1.0 / np.diagonal(np.linalg.inv(mass_matrix), axis1=-2, axis2=-1)
+
+
+def default_gains(field: str, rest_mass_matrix: np.ndarray) -> np.ndarray:
+    """The default Kp or Kd of an arm: the paper's, scaled by the joint's effective inertia.
+
+    Joint 0 takes the paper's shoulder gains, every other joint the elbow's, each multiplied by
+    m_j / m_j_paper, with m_j = 1 / (M^-1)_jj at the rest pose (`effective_inertia`). Kp
+    proportional to m keeps w = sqrt(Kp/m), and Kd proportional to m keeps Kd / (2 sqrt(Kp m)) and
+    the discrete stability margin Kd h / m of the 1 kHz loop: every joint gets the closed-loop
+    bandwidth and damping of its counterpart in the paper. (Scaling by M_jj instead fails on
+    realistic limbs: their strong inertial coupling makes m_j several times smaller than M_jj, and
+    Kd h / m passes 2.) The paper's own arm, a ratio of 1 up to rounding, gets its gains exactly.
+    """
+    from exosim.analytic import TwoLinkParams, mass_matrix
+
+    paper = effective_inertia(mass_matrix(TwoLinkParams(), np.zeros((1, 2)))[0])
+    base = np.array(PAPER_KP if field == "kp" else PAPER_KD)
+    m = effective_inertia(np.asarray(rest_mass_matrix, dtype=float))
+    idx = np.minimum(np.arange(len(m)), 1)
+    ratio = m / paper[idx]
+    ratio = np.where(np.abs(ratio - 1.0) < 1e-12, 1.0, ratio)
+    return base[idx] * ratio
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,14 +87,17 @@ class ControllerConfig:
     """
 
     kind: ControllerKind = ControllerKind.HAIPC
-    kp: tuple[float, ...] | None = None            # Nm/rad; None: the paper's 600, 570
-    kd: tuple[float, ...] | None = None            # Nm s/rad; None: the paper's 100, 70
+    kp: tuple[float, ...] | None = None            # Nm/rad; None: `default_gains` (paper: 600, 570)
+    kd: tuple[float, ...] | None = None            # Nm s/rad; None: `default_gains` (paper: 100, 70)
     admittance_mass: float = 1.0                   # Ma, kg m^2
     admittance_stiffness: float = 10.0             # Ka, Nm/rad
     admittance_damping: float | None = None        # Da, Nm s/rad; None: 2 sqrt(Ma Ka)
     impedance_stiffness: float = 200.0             # Ki (HIPC, HIPC_SW), Nm/rad
     impedance_damping_ratio: float = 0.7           # Di = 2 * ratio * sqrt(Ki), as the paper writes it
     observer_bandwidth_factor: float = 6.0         # w_obs = factor * w_c, w_c = sqrt(Kp / M_ii(q0))
+    observer_model: str = "joint"                  # "joint": b0 = 1/M_ii, tau_hat = M_ii z3 (the paper's
+                                                   # per-joint Eqs. 20-22); "coupled": b0 = M(theta)^-1,
+                                                   # tau_hat = M(theta) z3 (module eso)
     rls_forgetting: float = 0.999                  # p per 1 ms step (memory ~ 1 s)
     rls_regularization: float = 1e-4               # q
     rls_beta0: float | None = None                 # beta(0) = beta0 I; None: q (see docs/fidelity.md)
@@ -81,15 +112,12 @@ class ControllerConfig:
     def impedance_damping(self) -> float:
         return 2.0 * self.impedance_damping_ratio * math.sqrt(self.impedance_stiffness)
 
-    def per_joint(self, field: str, ndof: int) -> np.ndarray:
-        """A per-joint gain as a (ndof,) array, validated."""
+    def per_joint(self, field: str, rest_mass_matrix: np.ndarray) -> np.ndarray:
+        """A per-joint gain (kp or kd) as a (ndof,) array, validated; None gives `default_gains`."""
+        ndof = len(rest_mass_matrix)
         value = getattr(self, field)
         if value is None:
-            default = {"kp": PAPER_KP, "kd": PAPER_KD}[field]
-            if len(default) != ndof:
-                raise ConfigError(f"{field} must be given for a model with {ndof} joints "
-                                  f"(the paper's defaults are for 2)")
-            value = default
+            return default_gains(field, rest_mass_matrix)
         arr = np.atleast_1d(np.asarray(value, dtype=float))
         if arr.shape != (ndof,):
             raise ConfigError(f"{field} must have {ndof} values (one per joint), got {arr.size}")
@@ -112,6 +140,8 @@ class ControllerConfig:
                 raise ConfigError(f"{name} must be a positive number, got {v!r}")
         if not 0 < self.rls_forgetting < 1:
             raise ConfigError(f"rls_forgetting must be in (0, 1), got {self.rls_forgetting!r}")
+        if self.observer_model not in OBSERVER_MODELS:
+            raise ConfigError(f"observer_model must be one of {', '.join(OBSERVER_MODELS)}, got {self.observer_model!r}")
         if not 0 <= self.switch_duty <= 1:
             raise ConfigError(f"switch_duty must be in [0, 1], got {self.switch_duty!r}")
 
@@ -138,14 +168,15 @@ class HybridController:
 
     Args:
       configs: one ControllerConfig per episode (nbatch).
-      nominal_mass_diagonal: (nbatch, ndof) M_ii at each model's qpos0, for w_c.
+      rest_mass_matrix: (nbatch, ndof, ndof) M at each model's qpos0 (w_c, default gains).
       torque_limits: (nbatch, ndof, 2) lower/upper motor torque, Nm.
       dt: control period, s.
     """
 
-    def __init__(self, configs: Sequence[ControllerConfig], nominal_mass_diagonal: np.ndarray,
+    def __init__(self, configs: Sequence[ControllerConfig], rest_mass_matrix: np.ndarray,
                  torque_limits: np.ndarray, dt: float):
-        nbatch, ndof = nominal_mass_diagonal.shape
+        nbatch, ndof = rest_mass_matrix.shape[:2]
+        nominal_mass_diagonal = np.diagonal(rest_mass_matrix, axis1=1, axis2=2)
         if len(configs) != nbatch:
             raise ConfigError(f"{len(configs)} controller configs for a batch of {nbatch}")
         for c in configs:
@@ -153,8 +184,15 @@ class HybridController:
         self.dt = dt
         self.configs = tuple(configs)
         col = lambda f: np.array([[f(c)] * ndof for c in configs], dtype=float)  # noqa: E731
-        self.kp = np.stack([c.per_joint("kp", ndof) for c in configs])
-        self.kd = np.stack([c.per_joint("kd", ndof) for c in configs])
+        gains = {}  # default gains per distinct model
+        for name in ("kp", "kd"):
+            rows = []
+            for c, m in zip(configs, rest_mass_matrix):
+                key = (name, getattr(c, name), m.tobytes())
+                if key not in gains:
+                    gains[key] = c.per_joint(name, m)
+                rows.append(gains[key])
+            setattr(self, name, np.stack(rows))
         ma = col(lambda c: c.admittance_mass)
         ka = col(lambda c: c.admittance_stiffness)
         da = col(lambda c: c.admittance_damping if c.admittance_damping is not None
@@ -174,6 +212,7 @@ class HybridController:
         self.damping_rate_max = col(lambda c: c.damping_rate_max)
         kinds = [c.kind for c in configs]
         self.adaptive = np.array([[k is ControllerKind.HAIPC] for k in kinds])
+        self.coupled_observer = np.array([[c.observer_model == "coupled"] for c in configs])
         self.switched = np.array([[k is ControllerKind.HIPC_SW] for k in kinds])
         period = np.array([max(1, round(c.switch_period_s / dt)) for c in configs])
         self.switch_period_steps = period[:, None]
@@ -192,7 +231,7 @@ class HybridController:
         self.prev_damping = np.where(self.adaptive, 0.0, self.fixed_damping)
         self.prev_stiffness = np.where(self.adaptive, 0.0, self.fixed_stiffness)
 
-    def step(self, k: int, theta, theta_dot, theta_r, theta_r_dot, gravity, mass_diagonal) -> ControlOutput:
+    def step(self, k: int, theta, theta_dot, theta_r, theta_r_dot, gravity, mass_matrix) -> ControlOutput:
         """One 1 kHz tick.
 
         Args:
@@ -200,11 +239,13 @@ class HybridController:
           theta, theta_dot: (nbatch, ndof) measured joint state, rad, rad/s.
           theta_r, theta_r_dot: (nbatch, ndof) the exercise's reference, rad, rad/s.
           gravity: (nbatch, ndof) tau_G(theta) from the model, Nm.
-          mass_diagonal: (nbatch, ndof) M_ii(theta) from the model, kg m^2.
+          mass_matrix: (nbatch, ndof, ndof) M(theta) from the model, kg m^2.
         """
         dt = self.dt
+        mass_diagonal = np.diagonal(mass_matrix, axis1=1, axis2=2)
         self.eso = eso_step(self.eso, theta, self.accel_input, self.eso_gains)
-        tau_hat = mass_diagonal * self.eso.z3
+        tau_hat = np.where(self.coupled_observer, coupled_torque_estimate(self.eso.z3, mass_matrix),
+                           mass_diagonal * self.eso.z3)
 
         impedance_phase = self.switched & ((k % self.switch_period_steps) < self.switch_impedance_steps)
         theta_d = np.where(impedance_phase, theta, self.adm.position)
@@ -234,7 +275,8 @@ class HybridController:
         self.prev_damping, self.prev_stiffness = damping, stiffness
 
         # the ESO's input for the next tick: the torque actually applied, without gravity compensation
-        self.accel_input = (tau - gravity) / mass_diagonal
+        u = tau - gravity
+        self.accel_input = np.where(self.coupled_observer, coupled_accel_input(u, mass_matrix), u / mass_diagonal)
         self.adm = admittance_step(AdmittanceState(theta_d, theta_d_dot), theta_r, tau_hat, self.admittance)
         return ControlOutput(tau=tau, tau_pd=tau_pd, tau_impedance=tau_impedance, tau_gravity=gravity,
                              tau_hat=tau_hat, theta_d=theta_d, theta_d_dot=theta_d_dot, damping=damping,

@@ -1,0 +1,190 @@
+"""Arms generated from anthropometric tables: `exosim model --height M --mass KG -o FILE.xml`.
+
+Segment parameters: P. de Leva, "Adjustments to Zatsiorsky-Seluyanov's segment inertia
+parameters", J. Biomech. 29(9):1223-1230, 1996, Table 4 (adults, male and female): segment length
+for the table's mean stature, mass as a fraction of body mass, centre of mass as a fraction of the
+length from the proximal joint, and radii of gyration as fractions of the length. Lengths are
+scaled by stature / mean stature; masses by body mass. Upper arm: shoulder to elbow joint centre;
+forearm: elbow to wrist joint centre; hand: wrist joint centre to the third metacarpale.
+
+The arm moves in the sagittal plane (flexion/extension), so the inertia that acts is the one about
+the medio-lateral (transverse) axis. Each link adds the exoskeleton's own link, a uniform rod over
+the segment of the given mass (default 0.25, 0.20, 0.10 kg: exosim's choice, which with de Leva's
+73 kg male gives 2.23 kg for the upper arm against the paper's 2.25 kg); limb and rod are combined
+by the parallel-axis theorem into one body. The 2-DOF arm's second link is forearm and hand
+together (the hand rigid at the wrist), like the paper's "lower arm".
+
+The model is built with MuJoCo's MjSpec and follows exo_mjcf/shoulder_elbow.xml's conventions:
+angles from the horizontal, hinges about -y in the vertical x-z plane, torque motors with the
+shipped models' limits, visual-only geoms, auto-reset disabled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+
+import mujoco
+
+from exosim.errors import ConfigError
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """One row of de Leva's Table 4."""
+
+    length_m: float           # at the table's mean stature
+    mass_fraction: float      # of body mass
+    com_fraction: float       # of length, from the proximal joint
+    r_sagittal: float         # radius of gyration / length, about the antero-posterior axis
+    r_transverse: float       # about the medio-lateral axis (flexion/extension)
+    r_longitudinal: float     # about the segment's long axis
+
+
+DE_LEVA_1996 = {
+    "male": {"stature_m": 1.741, "body_mass_kg": 73.0, "segments": {
+        "upper_arm": Segment(0.2817, 0.0271, 0.5772, 0.285, 0.269, 0.158),
+        "forearm": Segment(0.2689, 0.0162, 0.4574, 0.276, 0.265, 0.121),
+        "hand": Segment(0.0862, 0.0061, 0.7900, 0.628, 0.513, 0.401)}},
+    "female": {"stature_m": 1.735, "body_mass_kg": 61.9, "segments": {
+        "upper_arm": Segment(0.2751, 0.0255, 0.5754, 0.278, 0.260, 0.148),
+        "forearm": Segment(0.2643, 0.0138, 0.4559, 0.261, 0.257, 0.094),
+        "hand": Segment(0.0780, 0.0056, 0.7474, 0.531, 0.454, 0.335)}},
+}
+DEFAULT_EXO_LINK_MASS_KG = (0.25, 0.20, 0.10)
+JOINTS = ("shoulder", "elbow", "wrist")
+RANGES_DEG = ((-90.0, 150.0), (-20.0, 145.0), (-70.0, 80.0))
+TORQUE_LIMITS_NM = (60.0, 40.0, 15.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Link:
+    """A rigid link of the generated arm: length to the next joint, mass, CoM, inertias."""
+
+    name: str
+    length_m: float
+    mass_kg: float
+    com_m: float                  # from the proximal joint, along the link
+    inertia_flexion: float        # about the CoM, medio-lateral axis, kg m^2
+    inertia_sagittal: float       # about the CoM, antero-posterior axis
+    inertia_longitudinal: float   # about the long axis
+
+
+def _limb_part(seg: Segment, height: float, stature: float, body_mass: float, offset: float = 0.0):
+    """(mass, com, I_flex, I_sag, I_long) of a scaled segment whose proximal end is at `offset`."""
+    length = seg.length_m * height / stature
+    m = seg.mass_fraction * body_mass
+    return (m, offset + seg.com_fraction * length, m * (seg.r_transverse * length) ** 2,
+            m * (seg.r_sagittal * length) ** 2, m * (seg.r_longitudinal * length) ** 2, length)
+
+
+def _combine(parts):
+    """Parallel-axis combination of point-mass-plus-inertia parts along one line."""
+    mass = sum(p[0] for p in parts)
+    com = sum(p[0] * p[1] for p in parts) / mass
+    flex = sum(p[2] + p[0] * (p[1] - com) ** 2 for p in parts)
+    sag = sum(p[3] + p[0] * (p[1] - com) ** 2 for p in parts)
+    long_ = sum(p[4] for p in parts)
+    return mass, com, flex, sag, long_
+
+
+def arm_links(height_m: float, mass_kg: float, sex: str = "male", dof: int = 2,
+              exo_link_mass_kg=DEFAULT_EXO_LINK_MASS_KG) -> list[Link]:
+    """The links of a generated arm. Raises ConfigError for values outside the supported range."""
+    if sex not in DE_LEVA_1996:
+        raise ConfigError(f"--sex must be one of {', '.join(DE_LEVA_1996)}, got '{sex}'")
+    if not (isinstance(height_m, (int, float)) and math.isfinite(height_m) and 1.0 <= height_m <= 2.3):
+        raise ConfigError(f"--height must be a stature in metres between 1.0 and 2.3, got {height_m!r}")
+    if not (isinstance(mass_kg, (int, float)) and math.isfinite(mass_kg) and 25.0 <= mass_kg <= 250.0):
+        raise ConfigError(f"--mass must be a body mass in kg between 25 and 250, got {mass_kg!r}")
+    if dof not in (2, 3):
+        raise ConfigError(f"--dof must be 2 or 3, got {dof!r}")
+    exo = tuple(float(m) for m in exo_link_mass_kg)
+    if len(exo) != 3 or not all(math.isfinite(m) and m >= 0 for m in exo):
+        raise ConfigError(f"--exo-mass must be 3 non-negative numbers (upper arm, forearm, hand), got {exo_link_mass_kg!r}")
+    table = DE_LEVA_1996[sex]
+    stature = table["stature_m"]  # lengths scale with stature; masses with the subject's body mass
+    segs = table["segments"]
+    links = []
+    for i, name in enumerate(("upper_arm", "forearm")):
+        part = _limb_part(segs[name], height_m, stature, mass_kg)
+        length = part[5]
+        rod = (exo[i], length / 2, exo[i] * length**2 / 12, exo[i] * length**2 / 12, 0.0)
+        parts = [part[:5], rod]
+        if name == "forearm" and dof == 2:  # the hand rides on the forearm
+            hand = _limb_part(segs["hand"], height_m, stature, mass_kg, offset=length)
+            hrod = (exo[2], length + hand[5] / 2, exo[2] * hand[5] ** 2 / 12, exo[2] * hand[5] ** 2 / 12, 0.0)
+            parts += [hand[:5], hrod]
+        links.append(Link(name, length, *_combine(parts)))
+    if dof == 3:
+        hand = _limb_part(segs["hand"], height_m, stature, mass_kg)
+        length = hand[5]
+        rod = (exo[2], length / 2, exo[2] * length**2 / 12, exo[2] * length**2 / 12, 0.0)
+        links.append(Link("hand", length, *_combine([hand[:5], rod])))
+    return links
+
+
+def build_spec(links: list[Link], name: str = "generated_arm") -> mujoco.MjSpec:
+    """An MjSpec of the arm: one body per link, a hinge and a torque motor per joint."""
+    spec = mujoco.MjSpec()
+    spec.modelname = name
+    spec.compiler.degree = False
+    spec.option.timestep = 0.001
+    spec.option.gravity = [0.0, 0.0, -9.81]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    colors = {"frame": (0.35, 0.35, 0.4, 1), "link": (0.85, 0.55, 0.2, 1), "motor": (0.15, 0.15, 0.18, 1),
+              "limb": (0.95, 0.8, 0.7, 0.45)}
+    for mat, rgba in colors.items():
+        spec.add_material(name=mat, rgba=rgba)
+    world = spec.worldbody
+    world.add_light(pos=[0, -1.5, 1.5], dir=[0, 1, -1])
+    world.add_geom(name="frame_post", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[-0.06, 0, -0.25],
+                   size=[0.02, 0.04, 0.30], material="frame", contype=0, conaffinity=0, density=0)
+    parent, pos = world, [0.0, 0.0, 0.0]
+    radius = {"upper_arm": 0.045, "forearm": 0.035, "hand": 0.025}
+    for j, link in enumerate(links):
+        body = parent.add_body(name=link.name, pos=pos)
+        lo, hi = (math.radians(v) for v in RANGES_DEG[j])
+        body.add_joint(name=JOINTS[j], type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0], range=[lo, hi],
+                       limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+        body.explicitinertial = True
+        body.mass = link.mass_kg
+        body.ipos = [link.com_m, 0.0, 0.0]
+        # body frame: x along the link, y the hinge axis (flexion), z antero-posterior
+        body.inertia = [link.inertia_longitudinal, link.inertia_flexion, link.inertia_sagittal]
+        geom = dict(contype=0, conaffinity=0, density=0, group=1)
+        body.add_geom(name=f"{link.name}_link", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                      fromto=[0, -0.05, 0, link.length_m, -0.05, 0], size=[0.012, 0, 0], material="link", **geom)
+        body.add_geom(name=f"{link.name}_limb", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                      fromto=[0.02, 0, 0, max(0.021, link.length_m - 0.02), 0, 0], size=[radius[link.name], 0, 0],
+                      material="limb", **geom)
+        body.add_geom(name=f"{JOINTS[j]}_motor", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                      fromto=[0, -0.07, 0, 0, -0.02, 0], size=[0.04 - 0.008 * j, 0, 0], material="motor", **geom)
+        act = spec.add_actuator(name=f"{JOINTS[j]}_motor", target=JOINTS[j], trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_motor()
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = [-TORQUE_LIMITS_NM[j], TORQUE_LIMITS_NM[j]]
+        parent, pos = body, [link.length_m, 0.0, 0.0]
+    return spec
+
+
+def write_model(path: pathlib.Path, height_m: float, mass_kg: float, sex: str = "male", dof: int = 2,
+                exo_link_mass_kg=DEFAULT_EXO_LINK_MASS_KG) -> list[Link]:
+    """Generate the arm and write its MJCF (atomically). Returns its links."""
+    links = arm_links(height_m, mass_kg, sex, dof, exo_link_mass_kg)
+    spec = build_spec(links, name=f"{sex}_{height_m:.2f}m_{mass_kg:.0f}kg_{dof}dof")
+    spec.compile()
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(spec.to_xml())
+    tmp.replace(path)
+    return links
+
+
+def link_table(links: list[Link]) -> str:
+    rows = [f"{'link':10s} {'length m':>9s} {'mass kg':>8s} {'CoM m':>7s} {'I_flex kg m2':>13s}"]
+    rows += [f"{l.name:10s} {l.length_m:9.4f} {l.mass_kg:8.4f} {l.com_m:7.4f} {l.inertia_flexion:13.6f}" for l in links]
+    return "\n".join(rows)

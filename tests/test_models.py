@@ -1,0 +1,166 @@
+"""Model swap: generated arms, the 3-DOF model, gravity compensation on any arm, refused models."""
+
+import dataclasses
+import pathlib
+
+import mujoco
+import numpy as np
+import pytest
+
+from exosim.anthropometry import DE_LEVA_1996, arm_links, write_model
+from exosim.arm import PAPER_MODEL, load_arm
+from exosim.control.hybrid import ControllerConfig, ControllerKind, default_gains
+from exosim.errors import ConfigError, ModelError
+from exosim.scenarios import paper_scenario
+from exosim.simulate import Episode, simulate
+
+WRIST_MODEL = PAPER_MODEL.parent / "shoulder_elbow_wrist.xml"
+
+
+def test_generated_links_follow_de_leva():
+    links = arm_links(1.741, 73.0, "male", 3, (0.0, 0.0, 0.0))  # no exoskeleton: the table itself
+    seg = DE_LEVA_1996["male"]["segments"]
+    for link, name in zip(links, ("upper_arm", "forearm", "hand")):
+        s = seg[name]
+        assert link.length_m == pytest.approx(s.length_m)  # mean stature: the table's length
+        assert link.mass_kg == pytest.approx(s.mass_fraction * 73.0)
+        assert link.com_m == pytest.approx(s.com_fraction * s.length_m)
+        assert link.inertia_flexion == pytest.approx(link.mass_kg * (s.r_transverse * s.length_m) ** 2)
+    taller = arm_links(1.741 * 1.1, 73.0, "male", 3, (0.0, 0.0, 0.0))
+    assert taller[0].length_m == pytest.approx(1.1 * links[0].length_m)
+
+
+def test_exoskeleton_link_is_a_uniform_rod_added_by_parallel_axes():
+    bare = arm_links(1.70, 70.0, "female", 3, (0.0, 0.0, 0.0))[0]
+    with_exo = arm_links(1.70, 70.0, "female", 3, (0.3, 0.0, 0.0))[0]
+    rod_com = bare.length_m / 2
+    m = bare.mass_kg + 0.3
+    com = (bare.mass_kg * bare.com_m + 0.3 * rod_com) / m
+    inertia = (bare.inertia_flexion + bare.mass_kg * (bare.com_m - com) ** 2
+               + 0.3 * bare.length_m**2 / 12 + 0.3 * (rod_com - com) ** 2)
+    assert with_exo.mass_kg == pytest.approx(m)
+    assert with_exo.com_m == pytest.approx(com)
+    assert with_exo.inertia_flexion == pytest.approx(inertia)
+
+
+@pytest.mark.parametrize("dof", [2, 3])
+def test_written_model_matches_its_links(tmp_path, dof):
+    """MJCF numbers are printed to 6 significant digits: rtol 1e-5."""
+    links = write_model(tmp_path / "arm.xml", 1.58, 55.0, "female", dof)
+    arm = load_arm(tmp_path / "arm.xml")
+    m = arm.model
+    assert arm.ndof == dof == len(links)
+    for b, link in enumerate(links, start=1):
+        assert m.body_mass[b] == pytest.approx(link.mass_kg, rel=1e-5)
+        assert m.body_ipos[b][0] == pytest.approx(link.com_m, rel=1e-5)
+        assert sorted(m.body_inertia[b]) == pytest.approx(sorted([link.inertia_flexion, link.inertia_sagittal,
+                                                                  link.inertia_longitudinal]), rel=1e-5)
+        if b > 1:
+            assert m.body_pos[b][0] == pytest.approx(links[b - 2].length_m, rel=1e-5)
+    assert m.opt.timestep == 0.001
+
+
+@pytest.mark.parametrize("model", ["paper", "wrist", "generated"])
+def test_gravity_compensation_holds_any_model_still_at_any_pose(model, tmp_path, rng):
+    path = {"paper": PAPER_MODEL, "wrist": WRIST_MODEL}.get(model)
+    if path is None:
+        path = tmp_path / "gen.xml"
+        write_model(path, 1.85, 95.0, "male", 3)
+    arm = load_arm(path)
+    m, d = arm.model, mujoco.MjData(arm.model)
+    lo, hi = arm.joint_ranges[:, 0] + 0.1, arm.joint_ranges[:, 1] - 0.1
+    for _ in range(5):
+        q0 = rng.uniform(lo, hi)
+        gravity, _ = arm.gravity_and_mass_matrix(q0[None])
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = q0
+        d.ctrl[arm.actuator_of_joint] = gravity[0] / arm.gear
+        for _ in range(1000):
+            mujoco.mj_step(m, d)
+        np.testing.assert_allclose(d.qpos, q0, atol=1e-9)
+
+
+@pytest.mark.parametrize("model", ["wrist", "generated"])
+def test_every_controller_runs_on_other_arms(model, tmp_path):
+    path = WRIST_MODEL if model == "wrist" else tmp_path / "gen.xml"
+    if model == "generated":
+        write_model(path, 1.62, 60.0, "female", 2)
+    arm = load_arm(path)
+    scen = dataclasses.replace(paper_scenario("isotonic", arm.ndof), duration_s=3.0)
+    r = simulate([Episode(arm, scen, ControllerConfig(kind=k), k.value) for k in ControllerKind])
+    assert not r.diverged.any()
+    for i in range(3):
+        assert np.all(np.isfinite(r.traces["tau"][i]))
+    haipc = r.names.index("haipc")
+    # HAIPC settles on the reference of every joint, the distal ones included
+    np.testing.assert_allclose(r.traces["q"][haipc][2900], r.traces["q_reference"][haipc][2900], atol=np.radians(0.5))
+
+
+def test_default_gains_keep_the_papers_bandwidth(tmp_path):
+    arm = load_arm(PAPER_MODEL)
+    assert default_gains("kp", arm.rest_mass_matrix).tolist() == [600.0, 570.0]
+    assert default_gains("kd", arm.rest_mass_matrix).tolist() == [100.0, 70.0]
+    wrist = load_arm(WRIST_MODEL)
+    kp = default_gains("kp", wrist.rest_mass_matrix)
+    m_eff = 1 / np.diag(np.linalg.inv(wrist.rest_mass_matrix))
+    paper_m = 1 / np.diag(np.linalg.inv(arm.rest_mass_matrix))
+    np.testing.assert_allclose(kp / m_eff, [600 / paper_m[0], 570 / paper_m[1], 570 / paper_m[1]], rtol=1e-12)
+
+
+def test_other_timestep_runs_at_1ms_with_a_notice(tmp_path):
+    text = PAPER_MODEL.read_text().replace('timestep="0.001"', 'timestep="0.002"')
+    (tmp_path / "common").mkdir()
+    (tmp_path / "common" / "visual.xml").write_text((PAPER_MODEL.parent / "common" / "visual.xml").read_text())
+    (tmp_path / "m.xml").write_text(text)
+    notices = []
+    arm = load_arm(tmp_path / "m.xml", notify=notices.append)
+    assert arm.model.opt.timestep == 0.001 and "1 kHz" in notices[0]
+
+
+MINIMAL = """<mujoco><option timestep="0.001"/><worldbody>
+  <body name="link"><joint name="j" {joint}/><inertial pos="0.1 0 0" mass="{mass}" diaginertia="{inertia}"/></body>
+  </worldbody><actuator>{actuator}</actuator></mujoco>"""
+
+
+def _minimal(tmp_path, joint='type="hinge" axis="0 1 0"', mass="1", inertia="0.01 0.01 0.01",
+             actuator='<motor joint="j" ctrlrange="-5 5"/>'):
+    p = tmp_path / "m.xml"
+    p.write_text(MINIMAL.format(joint=joint, mass=mass, inertia=inertia, actuator=actuator))
+    return p
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    (dict(joint='type="free"'), "is a free joint"),
+    (dict(joint='type="ball"'), "is a ball joint"),
+    (dict(joint='type="slide" axis="1 0 0"'), "is a slide joint"),
+    (dict(actuator=""), "joint 'j' has no actuator"),
+    (dict(actuator='<position joint="j" kp="10" ctrlrange="-1 1"/>'), "is not a torque motor"),
+    (dict(actuator='<motor joint="j"/>'), "has no ctrlrange"),
+    (dict(mass="nan"), "mass and inertia of moving bodies must be larger"),  # MuJoCo's own check
+    (dict(mass="0"), "mass and inertia of moving bodies must be larger"),
+    (dict(inertia="inf 1 1"), "inertia must satisfy"),
+    (dict(joint='type="hinge" axis="0 nan 0"'), "joint axes has a NaN or infinite value"),  # exosim's
+    (dict(actuator='<motor joint="j" ctrlrange="-5 inf"/>'), "actuator ranges has a NaN or infinite value"),
+])
+def test_each_refused_model_has_its_own_error(tmp_path, kwargs, needle):
+    with pytest.raises(ModelError) as info:
+        load_arm(_minimal(tmp_path, **kwargs))
+    assert needle in str(info.value) and "m.xml" in str(info.value)
+
+
+def test_unparsable_and_missing_models(tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body>")
+    with pytest.raises(ModelError, match="cannot parse model"):
+        load_arm(bad)
+    with pytest.raises(ModelError, match="model file not found"):
+        load_arm(tmp_path / "none.xml")
+
+
+def test_model_command_rejects_bad_values():
+    with pytest.raises(ConfigError, match="--height"):
+        arm_links(0.2, 70.0)
+    with pytest.raises(ConfigError, match="--sex"):
+        arm_links(1.7, 70.0, "other")
+    with pytest.raises(ConfigError, match="--dof"):
+        arm_links(1.7, 70.0, "male", 4)
