@@ -1,0 +1,98 @@
+"""Geometry study: the three controllers across a cohort of adult arms, as one sweep.
+
+    .venv/bin/python experiments/geometry_study.py [--out results/geometry] [--dof 2]
+
+Generates one arm per cohort member with `exosim model` (de Leva 1996 segments + exoskeleton links),
+runs both exercises with HAIPC, HIPC and HIPC_SW on every arm as one sweep (default gains: the
+paper's, scaled by each joint's effective inertia), then writes a table (table.md, table.csv) and a
+plot (metrics_vs_stature.png) of how each metric moves with arm size.
+
+The cohort: women and men near the 5th, 50th and 95th percentiles of adult stature, each with a
+body mass near the median for that stature (round values close to the US adult anthropometric
+reference data, CDC NHANES 2015-2018; replace them with your own cohort's). They only set the arm's
+size; nothing here is fitted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import pathlib
+import sys
+
+import numpy as np
+
+from exosim.anthropometry import write_model
+from exosim.sweep import load_plan, run_sweep
+
+COHORT = [  # (label, sex, stature m, body mass kg)
+    ("F05", "female", 1.52, 52.0), ("F50", "female", 1.62, 66.0), ("F95", "female", 1.73, 85.0),
+    ("M05", "male", 1.64, 62.0), ("M50", "male", 1.76, 82.0), ("M95", "male", 1.88, 105.0),
+]
+METRICS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/geometry"))
+    parser.add_argument("--dof", type=int, default=2, choices=(2, 3))
+    args = parser.parse_args(argv)
+    out = args.out.resolve()
+    models = out / "models"
+    for label, sex, height, mass in COHORT:
+        write_model(models / f"{label}.xml", height, mass, sex, args.dof)
+    sweep_file = out / "geometry.toml"
+    sweep_file.write_text(
+        "# written by experiments/geometry_study.py\n"
+        'name = "geometry-study"\n'
+        f"models = [{', '.join(repr('models/' + c[0] + '.xml') for c in COHORT)}]\n"
+        'scenarios = ["isotonic", "active-assistive"]\ncontrollers = ["haipc", "hipc", "hipcsw"]\n')
+    plan = load_plan(sweep_file)
+    run_sweep(plan, out / "sweep")
+    with open(out / "sweep" / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    joints = [c[len("control_mav_nm_"):] for c in rows[0] if c.startswith("control_mav_nm_")]
+    by_label = {c[0]: c for c in COHORT}
+
+    table = [["arm", "stature_m", "mass_kg", "scenario", "controller"]
+             + [f"{m}_{j}" for m in METRICS for j in joints] + ["diverged"]]
+    for r in rows:
+        label = pathlib.Path(r["model"]).stem
+        _, _, height, mass = by_label[label]
+        table.append([label, height, mass, r["scenario"], r["controller"]]
+                     + [float(r[f"{m}_{j}"]) for m in METRICS for j in joints] + [r["diverged"]])
+    with open(out / "table.csv", "w", newline="") as f:
+        csv.writer(f).writerows(table)
+    lines = ["| " + " | ".join(map(str, table[0])) + " |", "|" + " --- |" * len(table[0])]
+    for row in table[1:]:
+        lines.append("| " + " | ".join(f"{v:.4f}" if isinstance(v, float) and v < 50 else str(v) for v in row) + " |")
+    (out / "table.md").write_text("\n".join(lines) + "\n")
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(len(METRICS), len(joints), figsize=(5 * len(joints), 3.2 * len(METRICS)), squeeze=False)
+    colors = {"haipc": "tab:blue", "hipc": "tab:orange", "hipcsw": "tab:green"}
+    for mi, metric in enumerate(METRICS):
+        for ji, joint in enumerate(joints):
+            ax = axes[mi, ji]
+            for ctrl, color in colors.items():
+                for sex, marker in (("female", "o"), ("male", "s")):
+                    pts = sorted((by_label[pathlib.Path(r["model"]).stem][2], float(r[f"{metric}_{joint}"]))
+                                 for r in rows if r["controller"] == ctrl and r["scenario"] == "isotonic"
+                                 and by_label[pathlib.Path(r["model"]).stem][1] == sex)
+                    x, y = np.array(pts).T
+                    ax.plot(x, y, marker=marker, color=color, label=f"{ctrl} {sex}")
+            ax.set_title(f"{metric} ({joint}), Case I", fontsize=9)
+            ax.set_xlabel("stature (m)")
+            ax.set_yscale("log")
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out / "metrics_vs_stature.png", dpi=110)
+    print(f"wrote {out / 'table.md'}, {out / 'table.csv'}, {out / 'metrics_vs_stature.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
