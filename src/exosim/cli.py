@@ -55,6 +55,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
     p.add_argument("--kp", default=None, help="PD proportional gains, one per joint, e.g. 600,570 (Nm/rad)")
     p.add_argument("--kd", default=None, help="PD derivative gains, one per joint, e.g. 100,70 (Nm s/rad)")
+    p.add_argument("--gains", type=pathlib.Path, default=None, metavar="FILE.toml",
+                   help="PD gains from `exosim tune --out` (--kp/--kd override it)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a controller parameter (e.g. rls_forgetting=0.995) or a scenario "
                         "one (e.g. scenario.sine_period_s=10); see docs/fidelity.md")
@@ -87,6 +89,22 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser("sweep", help="many episodes over grids and seeded draws; resumable")
     sweep.add_argument("file", type=pathlib.Path, help="sweep file (TOML); keys in docs/sweeps.md")
     sweep.add_argument("--out", type=pathlib.Path, default=None, help="default: results/sweeps/FILE-STEM")
+    sweep.add_argument("--gains", type=pathlib.Path, default=None, metavar="FILE.toml",
+                       help="PD gains from `exosim tune --out` for every episode (the file's kp/kd keys win)")
+    tune = sub.add_parser("tune", help="evolutionary tuning of the PD gains (the paper's GA_PD)")
+    tune.add_argument("--scenario", default="isotonic")
+    tune.add_argument("--controller", default="haipc")
+    tune.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
+    tune.add_argument("--population", type=int, default=24, help="members per generation (one batch)")
+    tune.add_argument("--generations", type=int, default=20)
+    tune.add_argument("--seed", type=int, default=0)
+    tune.add_argument("--kp-bounds", default="50,1500", help="LOW,HIGH for every joint, Nm/rad")
+    tune.add_argument("--kd-bounds", default="5,300", help="LOW,HIGH for every joint, Nm s/rad")
+    tune.add_argument("--control-weight", type=float, default=0.01, help="cost per Nm of control MAV (in deg of MAE)")
+    tune.add_argument("--saturation-weight", type=float, default=10.0)
+    tune.add_argument("--divergence-penalty", type=float, default=1000.0)
+    tune.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/tuned_gains.toml"))
+    tune.add_argument("--json", action="store_true")
     bench = sub.add_parser("bench", help="closed-loop speed against MuJoCo's own, as ratios")
     bench.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
     bench.add_argument("--batch-size", type=int, default=1024)
@@ -99,6 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
 def _base_config(args, ndof):
     from exosim.control.hybrid import ControllerConfig
     cfg = ControllerConfig()
+    if getattr(args, "gains", None) is not None:
+        from exosim.tune import read_gains
+        kp, kd = read_gains(args.gains, ndof)
+        cfg = dataclasses.replace(cfg, kp=kp, kd=kd)
     if args.kp is not None:
         cfg = dataclasses.replace(cfg, kp=_parse_number_list(args.kp, "--kp"))
     if args.kd is not None:
@@ -201,6 +223,51 @@ def cmd_paper(args) -> int:
     return 1 if result.diverged.any() else 0
 
 
+def cmd_tune(args) -> int:
+    from tqdm import tqdm
+
+    from exosim.arm import PAPER_MODEL, load_arm
+    from exosim.tune import TuneSettings, tune, write_gains
+
+    def bounds(text, what):
+        v = _parse_number_list(text, what)
+        if len(v) != 2:
+            raise ConfigError(f"{what} must be LOW,HIGH, got '{text}'")
+        return v
+    settings = TuneSettings(scenario=args.scenario, controller=args.controller, population=args.population,
+                            generations=args.generations, seed=args.seed,
+                            kp_bounds=bounds(args.kp_bounds, "--kp-bounds"), kd_bounds=bounds(args.kd_bounds, "--kd-bounds"),
+                            control_weight=args.control_weight, saturation_weight=args.saturation_weight,
+                            divergence_penalty=args.divergence_penalty)
+    settings.validate()
+    arm = load_arm(args.model or PAPER_MODEL)
+    bar = tqdm(total=settings.generations, unit="gen", desc="tune", file=sys.stderr, disable=None)
+
+    def progress(gen, best):
+        bar.set_postfix(best_cost=f"{best:.5f}")
+        bar.update(1)
+    t0 = time.perf_counter()
+    summary = tune(arm, settings, progress=progress)
+    bar.close()
+    wall = time.perf_counter() - t0
+    write_gains(args.out, summary)
+    if args.json:
+        print(json.dumps({**summary, "wall_s": wall}, indent=2))
+    else:
+        g, t = summary["gains"], summary["tuning"]
+        print(f"tuned {settings.controller} on {settings.scenario}, {arm.path.name}: {t['evaluations']} episodes "
+              f"in {wall:.1f} s (seed {settings.seed})")
+        print(f"  cost {t['cost']:.6f} (start {t['start_cost']:.6f}); J = {t['cost_function']}")
+        for name in ("kp", "kd"):
+            print(f"  {name}: " + ", ".join(f"{j} {v:.1f}" for j, v in zip(g['joints'], g[name]))
+                  + "   (start " + ", ".join(f"{v:.1f}" for v in t[f'start_{name}']) + ")")
+        for key in ("position_mae_deg", "torque_mae_nm", "control_mav_nm"):
+            tm, sm = summary["metrics"]["tuned"][key], summary["metrics"]["start"][key]
+            print(f"  {key:18s} tuned " + ", ".join(f"{v:.4f}" for v in tm) + "   start " + ", ".join(f"{v:.4f}" for v in sm))
+        print(f"wrote {args.out} (use it with --gains)")
+    return 0
+
+
 def cmd_model(args) -> int:
     from exosim.anthropometry import link_table, write_model
 
@@ -217,7 +284,7 @@ def cmd_sweep(args) -> int:
 
     from exosim.sweep import load_plan, run_sweep
 
-    plan = load_plan(args.file)
+    plan = load_plan(args.file, gains=args.gains)
     out = args.out or pathlib.Path("results/sweeps") / args.file.stem
     bar = tqdm(total=len(plan.episodes), unit="episode", desc=args.file.stem, file=sys.stderr, disable=None,
                bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} [{elapsed}<{remaining}]")
@@ -253,7 +320,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        handler = {"run": cmd_run, "paper": cmd_paper, "bench": cmd_bench, "sweep": cmd_sweep, "model": cmd_model}[args.command]
+        handler = {"run": cmd_run, "paper": cmd_paper, "bench": cmd_bench, "sweep": cmd_sweep, "model": cmd_model, "tune": cmd_tune}[args.command]
         return handler(args)
     except ExosimError as exc:
         print(f"exosim: error: {exc}", file=sys.stderr)

@@ -109,8 +109,11 @@ def _is_per_joint(key: str) -> bool:
     return key in PER_JOINT_CONTROLLER_KEYS or key[len("scenario."):] in PER_JOINT_SCENARIO_KEYS
 
 
-def load_plan(path: pathlib.Path) -> SweepPlan:
-    """Parse and validate a sweep file; expand it into episodes. Raises ConfigError naming the key."""
+def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPlan:
+    """Parse and validate a sweep file; expand it into episodes. Raises ConfigError naming the key.
+
+    `gains`: a gains file (`exosim tune --out`) whose kp, kd apply to every episode unless the
+    sweep file sets them ([controller], [grid] or [random])."""
     path = pathlib.Path(path)
     if not path.is_file():
         raise ConfigError(f"sweep file not found: {path}")
@@ -171,6 +174,11 @@ def load_plan(path: pathlib.Path) -> SweepPlan:
     for key, value in table("scenario").items():
         check_key("scenario." + key, f"{where} [scenario]")
         fixed["scenario." + key] = value
+
+    if gains is not None:
+        from exosim.tune import read_gains
+        kp, kd = read_gains(gains, next(iter(arms.values())).ndof)
+        fixed = {"kp": list(kp), "kd": list(kd), **fixed}
 
     grid = table("grid")
     for key, values in grid.items():

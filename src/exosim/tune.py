@@ -1,0 +1,177 @@
+"""`exosim tune`: evolutionary tuning of the PD gains (the paper's GA_PD), on the batch engine.
+
+The paper tuned Kp and Kd with a genetic algorithm but gives no cost function. exosim uses SciPy's
+differential evolution (`scipy.optimize.differential_evolution`), an evolutionary algorithm for
+bounded continuous parameters like these, rather than a GA library: it is already a dependency,
+well kept, seeded through one `numpy.random.Generator`, and with `vectorized=True` it hands over a
+whole generation at once, which exosim evaluates as one batch of episodes. Selection is greedy per
+member, so the best cost never rises, and the starting gains are a member of the first
+generation: the result is never worse than the start.
+
+Cost of one episode (stated here, in the docs and in the output file):
+
+    J = sum_j position_mae_deg_j
+        + control_weight    * sum_j control_mav_nm_j
+        + saturation_weight * sum_j saturation_fraction_j
+        + divergence_penalty * diverged
+
+with the metrics of Tables 3 and 4 (exosim.metrics). A diverged episode's metrics cover only its
+ticks before the divergence, so the penalty must dominate: the default is 1000.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+from typing import Callable
+
+import numpy as np
+import scipy.optimize
+import tomli_w
+
+from exosim.arm import Arm
+from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.errors import ConfigError
+from exosim.paper import write_atomic
+from exosim.scenarios import ScenarioName, paper_scenario
+from exosim.simulate import Episode, simulate
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneSettings:
+    scenario: str = "isotonic"
+    controller: str = "haipc"
+    population: int = 24
+    generations: int = 20
+    seed: int = 0
+    kp_bounds: tuple[float, float] = (50.0, 1500.0)     # Nm/rad, every joint
+    kd_bounds: tuple[float, float] = (5.0, 300.0)       # Nm s/rad, every joint
+    control_weight: float = 0.01                        # deg of position MAE per Nm of control MAV
+    saturation_weight: float = 10.0
+    divergence_penalty: float = 1000.0
+
+    def validate(self) -> None:
+        ScenarioName.parse(self.scenario)
+        ControllerKind.parse(self.controller)
+        for name in ("population", "generations"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (5 if name == "population" else 1):
+                raise ConfigError(f"--{name} must be an integer of at least {5 if name == 'population' else 1}, got {v!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"--seed must be a non-negative integer, got {self.seed!r}")
+        for name in ("kp_bounds", "kd_bounds"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+                raise ConfigError(f"--{name.replace('_', '-')} must be LOW,HIGH with 0 < LOW < HIGH, got {lo:g},{hi:g}")
+        for name in ("control_weight", "saturation_weight", "divergence_penalty"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"--{name.replace('_', '-')} must be a non-negative number, got {v!r}")
+
+
+def episode_cost(metrics: dict, diverged: np.ndarray, s: TuneSettings) -> np.ndarray:
+    """J per episode of a batch (see the module doc), (nbatch,)."""
+    return (metrics["position_mae_deg"].sum(axis=1)
+            + s.control_weight * metrics["control_mav_nm"].sum(axis=1)
+            + s.saturation_weight * metrics["saturation_fraction"].sum(axis=1)
+            + s.divergence_penalty * diverged.astype(float))
+
+
+def _episodes(arm: Arm, s: TuneSettings, gains: np.ndarray, base: ControllerConfig):
+    ndof = arm.ndof
+    scenario = paper_scenario(s.scenario, ndof)
+    kind = ControllerKind.parse(s.controller)
+    return [Episode(arm, scenario, dataclasses.replace(base, kind=kind, kp=tuple(g[:ndof]), kd=tuple(g[ndof:])),
+                    f"{s.scenario}/{s.controller}") for g in gains]
+
+
+def evaluate(arm: Arm, s: TuneSettings, gains: np.ndarray, base: ControllerConfig = ControllerConfig()):
+    """Simulate one episode per gain vector (rows [kp..., kd...]) as one batch: (cost, result)."""
+    result = simulate(_episodes(arm, s, gains, base), record=False)
+    return episode_cost(result.metrics, result.diverged, s), result
+
+
+def tune(arm: Arm, s: TuneSettings, *, start: ControllerConfig = ControllerConfig(),
+         progress: Callable[[int, float], None] | None = None) -> dict:
+    """Run the evolution. Returns the JSON/TOML-ready summary (gains, cost, settings, metrics)."""
+    s.validate()
+    ndof = arm.ndof
+    x0 = np.concatenate([start.per_joint("kp", arm.rest_mass_matrix), start.per_joint("kd", arm.rest_mass_matrix)])
+    lo = np.array([s.kp_bounds[0]] * ndof + [s.kd_bounds[0]] * ndof)
+    hi = np.array([s.kp_bounds[1]] * ndof + [s.kd_bounds[1]] * ndof)
+    x0 = np.clip(x0, lo, hi)
+    rng = np.random.default_rng(s.seed)
+    init = lo + rng.random((s.population, 2 * ndof)) * (hi - lo)
+    init[0] = x0  # the starting gains compete in the first generation
+    evaluations = []
+
+    def batch_cost(x):  # x: (nparam, S) from scipy's vectorized mode
+        cost, _ = evaluate(arm, s, x.T, start)
+        evaluations.append(len(cost))
+        return cost
+
+    generation = [0]
+
+    def callback(intermediate_result):  # scipy passes the OptimizeResult by this parameter name
+        generation[0] += 1
+        if progress:
+            progress(generation[0], float(intermediate_result.fun))
+
+    res = scipy.optimize.differential_evolution(
+        batch_cost, list(zip(lo, hi)), maxiter=s.generations, popsize=1, init=init, rng=rng,
+        polish=False, tol=0.0, atol=0.0, vectorized=True, updating="deferred", callback=callback)
+    best = res.x
+    (start_cost, best_cost), result = evaluate(arm, s, np.stack([x0, best]), start)
+    joints = list(arm.joint_names)
+
+    def metrics_of(i):
+        return {k: [float(v) for v in result.metrics[k][i]] for k in ("position_mae_deg", "torque_mae_nm",
+                                                                     "control_mav_nm", "saturation_fraction")}
+    return {
+        "gains": {"joints": joints, "kp": [float(v) for v in best[:ndof]], "kd": [float(v) for v in best[ndof:]]},
+        "tuning": {
+            "cost": float(best_cost), "start_cost": float(start_cost),
+            "start_kp": [float(v) for v in x0[:ndof]], "start_kd": [float(v) for v in x0[ndof:]],
+            "cost_function": ("sum_j position_mae_deg + control_weight * sum_j control_mav_nm + "
+                              "saturation_weight * sum_j saturation_fraction + divergence_penalty * diverged"),
+            "optimizer": "scipy.optimize.differential_evolution (best1bin, vectorized, polish off)",
+            "seed": s.seed, "scenario": s.scenario, "controller": s.controller, "model": str(arm.path),
+            "population": s.population, "generations": s.generations, "evaluations": int(sum(evaluations)),
+            "kp_bounds": list(s.kp_bounds), "kd_bounds": list(s.kd_bounds),
+            "control_weight": s.control_weight, "saturation_weight": s.saturation_weight,
+            "divergence_penalty": s.divergence_penalty,
+        },
+        "metrics": {"tuned": metrics_of(1), "start": metrics_of(0)},
+    }
+
+
+def write_gains(path: pathlib.Path, summary: dict) -> None:
+    write_atomic(pathlib.Path(path), tomli_w.dumps(summary))
+
+
+def read_gains(path: pathlib.Path, ndof: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The kp, kd of a gains file (`exosim tune --out`), checked against the arm's joint count."""
+    import tomllib
+
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ConfigError(f"gains file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    gains = data.get("gains")
+    if not isinstance(gains, dict):
+        raise ConfigError(f"{path}: missing [gains] table")
+    unknown = set(gains) - {"joints", "kp", "kd"}
+    if unknown:
+        raise ConfigError(f"{path}: unknown key '{sorted(unknown)[0]}' in [gains] (known: joints, kp, kd)")
+    out = []
+    for key in ("kp", "kd"):
+        v = gains.get(key)
+        if (not isinstance(v, list) or len(v) != ndof
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0 for x in v)):
+            raise ConfigError(f"{path}: [gains] {key} must be {ndof} positive numbers (one per joint), got {v!r}")
+        out.append(tuple(float(x) for x in v))
+    return out[0], out[1]
