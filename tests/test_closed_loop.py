@@ -8,7 +8,10 @@ import pytest
 
 from exosim.arm import arm_from_model
 from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
+
+MONITOR = SafetyConfig(mode="monitor")
 from exosim.simulate import Episode, simulate
 
 
@@ -19,7 +22,8 @@ def _short_isotonic(duration=4.0):
 
 @pytest.fixture(scope="module")
 def three_controllers(arm):
-    eps = [Episode(arm, _short_isotonic(), ControllerConfig(kind=k), k.value) for k in ControllerKind]
+    # the supervisor only monitors: these tests look at the control laws themselves
+    eps = [Episode(arm, _short_isotonic(), ControllerConfig(kind=k), k.value, MONITOR) for k in ControllerKind]
     return simulate(eps, record=True)
 
 

@@ -49,7 +49,8 @@ def test_expansion_and_columns(tmp_path):
     header = rows[0]
     assert header[:5] == ["episode", "model", "scenario", "controller", "sample"]
     assert "kp_shoulder" in header and "impedance_stiffness" in header
-    assert "control_mav_nm_elbow" in header and header[-3:] == ["diverged", "diverged_time_s", "diverged_reason"]
+    assert "control_mav_nm_elbow" in header and header[-6:] == ["diverged", "diverged_time_s", "diverged_reason",
+                                                                "safety_stop", "safety_stop_time_s", "safety_stop_reason"]
     assert [int(r[0]) for r in rows[1:]] == list(range(8))
     k = header.index("impedance_stiffness")
     draws = {r[4]: r[k] for r in rows[1:]}

@@ -61,6 +61,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                    help="override a controller parameter (e.g. rls_forgetting=0.995) or a scenario "
                         "one (e.g. scenario.sine_period_s=10); see docs/fidelity.md")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout only")
+    p.add_argument("--safety", default=None, metavar="MODE",
+                   help="safety supervisor: stop (run's default), monitor (paper's default) or off")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -151,7 +153,9 @@ def cmd_run(args) -> int:
     arm = load_arm(args.model or PAPER_MODEL)
     cfg = dataclasses.replace(_base_config(args, arm.ndof), kind=kind)
     cfg, scenario = _apply_settings(args.set, cfg, paper_scenario(scenario_name, arm.ndof))
-    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{kind.value}")
+    from exosim.safety import SafetyConfig, SafetyMode
+    mode = SafetyMode.parse(args.safety).name.lower() if args.safety else "stop"
+    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{kind.value}", SafetyConfig(mode=mode))
     if args.rerun is not None and args.rerun.suffix != ".rrd":
         raise ConfigError(f"--rerun takes a file name ending in .rrd, got '{args.rerun}'")
     bar, update = _progress(round(scenario.duration_s * 1000), ep.name)
@@ -169,11 +173,15 @@ def cmd_run(args) -> int:
         entry = data["scenarios"][scenario_name.value][kind.value]
         print(f"{ep.name} on {arm.path.name}: {scenario.duration_s:g} s simulated in {wall:.2f} s")
         for key in ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
-                    "stability_fraction"):
+                    "stability_fraction", "range_breach_fraction", "speed_breach_fraction",
+                    "interaction_breach_fraction"):
             vals = ", ".join(f"{j} {'nan' if v is None else f'{v:.4f}'}" for j, v in zip(entry["joints"], entry[key]))
             print(f"  {key:22s} {vals}")
         if entry["diverged"]:
             print(f"  DIVERGED at {entry['diverged_time_s']} s: {entry['diverged_reason']}")
+        if entry["safety_stop"]:
+            print(f"  SAFETY STOP at {entry['safety_stop_time_s']} s: {entry['safety_stop_reason']} "
+                  "(motors hold with gravity compensation and damping from then on)")
     return 1 if result.diverged.any() else 0
 
 
@@ -189,7 +197,9 @@ def cmd_paper(args) -> int:
     for name in ScenarioName:  # --set overrides apply to both exercises
         cfg, scenario = _apply_settings(args.set, base, paper_scenario(name, arm.ndof))
         scenarios.append(scenario)
-    episodes = comparison_episodes(arm, scenarios, cfg)
+    from exosim.safety import SafetyConfig, SafetyMode
+    mode = SafetyMode.parse(args.safety).name.lower() if args.safety else "monitor"
+    episodes = comparison_episodes(arm, scenarios, cfg, SafetyConfig(mode=mode))
     want_figures = not args.no_figures
     nstep = max(round(e.scenario.duration_s * 1000) for e in episodes)
     bar, update = _progress(nstep, f"{len(episodes)} episodes")

@@ -44,18 +44,21 @@ CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_A
 # params columns
 (P_KP, P_KD, P_A00, P_A01, P_A10, P_A11, P_AG0, P_AG1, P_KA, P_L1, P_L2, P_L3, P_DFIX, P_KFIX,
  P_RLS_P, P_RLS_Q, P_DMAX, P_KMAX, P_DRATE, P_KRATE, P_TLO, P_THI, P_GEAR, P_STEP, P_HALF_AMP,
- P_OMEGA) = range(26)
-NPARAM = 26
+ P_OMEGA, P_ROM_LO, P_ROM_HI, P_SPEED_MAX, P_INTERACTION_MAX) = range(30)
+NPARAM = 30
 # flags columns
-F_ADAPTIVE, F_SWITCHED, F_PERIOD, F_IMP_STEPS, F_MODEL, F_NSTEP, F_COUPLED = range(7)
-NFLAG = 7
+F_ADAPTIVE, F_SWITCHED, F_PERIOD, F_IMP_STEPS, F_MODEL, F_NSTEP, F_COUPLED, F_SAFETY = range(8)
+NFLAG = 8
 # controller state columns
 (S_Z1, S_Z2, S_Z3, S_XD, S_VD, S_SIG_D, S_SIG_K, S_B11, S_B12, S_B22, S_DHAT, S_KHAT, S_ACC_IN,
  S_PREV_D, S_PREV_K) = range(15)
 NCSTATE = 15
 # metric accumulators
-A_POS, A_TORQUE, A_CONTROL, A_SAT, A_STABLE, A_COUNT = range(6)
-NACC = 6
+A_POS, A_TORQUE, A_CONTROL, A_SAT, A_STABLE, A_COUNT, A_RANGE, A_SPEED, A_INTERACTION = range(9)
+NACC = 9
+# safety modes and breaches: exosim.safety.SafetyMode, exosim.safety.Breach
+MODE_STOP = 2
+B_RANGE, B_SPEED, B_INTERACTION = 1, 2, 3
 # divergence reasons
 R_NONE, R_TORQUE, R_STATE, R_SPEED = range(4)
 # trace columns, in simulate.TRACE_SIGNALS order
@@ -197,7 +200,7 @@ def _solve_spd(a, rhs, out, work):
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, speed_limit, params,
                    flags, cstate, acc, win_start, win_end, win_torque, act_of_joint, nu, control,
-                   traces, record, diverged, diverged_step, reason, tree_parent, tree_pos, tree_rot,
+                   traces, record, diverged, diverged_step, reason, stop_step, stop_code, stop_joint, tree_parent, tree_pos, tree_rot,
                    tree_dof, tree_jpos, tree_jaxis, tree_qpos0, tree_mass, tree_com, tree_inertia,
                    tree_moved, tree_armature, tree_gravity, dt):
     """Episode i through ticks [k0, k1): model terms, exercise, controller stack, MuJoCo step.
@@ -222,6 +225,7 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
     tau_hat_v = np.empty(ndof)
     u_v = np.empty(ndof)
     accel_v = np.empty(ndof)
+    breach = np.zeros(ndof, dtype=np.int64)
     q = np.empty(ndof)
     sig = np.empty((ndof, NSIG))
     sat = np.empty(ndof, dtype=np.bool_)
@@ -260,8 +264,23 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
                 tau_hat_v[j] = t
             else:
                 tau_hat_v[j] = mdiag[j] * z3[j]
-        impedance_phase = (flags[i, F_SWITCHED] != 0) and (k % flags[i, F_PERIOD] < flags[i, F_IMP_STEPS])
+        # exosim.safety.breaches, then the latch of the protective stop
         valid = k < flags[i, F_NSTEP]
+        for j in range(ndof):
+            breach[j] = 0
+            if flags[i, F_SAFETY] == 0:
+                continue
+            th, thd = state[i, qpos_at + j], state[i, qvel_at + j]
+            if th < params[i, j, P_ROM_LO] or th > params[i, j, P_ROM_HI]:
+                breach[j] = B_RANGE
+            elif abs(thd) > params[i, j, P_SPEED_MAX]:
+                breach[j] = B_SPEED
+            elif abs(tau_hat_v[j]) > params[i, j, P_INTERACTION_MAX]:
+                breach[j] = B_INTERACTION
+            if breach[j] != 0 and flags[i, F_SAFETY] == MODE_STOP and stop_step[i] < 0:
+                stop_step[i], stop_code[i], stop_joint[i] = k, breach[j], j
+        stopped = stop_step[i] >= 0
+        impedance_phase = (flags[i, F_SWITCHED] != 0) and (k % flags[i, F_PERIOD] < flags[i, F_IMP_STEPS])
         bad_torque = False
         for j in range(ndof):
             theta = state[i, qpos_at + j]
@@ -320,6 +339,9 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
             else:
                 tau_imp = damping * e_dot + stiffness * e
             command = tau_pd + tau_imp - tau_hat + grav[j]  # Eq. 10 plus tau_G
+            if stopped:  # exosim.safety.protective_torque
+                tau_pd, tau_imp = 0.0, 0.0
+                command = grav[j] - params[i, j, P_KD] * theta_dot
             tau = min(max(command, params[i, j, P_TLO]), params[i, j, P_THI])
             saturated = tau != command
             # control.impedance.stability_condition (Section 4.4)
@@ -364,6 +386,12 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
                 acc[i, j, A_SAT] += 1.0 if sat[j] else 0.0
                 acc[i, j, A_STABLE] += 1.0 if stab[j] else 0.0
                 acc[i, j, A_COUNT] += 1.0
+                if breach[j] == B_RANGE:
+                    acc[i, j, A_RANGE] += 1.0
+                elif breach[j] == B_SPEED:
+                    acc[i, j, A_SPEED] += 1.0
+                elif breach[j] == B_INTERACTION:
+                    acc[i, j, A_INTERACTION] += 1.0
                 if record:
                     for c in range(NSIG):
                         traces[i, k, j, c] = sig[j, c]
@@ -395,7 +423,8 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
 @numba.njit(cache=True, nogil=True, parallel=True)
 def run_block(k0, k1, model_ptr, data_ptr, chunk_start, state, scratch, qpos_at, qvel_at,
               speed_limit, params, flags, cstate, acc, win_start, win_end, win_torque, act_of_joint,
-              nu, control, traces, record, diverged, diverged_step, reason, tree_parent, tree_pos,
+              nu, control, traces, record, diverged, diverged_step, reason, stop_step, stop_code,
+              stop_joint, tree_parent, tree_pos,
               tree_rot, tree_dof, tree_jpos, tree_jaxis, tree_qpos0, tree_mass, tree_com,
               tree_inertia, tree_moved, tree_armature, tree_gravity, dt):
     """Advance every episode through ticks [k0, k1).
@@ -414,7 +443,7 @@ def run_block(k0, k1, model_ptr, data_ptr, chunk_start, state, scratch, qpos_at,
             _episode_block(i, k0, k1, model_ptr[i], data_ptr[c], state, scratch, qpos_at, qvel_at,
                            speed_limit, params, flags, cstate, acc, win_start, win_end, win_torque,
                            act_of_joint, nu, control, traces, record, diverged, diverged_step, reason,
-                           tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
+                           stop_step, stop_code, stop_joint, tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
                            tree_qpos0, tree_mass, tree_com, tree_inertia, tree_moved, tree_armature,
                            tree_gravity, dt)
 
@@ -422,9 +451,9 @@ def run_block(k0, k1, model_ptr, data_ptr, chunk_start, state, scratch, qpos_at,
 class PackedBatch:
     """The numpy reference objects of a batch, packed into the kernel's flat arrays."""
 
-    def __init__(self, arms, controller, scenarios):
+    def __init__(self, arms, controller, scenarios, safety_arrays):
         """Args: arms (nbatch Arms), controller (control.hybrid.HybridController), scenarios
-        (scenarios.ScenarioBatch), all for the same batch."""
+        (scenarios.ScenarioBatch), safety_arrays (simulate._safety_arrays), all for one batch."""
         nbatch, ndof = controller.kp.shape
         c, a = controller, controller.admittance
         p = np.zeros((nbatch, ndof, NPARAM))
@@ -437,6 +466,8 @@ class PackedBatch:
             P_TLO: c.lower, P_THI: c.upper, P_GEAR: np.stack([arm.gear for arm in arms]),
             P_STEP: scenarios.step, P_HALF_AMP: 0.5 * scenarios.amplitude,
             P_OMEGA: np.broadcast_to(scenarios.omega, (nbatch, ndof)),
+            P_ROM_LO: safety_arrays[0][..., 0], P_ROM_HI: safety_arrays[0][..., 1],
+            P_SPEED_MAX: safety_arrays[1], P_INTERACTION_MAX: safety_arrays[2],
         }
         for col, value in columns.items():
             p[:, :, col] = value
@@ -455,6 +486,7 @@ class PackedBatch:
         f[:, F_MODEL] = [models[id(arm)] for arm in arms]
         f[:, F_NSTEP] = scenarios.nstep
         f[:, F_COUPLED] = c.coupled_observer[:, 0]
+        f[:, F_SAFETY] = safety_arrays[3]
         self.flags = f
         self.win_start, self.win_end, self.win_torque = scenarios.win_start, scenarios.win_end, scenarios.win_torque
         if self.win_start.shape[1] == 0:  # numba needs a non-empty axis to type; an empty window

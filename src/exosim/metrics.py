@@ -4,8 +4,9 @@ Per episode and joint, over every 1 ms tick of the episode:
   position_mae_deg   mean |theta - theta_d|, degrees (tracking of the desired trajectory)
   torque_mae_nm      mean |tau_hat - tau_ext|, Nm (ESO estimate against the applied human torque)
   control_mav_nm     mean |tau - tau_G|, Nm (motor torque without the gravity compensator)
-and, beyond the tables: the share of ticks at a torque limit, and the share of ticks at which the
-Section 4.4 stability condition holds.
+and, beyond the tables: the share of ticks at a torque limit, the share of ticks at which the
+Section 4.4 stability condition holds, and the share of ticks at which the safety supervisor saw
+each kind of breach (range of motion, joint speed, interaction torque; exosim.safety).
 """
 
 from __future__ import annotations
@@ -29,16 +30,20 @@ class MetricAccumulator:
         self.control_abs = np.zeros(shape)
         self.saturated = np.zeros(shape)
         self.stable = np.zeros(shape)
+        self.breach = {kind: np.zeros(shape) for kind in ("range", "speed", "interaction")}
         self.count = np.zeros((self.nbatch, 1))
 
-    def add(self, valid, theta, theta_d, tau_hat, tau_human, tau, tau_gravity, saturated, stable) -> None:
-        """Accumulate one tick for the episodes where `valid` (nbatch, 1) is true."""
+    def add(self, valid, theta, theta_d, tau_hat, tau_human, tau, tau_gravity, saturated, stable, breach) -> None:
+        """Accumulate one tick for the episodes where `valid` (nbatch, 1) is true; `breach`
+        (nbatch, ndof) holds exosim.safety.Breach codes."""
         w = valid.astype(float)
         self.position_abs += w * np.abs(theta - theta_d)
         self.torque_abs += w * np.abs(tau_hat - tau_human)
         self.control_abs += w * np.abs(tau - tau_gravity)
         self.saturated += w * saturated
         self.stable += w * stable
+        for code, kind in enumerate(("range", "speed", "interaction"), start=1):
+            self.breach[kind] += w * (breach == code)
         self.count += w
 
     def result(self) -> dict[str, np.ndarray]:
@@ -50,6 +55,7 @@ class MetricAccumulator:
             "control_mav_nm": self.control_abs / n,
             "saturation_fraction": self.saturated / n,
             "stability_fraction": self.stable / n,
+            **{f"{kind}_breach_fraction": v / n for kind, v in self.breach.items()},
         }
 
 

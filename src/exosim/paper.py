@@ -18,6 +18,7 @@ import numpy as np
 from exosim.arm import Arm
 from exosim.control.hybrid import ControllerConfig, ControllerKind
 from exosim.metrics import reduction_percent
+from exosim.safety import SafetyConfig
 from exosim.scenarios import Scenario, ScenarioName, paper_scenario
 from exosim.simulate import BatchResult, Episode
 
@@ -46,11 +47,16 @@ CONTROLLER_LABELS = {"haipc": "HAIPC", "hipc": "HIPC", "hipcsw": "HIPC_SW"}
 
 
 def comparison_episodes(arm: Arm, scenarios: Sequence[Scenario] | None = None,
-                        base: ControllerConfig = ControllerConfig()) -> list[Episode]:
-    """Every scenario (default: Case I and Case II) with each of the three controllers."""
+                        base: ControllerConfig = ControllerConfig(),
+                        safety: SafetyConfig = SafetyConfig(mode="monitor")) -> list[Episode]:
+    """Every scenario (default: Case I and Case II) with each of the three controllers.
+
+    The safety supervisor only monitors by default here: the paper's simulations had none, and a
+    protective stop would end HIPC_SW's Case I in its first 10 ms (its start-up estimate exceeds
+    the 8 Nm interaction limit)."""
     import dataclasses
     scenarios = scenarios or [paper_scenario(s, arm.ndof) for s in ScenarioName]
-    return [Episode(arm, s, dataclasses.replace(base, kind=k), f"{s.name}/{k.value}")
+    return [Episode(arm, s, dataclasses.replace(base, kind=k), f"{s.name}/{k.value}", safety)
             for s in scenarios for k in ControllerKind]
 
 
@@ -65,6 +71,9 @@ def result_json(result: BatchResult) -> dict:
         entry["diverged"] = bool(result.diverged[i])
         entry["diverged_time_s"] = _finite_or_none(result.diverged_time_s[i])
         entry["diverged_reason"] = result.diverged_reason[i] or None
+        entry["safety_stop"] = bool(result.safety_stop[i])
+        entry["safety_stop_time_s"] = _finite_or_none(result.safety_stop_time_s[i])
+        entry["safety_stop_reason"] = result.safety_stop_reason[i] or None
         out["scenarios"].setdefault(scenario, {})[controller] = entry
     return out
 
@@ -115,6 +124,8 @@ def tables_text(result: BatchResult, show_paper: bool = True) -> str:
                     row += f" {cell:<{width}s}"
             if entry["diverged"]:
                 row += f"  DIVERGED at {entry['diverged_time_s']} s: {entry['diverged_reason']}"
+            if entry["safety_stop"]:
+                row += f"  SAFETY STOP at {entry['safety_stop_time_s']} s: {entry['safety_stop_reason']}"
             lines.append(row.rstrip())
         red = reductions(result).get(scenario, {})
         for other, vals in red.items():

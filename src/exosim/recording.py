@@ -173,6 +173,10 @@ def _events(result: BatchResult, i: int, valid: int, limits: np.ndarray):
                            f"[{limits[j, 0]:g}, {limits[j, 1]:g}] Nm", "WARN"))
     if result.diverged[i]:
         events.append((valid, f"DIVERGED: {result.diverged_reason[i]}", "ERROR"))
+    if result.safety_stop[i]:
+        k = int(round(result.safety_stop_time_s[i] / result.dt))
+        events.append((k, f"SAFETY STOP: {result.safety_stop_reason[i]}; motors hold with gravity compensation "
+                          "and damping", "ERROR"))
     return events
 
 
@@ -205,12 +209,16 @@ def write_recording(result: BatchResult, i: int, episode: Episode, path: pathlib
     rec.log("/run/units", rr.TextDocument(f"# Units\nOne series per joint ({', '.join(joints)}).\n\n{units}",
                                           media_type="text/markdown"), static=True)
     params = {"episode": result.names[i], "model": str(episode.arm.path),
+              "safety": _jsonable(dataclasses.asdict(episode.safety)),
               "controller": _jsonable(dataclasses.asdict(episode.controller)),
               "scenario": _jsonable(dataclasses.asdict(episode.scenario))}
     metrics = {k: dict(zip(joints, map(float, v[i]))) for k, v in result.metrics.items()}
     metrics["diverged"] = bool(result.diverged[i])
     metrics["diverged_time_s"] = None if not result.diverged[i] else float(result.diverged_time_s[i])
     metrics["diverged_reason"] = result.diverged_reason[i] or None
+    metrics["safety_stop"] = bool(result.safety_stop[i])
+    metrics["safety_stop_time_s"] = None if not result.safety_stop[i] else float(result.safety_stop_time_s[i])
+    metrics["safety_stop_reason"] = result.safety_stop_reason[i] or None
     rec.log("/run/parameters", rr.TextDocument("```json\n" + json.dumps(params, indent=2) + "\n```",
                                                media_type="text/markdown"), static=True)
     rec.log("/run/metrics", rr.TextDocument("```json\n" + json.dumps(metrics, indent=2) + "\n```",

@@ -32,9 +32,11 @@ import mujoco
 import numpy as np
 
 from exosim.arm import CONTROL_TIMESTEP_S, Arm
+from exosim import safety
 from exosim.control.hybrid import ControllerConfig, HybridController
 from exosim.errors import ConfigError
 from exosim.metrics import MetricAccumulator
+from exosim.safety import SafetyConfig
 from exosim.scenarios import Scenario, ScenarioBatch
 
 DIVERGENCE_SPEED = 1e3
@@ -54,6 +56,7 @@ class Episode:
     scenario: Scenario
     controller: ControllerConfig
     name: str = ""
+    safety: SafetyConfig = SafetyConfig()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +72,7 @@ class BatchResult:
       diverged_reason: (nbatch,) str, "" if not diverged.
       traces: signal name -> (nbatch, nstep, ndof), or None if not recorded.
       time_s: (nstep,) tick times.
+      safety_stop, safety_stop_time_s, safety_stop_reason: the supervisor's protective stops.
     """
 
     names: tuple[str, ...]
@@ -81,6 +85,9 @@ class BatchResult:
     diverged_reason: tuple[str, ...]
     traces: dict | None
     time_s: np.ndarray
+    safety_stop: np.ndarray = None          # (nbatch,) bool: a protective stop latched
+    safety_stop_time_s: np.ndarray = None   # (nbatch,) s, NaN if none
+    safety_stop_reason: tuple = ()          # (nbatch,) str: which limit at which joint
 
 
 def _check_compatible(models: Sequence[mujoco.MjModel]) -> None:
@@ -141,20 +148,22 @@ def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int |
     models = [a.model for a in arms]
     _check_compatible(models)
     run = _run_compiled if engine == "compiled" else _run_reference
-    metrics, traces, diverged, diverged_step, reasons = run(
-        arms, scen, controller, models, nstep, record, progress, nthread)
+    metrics, traces, diverged, diverged_step, reasons, stop_step, stop_reason = run(
+        episodes, scen, controller, models, nstep, record, progress, nthread)
     return BatchResult(
         names=tuple(e.name for e in episodes), joint_names=arms[0].joint_names, dt=dt, nstep=nstep,
         metrics=metrics, diverged=diverged,
         diverged_time_s=np.where(diverged, diverged_step * dt, np.nan),
-        diverged_reason=tuple(reasons), traces=traces, time_s=np.arange(nstep) * dt)
+        diverged_reason=tuple(reasons), traces=traces, time_s=np.arange(nstep) * dt,
+        safety_stop=stop_step >= 0, safety_stop_time_s=np.where(stop_step >= 0, stop_step * dt, np.nan),
+        safety_stop_reason=tuple(stop_reason))
 
 
 BLOCK_TICKS = 1000
 """The compiled engine returns to Python every this many ticks (progress, Ctrl-C)."""
 
 
-def _run_compiled(arms, scen, controller, models, nstep, record, progress, nthread):
+def _run_compiled(episodes, scen, controller, models, nstep, record, progress, nthread):
     import numba
 
     from exosim import kernel
@@ -168,7 +177,9 @@ def _run_compiled(arms, scen, controller, models, nstep, record, progress, nthre
     numba.set_num_threads(nthread)
     chunk_start = np.linspace(0, nbatch, nthread + 1).round().astype(np.int64)
     chunk_data = [mujoco.MjData(models[chunk_start[c]]) for c in range(nthread)]
-    packed = kernel.PackedBatch(arms, controller, scen)
+    arms = [e.arm for e in episodes]
+    safety_arrays = _safety_arrays(episodes, arms)
+    packed = kernel.PackedBatch(arms, controller, scen, safety_arrays)
     cstate = packed.initial_controller_state(state[:, qpos_at:qpos_at + ndof],
                                              state[:, qvel_at:qvel_at + ndof], controller.rls_beta0)
     acc = np.zeros((nbatch, ndof, kernel.NACC))
@@ -176,6 +187,9 @@ def _run_compiled(arms, scen, controller, models, nstep, record, progress, nthre
     diverged = np.zeros(nbatch, dtype=np.bool_)
     diverged_step = np.full(nbatch, -1, dtype=np.int64)
     reason = np.zeros(nbatch, dtype=np.int64)
+    stop_step = np.full(nbatch, -1, dtype=np.int64)
+    stop_code = np.zeros(nbatch, dtype=np.int64)
+    stop_joint = np.zeros(nbatch, dtype=np.int64)
     nu = m0.nu
     control = np.zeros((nbatch, nu + ndof))
     t = packed.tree
@@ -184,7 +198,7 @@ def _run_compiled(arms, scen, controller, models, nstep, record, progress, nthre
     args = (model_ptr, data_ptr, chunk_start, state, np.empty_like(state), qpos_at, qvel_at,
             DIVERGENCE_SPEED, packed.params, packed.flags, cstate, acc, packed.win_start, packed.win_end,
             packed.win_torque, packed.act_of_joint, nu, control, traces, record, diverged,
-            diverged_step, reason, t["parent"], t["pos"], t["rot"], t["dof"], t["jpos"], t["jaxis"],
+            diverged_step, reason, stop_step, stop_code, stop_joint, t["parent"], t["pos"], t["rot"], t["dof"], t["jpos"], t["jaxis"],
             t["qpos0"], t["mass"], t["com"], t["inertia"], t["moved"], t["armature"], t["gravity"],
             controller.dt)
     for k0 in range(0, nstep, BLOCK_TICKS):
@@ -199,13 +213,19 @@ def _run_compiled(arms, scen, controller, models, nstep, record, progress, nthre
         "control_mav_nm": acc[..., kernel.A_CONTROL] / n,
         "saturation_fraction": acc[..., kernel.A_SAT] / n,
         "stability_fraction": acc[..., kernel.A_STABLE] / n,
+        "range_breach_fraction": acc[..., kernel.A_RANGE] / n,
+        "speed_breach_fraction": acc[..., kernel.A_SPEED] / n,
+        "interaction_breach_fraction": acc[..., kernel.A_INTERACTION] / n,
     }
     trace_dict = {name: traces[..., c] for c, name in enumerate(TRACE_SIGNALS)} if record else None
     reasons = [kernel.REASONS[r].format(limit=DIVERGENCE_SPEED) for r in reason]
-    return metrics, trace_dict, diverged, diverged_step, reasons
+    stop_reason = [f"{safety.BREACH_TEXT[safety.Breach(c)]} at {arms[i].joint_names[j]}" if st >= 0 else ""
+                   for i, (st, c, j) in enumerate(zip(stop_step, stop_code, stop_joint))]
+    return metrics, trace_dict, diverged, diverged_step, reasons, stop_step, stop_reason
 
 
-def _run_reference(arms, scen, controller, models, nstep, record, progress, nthread):
+def _run_reference(episodes, scen, controller, models, nstep, record, progress, nthread):
+    arms = [e.arm for e in episodes]
     nbatch, ndof = controller.kp.shape
     full = mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART
     datas = []
@@ -223,6 +243,9 @@ def _run_reference(arms, scen, controller, models, nstep, record, progress, nthr
     diverged_step = np.full(nbatch, -1)
     reasons = [""] * nbatch
     episode_len = scen.nstep[:, None]
+    rom, speed_limit, interaction_limit, safety_mode = _safety_arrays(episodes, arms)
+    stop_step = np.full(nbatch, -1)
+    stop_reason = [""] * nbatch
 
     with np.errstate(all="ignore"):
         for k in range(nstep):
@@ -231,14 +254,22 @@ def _run_reference(arms, scen, controller, models, nstep, record, progress, nthr
             gravity, mass_matrix = _model_terms(tree_groups, arms, theta, nbatch, ndof)
             theta_r, theta_r_dot = scen.reference(k)
             tau_human = scen.human_torque(k)
-            out = controller.step(k, theta, theta_dot, theta_r, theta_r_dot, gravity, mass_matrix)
+            tau_hat = controller.observe(theta, mass_matrix)
+            breach = safety.breaches(theta, theta_dot, tau_hat, rom[..., 0], rom[..., 1], speed_limit, interaction_limit)
+            breach = np.where(safety_mode[:, None] == safety.SafetyMode.OFF, 0, breach)
+            new_stop = (safety_mode == safety.SafetyMode.STOP) & (stop_step < 0) & np.any(breach > 0, axis=1) & ~diverged
+            for i in np.flatnonzero(new_stop):
+                j = int(np.flatnonzero(breach[i])[0])
+                stop_step[i], stop_reason[i] = k, f"{safety.BREACH_TEXT[safety.Breach(breach[i, j])]} at {arms[i].joint_names[j]}"
+            stopped = (stop_step >= 0)[:, None]
+            out = controller.step(k, theta, theta_dot, theta_r, theta_r_dot, gravity, mass_matrix, stopped)
 
             bad_torque = ~np.all(np.isfinite(out.tau), axis=1) & ~diverged
             if bad_torque.any():
                 _mark(bad_torque, k, "non-finite motor torque from the controller", diverged, diverged_step, reasons)
             valid = (~diverged[:, None]) & (k < episode_len)
             acc.add(valid, theta, out.theta_d, out.tau_hat, tau_human, out.tau, gravity,
-                    out.saturated, out.stable)
+                    out.saturated, out.stable, breach)
             if record:
                 live = valid[:, 0]
                 for name, value in (("q", theta), ("qd", theta_dot), ("q_reference", theta_r),
@@ -261,7 +292,20 @@ def _run_reference(arms, scen, controller, models, nstep, record, progress, nthr
                           diverged_step, reasons)
             if progress is not None and (k + 1) % 100 == 0:
                 progress(k + 1)
-    return acc.result(), traces, diverged, diverged_step, reasons
+    return acc.result(), traces, diverged, diverged_step, reasons, stop_step, stop_reason
+
+
+def _safety_arrays(episodes, arms):
+    """Per-episode supervisor limits: rom (nbatch, ndof, 2) rad, speed and interaction limits
+    (nbatch, ndof), mode (nbatch,)."""
+    for e in episodes:
+        e.safety.validate()
+    rom = np.stack([e.safety.limits(a.joint_ranges) for e, a in zip(episodes, arms)])
+    ndof = rom.shape[1]
+    speed = np.array([[e.safety.speed_limit_rad_s] * ndof for e in episodes])
+    interaction = np.array([[e.safety.interaction_limit_nm] * ndof for e in episodes])
+    mode = np.array([int(safety.SafetyMode.parse(e.safety.mode)) for e in episodes])
+    return rom, speed, interaction, mode
 
 
 def _mark(which, k, reason, diverged, diverged_step, reasons) -> None:

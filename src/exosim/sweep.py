@@ -17,6 +17,12 @@ The sweep file, key by key (every key optional unless said; unknown keys are err
     [scenario]                          # fixed overrides of the exercise, without the prefix
     duration_s = 10.0
 
+    [safety]                            # the supervisor (exosim.safety); default: mode "stop"
+    mode = "monitor"                    # stop, monitor or off
+    speed_limit_rad_s = 3.14
+    interaction_limit_nm = 8.0
+    range_deg = [[-90, 90], [-5, 145]]  # per joint
+
     [grid]                              # every combination of these lists
     kp = [[600, 570], [500, 450]]       # per-joint keys: a list of per-joint lists
     "scenario.human_torque_scale" = [0.5, 1.0, 1.5]
@@ -65,14 +71,17 @@ from exosim.config import PER_JOINT_CONTROLLER_KEYS, PER_JOINT_SCENARIO_KEYS, ap
 from exosim.control.hybrid import ControllerConfig, ControllerKind
 from exosim.errors import ConfigError, ExosimError
 from exosim.paper import write_atomic
+from exosim.safety import SafetyConfig
 from exosim.scenarios import ScenarioName, paper_scenario
 from exosim.simulate import Episode, simulate
 
 TOP_KEYS = {"name", "seed", "batch_size", "scenarios", "controllers", "models", "controller",
-            "scenario", "grid", "random", "recordings"}
+            "scenario", "grid", "random", "recordings", "safety"}
+SAFETY_KEYS = {"mode", "range_deg", "speed_limit_rad_s", "interaction_limit_nm"}
 RANDOM_KEYS = {"samples", "uniform", "loguniform"}
 METRIC_COLUMNS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
-                  "stability_fraction")
+                  "stability_fraction", "range_breach_fraction", "speed_breach_fraction",
+                  "interaction_breach_fraction")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,6 +108,7 @@ class SweepPlan:
     swept_keys: tuple     # grid keys then random keys
     episodes: tuple       # EpisodeSpec
     recordings: tuple = ()  # episode indices to record
+    safety: SafetyConfig = SafetyConfig()
 
     @property
     def nbatch(self) -> int:
@@ -225,11 +235,22 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
             for s, draw in enumerate(draws):
                 values = {**point, **draw}
                 episodes.append(EpisodeSpec(len(episodes), model, scenario, controller, s, values))
+    safety_raw = table("safety")
+    for key in safety_raw:
+        if key not in SAFETY_KEYS:
+            raise ConfigError(f"{where} [safety]: unknown key '{key}' (known: {', '.join(sorted(SAFETY_KEYS))})")
+    try:
+        safety = SafetyConfig(**{k: (tuple(tuple(r) for r in v) if k == "range_deg" else v) for k, v in safety_raw.items()})
+        safety.validate()
+        for arm in arms.values():
+            safety.limits(arm.joint_ranges)
+    except (ConfigError, TypeError) as exc:
+        raise ConfigError(f"{where} [safety]: {exc}") from None
     recordings = raw.get("recordings", [])
     if (not isinstance(recordings, list) or any(isinstance(r, bool) or not isinstance(r, int) for r in recordings)
             or any(not 0 <= r < len(episodes) for r in recordings)):
         raise ConfigError(f"{where}: recordings must be a list of episode numbers in [0, {len(episodes)})")
-    plan = SweepPlan(path=path, recordings=tuple(sorted(set(recordings))), raw=raw, sha256=hashlib.sha256(text).hexdigest(), batch_size=batch_size,
+    plan = SweepPlan(path=path, recordings=tuple(sorted(set(recordings))), safety=safety, raw=raw, sha256=hashlib.sha256(text).hexdigest(), batch_size=batch_size,
                      seed=seed, arms=arms, fixed=fixed,
                      swept_keys=tuple(grid_keys) + tuple(k for k, *_ in draws_spec), episodes=tuple(episodes))
     # validate every distinct value once, before anything runs
@@ -264,7 +285,7 @@ def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
         scenario.validate(ndof)
     except ConfigError as exc:
         raise ConfigError(f"{plan.path}: {exc}") from None
-    return Episode(arm, scenario, controller, f"{spec.scenario}/{spec.controller}")
+    return Episode(arm, scenario, controller, f"{spec.scenario}/{spec.controller}", plan.safety)
 
 
 def _columns(plan: SweepPlan, joints) -> list[str]:
@@ -272,7 +293,8 @@ def _columns(plan: SweepPlan, joints) -> list[str]:
     for key in plan.swept_keys:
         cols += [f"{key}_{j}" for j in joints] if _is_per_joint(key) else [key]
     cols += [f"{m}_{j}" for m in METRIC_COLUMNS for j in joints]
-    return cols + ["diverged", "diverged_time_s", "diverged_reason"]
+    return cols + ["diverged", "diverged_time_s", "diverged_reason", "safety_stop", "safety_stop_time_s",
+                   "safety_stop_reason"]
 
 
 def _rows(plan, specs, result) -> list[list]:
@@ -286,6 +308,8 @@ def _rows(plan, specs, result) -> list[list]:
             row += [repr(float(x)) for x in result.metrics[m][n]]
         t = result.diverged_time_s[n]
         row += [int(result.diverged[n]), "" if math.isnan(t) else repr(float(t)), result.diverged_reason[n]]
+        ts = result.safety_stop_time_s[n]
+        row += [int(result.safety_stop[n]), "" if math.isnan(ts) else repr(float(ts)), result.safety_stop_reason[n]]
         rows.append(row)
     return rows
 

@@ -231,8 +231,19 @@ class HybridController:
         self.prev_damping = np.where(self.adaptive, 0.0, self.fixed_damping)
         self.prev_stiffness = np.where(self.adaptive, 0.0, self.fixed_stiffness)
 
-    def step(self, k: int, theta, theta_dot, theta_r, theta_r_dot, gravity, mass_matrix) -> ControlOutput:
-        """One 1 kHz tick.
+    def observe(self, theta, mass_matrix) -> np.ndarray:
+        """The ESO's update with the angle measured at this tick (Section 4.2); returns tau_hat
+        (nbatch, ndof) Nm, also used by the next `step`. Args: theta (nbatch, ndof) rad,
+        mass_matrix (nbatch, ndof, ndof) M(theta) from the model."""
+        mass_diagonal = np.diagonal(mass_matrix, axis1=1, axis2=2)
+        self.eso = eso_step(self.eso, theta, self.accel_input, self.eso_gains)
+        self.tau_hat = np.where(self.coupled_observer, coupled_torque_estimate(self.eso.z3, mass_matrix),
+                                mass_diagonal * self.eso.z3)
+        return self.tau_hat
+
+    def step(self, k: int, theta, theta_dot, theta_r, theta_r_dot, gravity, mass_matrix,
+             stopped=None) -> ControlOutput:
+        """One 1 kHz tick, after `observe`.
 
         Args:
           k: tick index (time k * dt); it sets the HIPC_SW phase.
@@ -240,13 +251,12 @@ class HybridController:
           theta_r, theta_r_dot: (nbatch, ndof) the exercise's reference, rad, rad/s.
           gravity: (nbatch, ndof) tau_G(theta) from the model, Nm.
           mass_matrix: (nbatch, ndof, ndof) M(theta) from the model, kg m^2.
+          stopped: (nbatch, 1) bool, episodes in a protective stop (exosim.safety): their motors
+            hold with gravity compensation and damping instead of the control law.
         """
         dt = self.dt
         mass_diagonal = np.diagonal(mass_matrix, axis1=1, axis2=2)
-        self.eso = eso_step(self.eso, theta, self.accel_input, self.eso_gains)
-        tau_hat = np.where(self.coupled_observer, coupled_torque_estimate(self.eso.z3, mass_matrix),
-                           mass_diagonal * self.eso.z3)
-
+        tau_hat = self.tau_hat
         impedance_phase = self.switched & ((k % self.switch_period_steps) < self.switch_impedance_steps)
         theta_d = np.where(impedance_phase, theta, self.adm.position)
         theta_d_dot = np.where(impedance_phase, theta_dot, self.adm.velocity)
@@ -267,6 +277,10 @@ class HybridController:
                                  series_impedance)
         tau_pd = np.where(impedance_phase, 0.0, tau_pd)
         command = tau_pd + tau_impedance - tau_hat + gravity
+        if stopped is not None:  # exosim.safety.protective_torque, before saturation
+            tau_pd = np.where(stopped, 0.0, tau_pd)
+            tau_impedance = np.where(stopped, 0.0, tau_impedance)
+            command = np.where(stopped, gravity - self.kd * theta_dot, command)
         tau = np.clip(command, self.lower, self.upper)
         saturated = tau != command
 

@@ -1,0 +1,108 @@
+"""The safety supervisor: limits that keep a patient safe, and the protective stop.
+
+At every tick, after the controller and before the motors, the supervisor checks each joint:
+
+  range of motion     the patient's range (narrower than the device's mechanical stops)
+  joint speed         |theta'| above a speed limit
+  interaction torque  |tau_hat| (the ESO's estimate of the human torque) above a threshold
+  (motor torque limits are enforced by saturation in the controller and counted as
+  `saturation_fraction`)
+
+Modes: "stop" (the default): the first breach latches a protective stop, logged with its time,
+reason and joint, for the rest of the episode: the motors hold the arm with gravity compensation
+and damping, tau = tau_G(theta) - Kd theta' (the PD's own damping, saturated), the controller's
+output is discarded. "monitor": breaches are counted, nothing is stopped (used by `exosim paper`,
+since the paper had no supervisor). "off": nothing is checked.
+
+Default limits and their sources (override them per joint):
+  * range of motion: normal active ranges of motion of adults (American Academy of Orthopaedic
+    Surgeons; Greene & Heckman, "The Clinical Measurement of Joint Motion", 1994): shoulder flexion
+    0-180 deg (0 = arm hanging, so -90..90 deg from the horizontal of this model), elbow flexion
+    0-150 deg (-5 deg allowed for the extension the controller may overshoot), wrist flexion 80 and
+    extension 70 deg; each clipped to the device's own joint range;
+  * joint speed: pi rad/s (180 deg/s), exosim's choice: above the 0.6-1 rad/s of the paper's
+    exercises, well below voluntary arm movement peaks (several rad/s);
+  * interaction torque: 8 Nm, exosim's choice: above the paper's 3 Nm push with margin for the
+    estimate's overshoot, below the static torque that the elbow joint of an adult resists easily.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import numpy as np
+
+from exosim.errors import ConfigError
+
+
+class SafetyMode(enum.IntEnum):
+    OFF = 0
+    MONITOR = 1
+    STOP = 2
+
+    @classmethod
+    def parse(cls, name: str) -> "SafetyMode":
+        for m in cls:
+            if m.name.lower() == str(name).lower():
+                return m
+        raise ConfigError(f"unknown safety mode '{name}' (choose from off, monitor, stop)")
+
+
+class Breach(enum.IntEnum):
+    NONE = 0
+    RANGE = 1
+    SPEED = 2
+    INTERACTION = 3
+
+
+BREACH_TEXT = {Breach.RANGE: "range of motion", Breach.SPEED: "joint speed",
+               Breach.INTERACTION: "interaction torque"}
+DEFAULT_RANGE_DEG = ((-90.0, 90.0), (-5.0, 145.0), (-70.0, 80.0))  # shoulder, elbow, wrist (AAOS)
+
+
+@dataclasses.dataclass(frozen=True)
+class SafetyConfig:
+    """Per-episode supervisor settings; None: the documented default."""
+
+    mode: str = "stop"
+    range_deg: tuple[tuple[float, float], ...] | None = None   # per joint (low, high)
+    speed_limit_rad_s: float = math.pi
+    interaction_limit_nm: float = 8.0
+
+    def limits(self, joint_ranges: np.ndarray) -> np.ndarray:
+        """(ndof, 2) patient range in rad, clipped to the device's `joint_ranges` (ndof, 2)."""
+        ndof = len(joint_ranges)
+        if self.range_deg is None:
+            rows = [DEFAULT_RANGE_DEG[min(j, 2)] if j < 3 else (-180.0, 180.0) for j in range(ndof)]
+        else:
+            rows = self.range_deg
+            if len(rows) != ndof or any(len(r) != 2 for r in rows):
+                raise ConfigError(f"safety range_deg must have {ndof} (low, high) pairs, one per joint")
+        rng = np.radians(np.array(rows, dtype=float))
+        if not np.all(np.isfinite(rng)) or np.any(rng[:, 0] >= rng[:, 1]):
+            raise ConfigError(f"safety range_deg must be finite with low < high, got {rows}")
+        return np.stack([np.maximum(rng[:, 0], joint_ranges[:, 0]), np.minimum(rng[:, 1], joint_ranges[:, 1])], 1)
+
+    def validate(self) -> None:
+        SafetyMode.parse(self.mode)
+        for name in ("speed_limit_rad_s", "interaction_limit_nm"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"safety {name} must be a positive number, got {v!r}")
+
+
+def breaches(theta, theta_dot, tau_hat, range_lo, range_hi, speed_limit, interaction_limit):
+    """Which limit each joint breaches at this tick, (nbatch, ndof) of Breach values (the first
+    in the order range, speed, interaction)."""
+    out = np.full(theta.shape, int(Breach.NONE))
+    out = np.where(np.abs(tau_hat) > interaction_limit, int(Breach.INTERACTION), out)
+    out = np.where(np.abs(theta_dot) > speed_limit, int(Breach.SPEED), out)
+    out = np.where((theta < range_lo) | (theta > range_hi), int(Breach.RANGE), out)
+    return out
+
+
+def protective_torque(gravity, theta_dot, damping, lower, upper):
+    """Hold with gravity compensation and damping: clip(tau_G - D theta'), (nbatch, ndof) Nm."""
+    return np.clip(gravity - damping * theta_dot, lower, upper)
