@@ -1,0 +1,91 @@
+"""The safety supervisor: each breach driven by adversarial human torque, the protective stop."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.errors import ConfigError
+from exosim.safety import SafetyConfig
+from exosim.scenarios import TorqueWindow, paper_scenario
+from exosim.simulate import Episode, simulate
+
+
+def _push(torque, start=2.0, end=2.6, duration=4.0):
+    return dataclasses.replace(paper_scenario("isotonic"), duration_s=duration,
+                               human_torque=(TorqueWindow(start, end, torque),))
+
+
+def _run(arm, scenario, safety, engine="compiled"):
+    ep = Episode(arm, scenario, ControllerConfig(kind=ControllerKind.HAIPC), "isotonic/haipc", safety)
+    return simulate([ep], record=True, engine=engine)
+
+
+def _check_protective_hold(r, k_stop):
+    """From the stop on: tau = tau_G - Kd theta' (clipped), the arm comes to rest."""
+    tau, grav, qd = r.traces["tau"][0], r.traces["tau_gravity"][0], r.traces["qd"][0]
+    want = np.clip(grav[k_stop:] - np.array([100.0, 70.0]) * qd[k_stop:], [-60, -40], [60, 40])
+    np.testing.assert_allclose(tau[k_stop:], want, rtol=0, atol=1e-12)
+    assert np.all(np.abs(qd[-1]) < 0.05)
+
+
+def test_interaction_torque_breach_stops(arm):
+    r = _run(arm, _push((12.0, 0.0)), SafetyConfig())
+    assert r.safety_stop[0] and r.safety_stop_reason[0] == "interaction torque at shoulder"
+    assert 2.0 < r.safety_stop_time_s[0] < 2.05  # within the ESO's lag of the push
+    k = int(round(r.safety_stop_time_s[0] * 1000))
+    assert abs(r.traces["tau_hat"][0][k, 0]) > 8.0 >= abs(r.traces["tau_hat"][0][k - 1, 0])
+    _check_protective_hold(r, k)
+
+
+def test_speed_breach_stops(arm):
+    r = _run(arm, _push((0.0, 60.0), end=2.5), SafetyConfig(interaction_limit_nm=1e3))
+    assert r.safety_stop[0] and r.safety_stop_reason[0] == "joint speed at elbow"
+    k = int(round(r.safety_stop_time_s[0] * 1000))
+    assert abs(r.traces["qd"][0][k, 1]) > np.pi >= abs(r.traces["qd"][0][k - 1, 1])
+    _check_protective_hold(r, k)
+
+
+def test_range_of_motion_breach_stops(arm):
+    r = _run(arm, _push((3.0, 0.0), end=4.0, duration=6.0), SafetyConfig(range_deg=((-90, 40), (-5, 145))))
+    assert r.safety_stop[0] and r.safety_stop_reason[0] == "range of motion at shoulder"
+    k = int(round(r.safety_stop_time_s[0] * 1000))
+    assert r.traces["q"][0][k, 0] > np.radians(40) >= r.traces["q"][0][k - 1, 0]
+    _check_protective_hold(r, k)
+
+
+def test_monitor_counts_without_stopping_and_off_ignores(arm):
+    scen = _push((12.0, 0.0))
+    monitor = _run(arm, scen, SafetyConfig(mode="monitor"))
+    off = _run(arm, scen, SafetyConfig(mode="off"))
+    assert not monitor.safety_stop[0] and not off.safety_stop[0]
+    assert monitor.metrics["interaction_breach_fraction"][0, 0] > 0.1  # the 0.6 s push of 4 s
+    assert off.metrics["interaction_breach_fraction"][0, 0] == 0.0
+    np.testing.assert_array_equal(monitor.traces["tau"], off.traces["tau"])  # monitoring changes nothing
+
+
+def test_compiled_and_reference_stop_alike(arm):
+    scen = _push((12.0, 0.0), duration=2.5)
+    fast, ref = _run(arm, scen, SafetyConfig()), _run(arm, scen, SafetyConfig(), engine="reference")
+    assert fast.safety_stop_time_s[0] == ref.safety_stop_time_s[0]
+    assert fast.safety_stop_reason == ref.safety_stop_reason
+    np.testing.assert_allclose(fast.traces["tau"], ref.traces["tau"], atol=1e-9)
+
+
+@pytest.mark.parametrize("cfg, needle", [
+    (SafetyConfig(mode="maybe"), "unknown safety mode"),
+    (SafetyConfig(speed_limit_rad_s=0.0), "speed_limit_rad_s must be a positive number"),
+    (SafetyConfig(interaction_limit_nm=float("nan")), "interaction_limit_nm"),
+])
+def test_bad_safety_settings(arm, cfg, needle):
+    with pytest.raises(ConfigError, match=None) as info:
+        _run(arm, _push(1.0, duration=0.1), cfg)
+    assert needle in str(info.value)
+
+
+def test_bad_range(arm):
+    with pytest.raises(ConfigError, match="pairs, one per joint"):
+        SafetyConfig(range_deg=((0, 1),)).limits(arm.joint_ranges)
+    with pytest.raises(ConfigError, match="low < high"):
+        SafetyConfig(range_deg=((10, 0), (0, 1))).limits(arm.joint_ranges)
