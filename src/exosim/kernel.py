@@ -44,15 +44,17 @@ CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_A
 # params columns
 (P_KP, P_KD, P_A00, P_A01, P_A10, P_A11, P_AG0, P_AG1, P_KA, P_L1, P_L2, P_L3, P_DFIX, P_KFIX,
  P_RLS_P, P_RLS_Q, P_DMAX, P_KMAX, P_DRATE, P_KRATE, P_TLO, P_THI, P_GEAR, P_STEP, P_HALF_AMP,
- P_OMEGA, P_ROM_LO, P_ROM_HI, P_SPEED_MAX, P_INTERACTION_MAX) = range(30)
-NPARAM = 30
+ P_OMEGA, P_ROM_LO, P_ROM_HI, P_SPEED_MAX, P_INTERACTION_MAX, P_ENC_NOISE, P_VEL_NOISE, P_ENC_RES,
+ P_MASS_SCALE, P_DROPOUT) = range(35)
+NPARAM = 35
 # flags columns
-F_ADAPTIVE, F_SWITCHED, F_PERIOD, F_IMP_STEPS, F_MODEL, F_NSTEP, F_COUPLED, F_SAFETY = range(8)
-NFLAG = 8
+(F_ADAPTIVE, F_SWITCHED, F_PERIOD, F_IMP_STEPS, F_MODEL, F_NSTEP, F_COUPLED, F_SAFETY, F_SENSOR_DELAY,
+ F_ACT_DELAY, F_NAN_CONTROL, F_NAN_STATE) = range(12)
+NFLAG = 12
 # controller state columns
 (S_Z1, S_Z2, S_Z3, S_XD, S_VD, S_SIG_D, S_SIG_K, S_B11, S_B12, S_B22, S_DHAT, S_KHAT, S_ACC_IN,
- S_PREV_D, S_PREV_K) = range(15)
-NCSTATE = 15
+ S_PREV_D, S_PREV_K, S_LAST_TH, S_LAST_THD) = range(17)
+NCSTATE = 17
 # metric accumulators
 A_POS, A_TORQUE, A_CONTROL, A_SAT, A_STABLE, A_COUNT, A_RANGE, A_SPEED, A_INTERACTION = range(9)
 NACC = 9
@@ -200,8 +202,8 @@ def _solve_spd(a, rhs, out, work):
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, speed_limit, params,
                    flags, cstate, acc, win_start, win_end, win_torque, act_of_joint, nu, control,
-                   traces, record, diverged, diverged_step, reason, stop_step, stop_code, stop_joint, tree_parent, tree_pos, tree_rot,
-                   tree_dof, tree_jpos, tree_jaxis, tree_qpos0, tree_mass, tree_com, tree_inertia,
+                   traces, record, diverged, diverged_step, reason, stop_step, stop_code, stop_joint, noise,
+                   uniform, sensor_hist, act_hist, tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis, tree_qpos0, tree_mass, tree_com, tree_inertia,
                    tree_moved, tree_armature, tree_gravity, dt):
     """Episode i through ticks [k0, k1): model terms, exercise, controller stack, MuJoCo step.
 
@@ -227,6 +229,7 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
     accel_v = np.empty(ndof)
     breach = np.zeros(ndof, dtype=np.int64)
     q = np.empty(ndof)
+    qd_m = np.empty(ndof)
     sig = np.empty((ndof, NSIG))
     sat = np.empty(ndof, dtype=np.bool_)
     stab = np.empty(ndof, dtype=np.bool_)
@@ -237,17 +240,37 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
         if diverged[i] or k >= flags[i, F_NSTEP]:
             break
         m = flags[i, F_MODEL]
+        # exosim.faults.Sensing.measure: noise, quantization, delay line, dropout
+        delay = flags[i, F_SENSOR_DELAY]
+        write, read = k % (delay + 1), (k + 1) % (delay + 1) if delay > 0 else 0
+        dropped = uniform[i, k - k0] < params[i, 0, P_DROPOUT]
         for j in range(ndof):
-            q[j] = state[i, qpos_at + j]
+            th = state[i, qpos_at + j] + params[i, j, P_ENC_NOISE] * noise[i, k - k0, j, 0]
+            thd = state[i, qvel_at + j] + params[i, j, P_VEL_NOISE] * noise[i, k - k0, j, 1]
+            res = params[i, j, P_ENC_RES]
+            if res > 0.0:
+                th = math.floor(th / res + 0.5) * res
+            sensor_hist[i, write, j, 0], sensor_hist[i, write, j, 1] = th, thd
+            if dropped:
+                q[j], qd_m[j] = cstate[i, j, S_LAST_TH], cstate[i, j, S_LAST_THD]
+            else:
+                q[j], qd_m[j] = sensor_hist[i, read, j, 0], sensor_hist[i, read, j, 1]
+            cstate[i, j, S_LAST_TH], cstate[i, j, S_LAST_THD] = q[j], qd_m[j]
         _model_terms(m, q, tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
                      tree_qpos0, tree_mass, tree_com, tree_inertia, tree_moved, tree_armature,
                      tree_gravity, body_rot, body_pos, anchor, axis, com_w, lever, grav, mmat)
+        scale = params[i, 0, P_MASS_SCALE]  # exosim.faults: the controller's model mismatch
+        if scale != 1.0:
+            for j in range(ndof):
+                grav[j] *= scale
+                for x in range(ndof):
+                    mmat[j, x] *= scale
         coupled = flags[i, F_COUPLED] != 0
         # control.eso.eso_step (Eqs. 23-29, current form) for every joint first: the coupled
         # observer's torque estimate needs all of z3
         for j in range(ndof):
             mdiag[j] = mmat[j, j]
-            theta = state[i, qpos_at + j]
+            theta = q[j]
             acc_in = cstate[i, j, S_Z3] + cstate[i, j, S_ACC_IN]
             p1 = cstate[i, j, S_Z1] + dt * cstate[i, j, S_Z2] + (0.5 * dt * dt) * acc_in
             p2 = cstate[i, j, S_Z2] + dt * acc_in
@@ -270,7 +293,7 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
             breach[j] = 0
             if flags[i, F_SAFETY] == 0:
                 continue
-            th, thd = state[i, qpos_at + j], state[i, qvel_at + j]
+            th, thd = q[j], qd_m[j]
             if th < params[i, j, P_ROM_LO] or th > params[i, j, P_ROM_HI]:
                 breach[j] = B_RANGE
             elif abs(thd) > params[i, j, P_SPEED_MAX]:
@@ -283,8 +306,7 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
         impedance_phase = (flags[i, F_SWITCHED] != 0) and (k % flags[i, F_PERIOD] < flags[i, F_IMP_STEPS])
         bad_torque = False
         for j in range(ndof):
-            theta = state[i, qpos_at + j]
-            theta_dot = state[i, qvel_at + j]
+            theta, theta_dot = q[j], qd_m[j]  # what the controller measures
             # scenarios.ScenarioBatch.reference / human_torque
             phase = params[i, j, P_OMEGA] * (k * dt)
             theta_r = params[i, j, P_STEP] + params[i, j, P_HALF_AMP] * (1.0 - math.cos(phase))
@@ -350,14 +372,21 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
             at_upper = k_rate + (damping / mdiag[j]) * (d_rate - 2.0 * stiffness)
             stable = damping > 0.0 and (k_rate < 0.0 or at_upper < 0.0)
             cstate[i, j, S_PREV_D], cstate[i, j, S_PREV_K] = damping, stiffness
-            u_v[j] = tau - grav[j]
+            u_v[j] = tau - grav[j]  # the controller knows its commands, not the motors' delay
+            # exosim.faults: actuator delay line, then the injected software fault
+            adelay = flags[i, F_ACT_DELAY]
+            act_hist[i, k % (adelay + 1), j] = tau
+            tau = act_hist[i, (k + 1) % (adelay + 1), j] if (adelay > 0 and k >= adelay) else (tau if adelay == 0 else 0.0)
+            if k == flags[i, F_NAN_CONTROL]:
+                tau = np.nan
             # control.admittance.admittance_step (Eq. 14, zero-order hold)
             wa = params[i, j, P_KA] * theta_r + tau_hat
             cstate[i, j, S_XD] = params[i, j, P_A00] * theta_d + params[i, j, P_A01] * theta_d_dot + params[i, j, P_AG0] * wa
             cstate[i, j, S_VD] = params[i, j, P_A10] * theta_d + params[i, j, P_A11] * theta_d_dot + params[i, j, P_AG1] * wa
             if not math.isfinite(tau):
                 bad_torque = True
-            sig[j, T_Q], sig[j, T_QD], sig[j, T_QREF], sig[j, T_QREF_DOT] = theta, theta_dot, theta_r, theta_r_dot
+            sig[j, T_Q], sig[j, T_QD] = state[i, qpos_at + j], state[i, qvel_at + j]  # the true state
+            sig[j, T_QREF], sig[j, T_QREF_DOT] = theta_r, theta_r_dot
             sig[j, T_QDES], sig[j, T_QDES_DOT], sig[j, T_TAU_HUMAN], sig[j, T_TAU_HAT] = theta_d, theta_d_dot, tau_human, tau_hat
             sig[j, T_TAU], sig[j, T_TAU_PD], sig[j, T_TAU_IMP], sig[j, T_TAU_G] = tau, tau_pd, tau_imp, grav[j]
             sig[j, T_DAMPING], sig[j, T_STIFFNESS] = damping, stiffness
@@ -403,6 +432,8 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
         mj_setState(m_ptr, d_ptr, control_addr + i * control_row_bytes, CONTROL_SPEC)
         mj_step(m_ptr, d_ptr)
         mj_getState(m_ptr, d_ptr, scratch_addr + i * row_bytes, STATE_SPEC)
+        if k + 1 == flags[i, F_NAN_STATE]:  # exosim.faults: the injected numerical fault
+            scratch[i, qpos_at] = np.nan
         bad = False
         fast = False
         for x in range(nstate):
@@ -424,7 +455,7 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
 def run_block(k0, k1, model_ptr, data_ptr, chunk_start, state, scratch, qpos_at, qvel_at,
               speed_limit, params, flags, cstate, acc, win_start, win_end, win_torque, act_of_joint,
               nu, control, traces, record, diverged, diverged_step, reason, stop_step, stop_code,
-              stop_joint, tree_parent, tree_pos,
+              stop_joint, noise, uniform, sensor_hist, act_hist, tree_parent, tree_pos,
               tree_rot, tree_dof, tree_jpos, tree_jaxis, tree_qpos0, tree_mass, tree_com,
               tree_inertia, tree_moved, tree_armature, tree_gravity, dt):
     """Advance every episode through ticks [k0, k1).
@@ -443,7 +474,7 @@ def run_block(k0, k1, model_ptr, data_ptr, chunk_start, state, scratch, qpos_at,
             _episode_block(i, k0, k1, model_ptr[i], data_ptr[c], state, scratch, qpos_at, qvel_at,
                            speed_limit, params, flags, cstate, acc, win_start, win_end, win_torque,
                            act_of_joint, nu, control, traces, record, diverged, diverged_step, reason,
-                           stop_step, stop_code, stop_joint, tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
+                           stop_step, stop_code, stop_joint, noise, uniform, sensor_hist, act_hist, tree_parent, tree_pos, tree_rot, tree_dof, tree_jpos, tree_jaxis,
                            tree_qpos0, tree_mass, tree_com, tree_inertia, tree_moved, tree_armature,
                            tree_gravity, dt)
 
@@ -451,9 +482,10 @@ def run_block(k0, k1, model_ptr, data_ptr, chunk_start, state, scratch, qpos_at,
 class PackedBatch:
     """The numpy reference objects of a batch, packed into the kernel's flat arrays."""
 
-    def __init__(self, arms, controller, scenarios, safety_arrays):
+    def __init__(self, arms, controller, scenarios, safety_arrays, faults):
         """Args: arms (nbatch Arms), controller (control.hybrid.HybridController), scenarios
-        (scenarios.ScenarioBatch), safety_arrays (simulate._safety_arrays), all for one batch."""
+        (scenarios.ScenarioBatch), safety_arrays (simulate._safety_arrays), faults (nbatch
+        FaultConfig), all for one batch."""
         nbatch, ndof = controller.kp.shape
         c, a = controller, controller.admittance
         p = np.zeros((nbatch, ndof, NPARAM))
@@ -468,6 +500,11 @@ class PackedBatch:
             P_OMEGA: np.broadcast_to(scenarios.omega, (nbatch, ndof)),
             P_ROM_LO: safety_arrays[0][..., 0], P_ROM_HI: safety_arrays[0][..., 1],
             P_SPEED_MAX: safety_arrays[1], P_INTERACTION_MAX: safety_arrays[2],
+            P_ENC_NOISE: np.array([[f.encoder_noise_rad] for f in faults]),
+            P_VEL_NOISE: np.array([[f.velocity_noise_rad_s] for f in faults]),
+            P_ENC_RES: np.array([[f.encoder_resolution_rad] for f in faults]),
+            P_MASS_SCALE: np.array([[1.0 + f.mass_error_fraction] for f in faults]),
+            P_DROPOUT: np.array([[f.dropout_probability] for f in faults]),
         }
         for col, value in columns.items():
             p[:, :, col] = value
@@ -487,6 +524,10 @@ class PackedBatch:
         f[:, F_NSTEP] = scenarios.nstep
         f[:, F_COUPLED] = c.coupled_observer[:, 0]
         f[:, F_SAFETY] = safety_arrays[3]
+        f[:, F_SENSOR_DELAY] = [x.sensor_delay_ticks for x in faults]
+        f[:, F_ACT_DELAY] = [x.actuator_delay_ticks for x in faults]
+        f[:, F_NAN_CONTROL] = [-1 if x.nan_control_at_s is None else round(x.nan_control_at_s / controller.dt) for x in faults]
+        f[:, F_NAN_STATE] = [-1 if x.nan_state_at_s is None else round(x.nan_state_at_s / controller.dt) for x in faults]
         self.flags = f
         self.win_start, self.win_end, self.win_torque = scenarios.win_start, scenarios.win_end, scenarios.win_torque
         if self.win_start.shape[1] == 0:  # numba needs a non-empty axis to type; an empty window
@@ -504,6 +545,7 @@ class PackedBatch:
         s[..., S_B11], s[..., S_B22] = beta0, beta0
         s[..., S_PREV_D] = np.where(self.flags[:, F_ADAPTIVE, None] != 0, 0.0, self.params[..., P_DFIX])
         s[..., S_PREV_K] = np.where(self.flags[:, F_ADAPTIVE, None] != 0, 0.0, self.params[..., P_KFIX])
+        s[..., S_LAST_TH], s[..., S_LAST_THD] = theta, theta_dot
         return s
 
 

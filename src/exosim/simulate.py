@@ -36,6 +36,7 @@ from exosim import safety
 from exosim.control.hybrid import ControllerConfig, HybridController
 from exosim.errors import ConfigError
 from exosim.metrics import MetricAccumulator
+from exosim.faults import FaultConfig, FaultNoise
 from exosim.safety import SafetyConfig
 from exosim.scenarios import Scenario, ScenarioBatch
 
@@ -57,6 +58,7 @@ class Episode:
     controller: ControllerConfig
     name: str = ""
     safety: SafetyConfig = SafetyConfig()
+    faults: FaultConfig = FaultConfig()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,7 +145,10 @@ def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int |
     scen = ScenarioBatch([e.scenario for e in episodes], ndof, dt)
     nstep = int(scen.nstep.max())
     nominal_m = np.stack([a.rest_mass_matrix for a in arms])
-    limits = np.stack([a.torque_limits for a in arms])
+    for e in episodes:
+        e.faults.validate()
+    # an actuator-saturation fault lowers the limits the controller's commands are clipped to
+    limits = np.stack([a.torque_limits * e.faults.torque_limit_scale for a, e in zip(arms, episodes)])
     controller = HybridController([e.controller for e in episodes], nominal_m, limits, dt)
     models = [a.model for a in arms]
     _check_compatible(models)
@@ -179,7 +184,15 @@ def _run_compiled(episodes, scen, controller, models, nstep, record, progress, n
     chunk_data = [mujoco.MjData(models[chunk_start[c]]) for c in range(nthread)]
     arms = [e.arm for e in episodes]
     safety_arrays = _safety_arrays(episodes, arms)
-    packed = kernel.PackedBatch(arms, controller, scen, safety_arrays)
+    faults = [e.faults for e in episodes]
+    packed = kernel.PackedBatch(arms, controller, scen, safety_arrays, faults)
+    noise_source = FaultNoise(faults, ndof)
+    max_sensor = max(f.sensor_delay_ticks for f in faults)
+    max_act = max(f.actuator_delay_ticks for f in faults)
+    sensor_hist = np.empty((nbatch, max_sensor + 1, ndof, 2))
+    sensor_hist[..., 0] = state[:, None, qpos_at:qpos_at + ndof]  # before any measurement: the initial state
+    sensor_hist[..., 1] = state[:, None, qvel_at:qvel_at + ndof]
+    act_hist = np.zeros((nbatch, max_act + 1, ndof))
     cstate = packed.initial_controller_state(state[:, qpos_at:qpos_at + ndof],
                                              state[:, qvel_at:qvel_at + ndof], controller.rls_beta0)
     acc = np.zeros((nbatch, ndof, kernel.NACC))
@@ -198,12 +211,14 @@ def _run_compiled(episodes, scen, controller, models, nstep, record, progress, n
     args = (model_ptr, data_ptr, chunk_start, state, np.empty_like(state), qpos_at, qvel_at,
             DIVERGENCE_SPEED, packed.params, packed.flags, cstate, acc, packed.win_start, packed.win_end,
             packed.win_torque, packed.act_of_joint, nu, control, traces, record, diverged,
-            diverged_step, reason, stop_step, stop_code, stop_joint, t["parent"], t["pos"], t["rot"], t["dof"], t["jpos"], t["jaxis"],
+            diverged_step, reason, stop_step, stop_code, stop_joint)
+    tree_args = (t["parent"], t["pos"], t["rot"], t["dof"], t["jpos"], t["jaxis"],
             t["qpos0"], t["mass"], t["com"], t["inertia"], t["moved"], t["armature"], t["gravity"],
             controller.dt)
     for k0 in range(0, nstep, BLOCK_TICKS):
         k1 = min(nstep, k0 + BLOCK_TICKS)
-        kernel.run_block(k0, k1, *args)
+        noise, uniform = noise_source.block(k1 - k0)
+        kernel.run_block(k0, k1, *args, noise, uniform, sensor_hist, act_hist, *tree_args)
         if progress is not None:
             progress(k1)
     n = np.maximum(acc[..., kernel.A_COUNT], 1.0)
@@ -237,6 +252,10 @@ def _run_reference(episodes, scen, controller, models, nstep, record, progress, 
     theta = np.array([d.qpos[:ndof] for d in datas])
     theta_dot = np.array([d.qvel[:ndof] for d in datas])
     controller.reset(theta, theta_dot)
+    from exosim.faults import Sensing
+    faults = [e.faults for e in episodes]
+    sensing = Sensing(faults, theta, theta_dot, controller.dt)
+    noise_source = FaultNoise(faults, ndof)
     acc = MetricAccumulator(nbatch, ndof)
     traces = {s: np.full((nbatch, nstep, ndof), np.nan) for s in TRACE_SIGNALS} if record else None
     diverged = np.zeros(nbatch, dtype=bool)
@@ -249,9 +268,14 @@ def _run_reference(episodes, scen, controller, models, nstep, record, progress, 
 
     with np.errstate(all="ignore"):
         for k in range(nstep):
-            theta = np.array([d.qpos[:ndof] for d in datas])
-            theta_dot = np.array([d.qvel[:ndof] for d in datas])
+            if k % BLOCK_TICKS == 0:
+                noise, uniform = noise_source.block(min(BLOCK_TICKS, nstep - k))
+            true_theta = np.array([d.qpos[:ndof] for d in datas])
+            true_theta_dot = np.array([d.qvel[:ndof] for d in datas])
+            theta, theta_dot = sensing.measure(k, true_theta, true_theta_dot, noise[:, k % BLOCK_TICKS],
+                                               uniform[:, k % BLOCK_TICKS])
             gravity, mass_matrix = _model_terms(tree_groups, arms, theta, nbatch, ndof)
+            gravity, mass_matrix = gravity * sensing.mass_scale, mass_matrix * sensing.mass_scale[..., None]
             theta_r, theta_r_dot = scen.reference(k)
             tau_human = scen.human_torque(k)
             tau_hat = controller.observe(theta, mass_matrix)
@@ -263,16 +287,18 @@ def _run_reference(episodes, scen, controller, models, nstep, record, progress, 
                 stop_step[i], stop_reason[i] = k, f"{safety.BREACH_TEXT[safety.Breach(breach[i, j])]} at {arms[i].joint_names[j]}"
             stopped = (stop_step >= 0)[:, None]
             out = controller.step(k, theta, theta_dot, theta_r, theta_r_dot, gravity, mass_matrix, stopped)
+            applied = sensing.actuate(k, out.tau)
+            out = out._replace(tau=applied)
 
             bad_torque = ~np.all(np.isfinite(out.tau), axis=1) & ~diverged
             if bad_torque.any():
                 _mark(bad_torque, k, "non-finite motor torque from the controller", diverged, diverged_step, reasons)
             valid = (~diverged[:, None]) & (k < episode_len)
-            acc.add(valid, theta, out.theta_d, out.tau_hat, tau_human, out.tau, gravity,
+            acc.add(valid, true_theta, out.theta_d, out.tau_hat, tau_human, out.tau, gravity,
                     out.saturated, out.stable, breach)
             if record:
                 live = valid[:, 0]
-                for name, value in (("q", theta), ("qd", theta_dot), ("q_reference", theta_r),
+                for name, value in (("q", true_theta), ("qd", true_theta_dot), ("q_reference", theta_r),
                                     ("q_reference_dot", theta_r_dot), ("q_desired", out.theta_d),
                                     ("q_desired_dot", out.theta_d_dot), ("tau_human", tau_human),
                                     ("tau_hat", out.tau_hat), ("tau", out.tau), ("tau_pd", out.tau_pd),
@@ -285,6 +311,8 @@ def _run_reference(episodes, scen, controller, models, nstep, record, progress, 
                 d.ctrl[arm.actuator_of_joint] = out.tau[i] / arm.gear
                 d.qfrc_applied[:ndof] = tau_human[i]
                 mujoco.mj_step(arm.model, d)
+                if k + 1 == sensing.nan_state[i]:  # exosim.faults: the injected numerical fault
+                    d.qpos[0] = np.nan
                 if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
                     _mark(np.arange(nbatch) == i, k + 1, "non-finite joint state", diverged, diverged_step, reasons)
                 elif np.any(np.abs(d.qvel) > DIVERGENCE_SPEED):

@@ -1,0 +1,99 @@
+"""Device faults: seeded, batch-independent, engines agree; NaN injections detected at their tick."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.errors import ConfigError
+from exosim.faults import FaultConfig
+from exosim.safety import SafetyConfig
+from exosim.scenarios import TorqueWindow, paper_scenario
+from exosim.simulate import Episode, simulate
+
+MONITOR = SafetyConfig(mode="monitor")
+
+
+def _scen(duration=2.0):
+    return dataclasses.replace(paper_scenario("isotonic"), duration_s=duration,
+                               human_torque=(TorqueWindow(1.0, 1.5, 3.0),))
+
+
+ALL_FAULTS = FaultConfig(seed=4, encoder_noise_rad=2e-4, velocity_noise_rad_s=5e-3, encoder_resolution_rad=2 * np.pi / 4096,
+                         sensor_delay_ticks=3, dropout_probability=0.05, actuator_delay_ticks=2,
+                         torque_limit_scale=0.8, mass_error_fraction=0.15)
+
+
+def _batch(arm):
+    return [Episode(arm, _scen(), ControllerConfig(kind=ControllerKind.HAIPC), "a", MONITOR, ALL_FAULTS),
+            Episode(arm, _scen(), ControllerConfig(kind=ControllerKind.HIPC), "b", MONITOR,
+                    FaultConfig(seed=1, encoder_noise_rad=1e-3, sensor_delay_ticks=5)),
+            Episode(arm, _scen(), ControllerConfig(kind=ControllerKind.HIPC_SW), "c", MONITOR,
+                    FaultConfig(actuator_delay_ticks=4, mass_error_fraction=-0.2)),
+            Episode(arm, _scen(), ControllerConfig(), "clean", MONITOR)]
+
+
+def test_compiled_equals_reference_with_faults(arm):
+    eps = _batch(arm)
+    fast, ref = simulate(eps), simulate(eps, engine="reference")
+    for key in fast.traces:
+        np.testing.assert_allclose(fast.traces[key], ref.traces[key], rtol=0,
+                                   atol=1e-9 * (1 + np.nanmax(np.abs(ref.traces[key]))), err_msg=key)
+
+
+def test_faults_are_seeded_and_independent_of_the_batch(arm):
+    eps = _batch(arm)
+    batch = simulate(eps)
+    alone = simulate([eps[0]])
+    np.testing.assert_array_equal(batch.traces["tau"][0], alone.traces["tau"][0])
+    again = simulate([eps[0]])
+    np.testing.assert_array_equal(again.traces["q"], alone.traces["q"])
+    other = simulate([dataclasses.replace(eps[0], faults=dataclasses.replace(ALL_FAULTS, seed=5))])
+    assert not np.array_equal(other.traces["q"], alone.traces["q"])
+
+
+def test_faults_change_the_run_and_clean_is_unchanged(arm):
+    r = simulate(_batch(arm))
+    clean = simulate([Episode(arm, _scen(), ControllerConfig(), "clean", MONITOR)])
+    np.testing.assert_array_equal(r.traces["q"][3], clean.traces["q"][0])
+    assert r.metrics["position_mae_deg"][0].min() > clean.metrics["position_mae_deg"][0].max()
+
+
+def test_actuator_delay_applies_nothing_at_first(arm):
+    r = simulate([Episode(arm, _scen(0.1), ControllerConfig(), "x", MONITOR, FaultConfig(actuator_delay_ticks=4))])
+    assert np.all(r.traces["tau"][0][:4] == 0.0) and np.all(r.traces["tau"][0][4] != 0.0)
+
+
+def test_torque_limit_scale_saturates_lower(arm):
+    r = simulate([Episode(arm, _scen(0.5), ControllerConfig(kind=ControllerKind.HIPC_SW), "x", MONITOR,
+                          FaultConfig(torque_limit_scale=0.25))])
+    assert np.nanmax(np.abs(r.traces["tau"][0][:, 0])) == pytest.approx(15.0)
+
+
+@pytest.mark.parametrize("engine", ["compiled", "reference"])
+def test_nan_control_and_state_are_detected_at_their_tick(arm, engine):
+    eps = [Episode(arm, _scen(1.0), ControllerConfig(), "control", MONITOR, FaultConfig(nan_control_at_s=0.25)),
+           Episode(arm, _scen(1.0), ControllerConfig(), "state", MONITOR, FaultConfig(nan_state_at_s=0.4)),
+           Episode(arm, _scen(1.0), ControllerConfig(), "fine", MONITOR)]
+    r = simulate(eps, engine=engine)
+    assert r.diverged.tolist() == [True, True, False]
+    assert r.diverged_time_s[0] == 0.25 and r.diverged_reason[0] == "non-finite motor torque from the controller"
+    assert r.diverged_time_s[1] == 0.4 and r.diverged_reason[1] == "non-finite joint state"
+    assert np.all(np.isnan(r.traces["q"][0][250:])) and np.all(np.isfinite(r.traces["q"][0][:250]))
+    assert np.all(np.isnan(r.traces["q"][1][400:])) and np.all(np.isfinite(r.traces["q"][1][:400]))
+    assert np.all(np.isfinite(r.traces["q"][2]))
+
+
+@pytest.mark.parametrize("fault, needle", [
+    (FaultConfig(encoder_noise_rad=-1.0), "faults.encoder_noise_rad"),
+    (FaultConfig(dropout_probability=1.5), "faults.dropout_probability"),
+    (FaultConfig(torque_limit_scale=0.0), "faults.torque_limit_scale"),
+    (FaultConfig(sensor_delay_ticks=2.5), "faults.sensor_delay_ticks"),
+    (FaultConfig(mass_error_fraction=float("nan")), "faults.mass_error_fraction"),
+    (FaultConfig(nan_state_at_s=-1.0), "faults.nan_state_at_s"),
+])
+def test_bad_faults(arm, fault, needle):
+    with pytest.raises(ConfigError) as info:
+        simulate([Episode(arm, _scen(0.1), ControllerConfig(), "x", MONITOR, fault)])
+    assert needle in str(info.value)
