@@ -298,6 +298,10 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
     names = tuple(_name(model, mujoco.mjtObj.mjOBJ_JOINT, joint_of_dof[d]) for d in range(ndof))
     tree = _tree_constants(model)
     rest = tree_gravity_and_mass_matrix(tree, model.qpos0[None, :ndof].astype(float))[1][0]
+    cond = np.linalg.cond(rest) if np.all(np.isfinite(rest)) else np.inf
+    if not cond < 1e10:
+        raise ModelError(f"{path}: the mass matrix at the rest pose is singular or ill-conditioned "
+                         f"(condition number {cond:.3g}): masses and inertias out of proportion")
     return Arm(path=pathlib.Path(path), model=model, joint_names=names,
                actuator_of_joint=actuator_of_joint, gear=gear, torque_limits=torque_limits,
                joint_ranges=ranges, tree=tree, rest_mass_matrix=rest)

@@ -58,8 +58,9 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gains", type=pathlib.Path, default=None, metavar="FILE.toml",
                    help="PD gains from `exosim tune --out` (--kp/--kd override it)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a controller parameter (e.g. rls_forgetting=0.995) or a scenario "
-                        "one (e.g. scenario.sine_period_s=10); see docs/fidelity.md")
+                   help="override a controller parameter (e.g. rls_forgetting=0.995), a scenario one "
+                        "(e.g. scenario.sine_period_s=10) or inject a fault (e.g. faults.sensor_delay_ticks=5); "
+                        "keys: src/exosim/config.py")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout only")
     p.add_argument("--safety", default=None, metavar="MODE",
                    help="safety supervisor: stop (run's default), monitor (paper's default) or off")
@@ -152,10 +153,10 @@ def cmd_run(args) -> int:
     kind = ControllerKind.parse(args.controller)
     arm = load_arm(args.model or PAPER_MODEL)
     cfg = dataclasses.replace(_base_config(args, arm.ndof), kind=kind)
-    cfg, scenario = _apply_settings(args.set, cfg, paper_scenario(scenario_name, arm.ndof))
+    cfg, scenario, faults = _apply_settings(args.set, cfg, paper_scenario(scenario_name, arm.ndof))
     from exosim.safety import SafetyConfig, SafetyMode
     mode = SafetyMode.parse(args.safety).name.lower() if args.safety else "stop"
-    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{kind.value}", SafetyConfig(mode=mode))
+    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{kind.value}", SafetyConfig(mode=mode), faults)
     if args.rerun is not None and args.rerun.suffix != ".rrd":
         raise ConfigError(f"--rerun takes a file name ending in .rrd, got '{args.rerun}'")
     bar, update = _progress(round(scenario.duration_s * 1000), ep.name)
@@ -195,11 +196,12 @@ def cmd_paper(args) -> int:
     base = _base_config(args, arm.ndof)
     scenarios = []
     for name in ScenarioName:  # --set overrides apply to both exercises
-        cfg, scenario = _apply_settings(args.set, base, paper_scenario(name, arm.ndof))
+        cfg, scenario, faults = _apply_settings(args.set, base, paper_scenario(name, arm.ndof))
         scenarios.append(scenario)
     from exosim.safety import SafetyConfig, SafetyMode
     mode = SafetyMode.parse(args.safety).name.lower() if args.safety else "monitor"
-    episodes = comparison_episodes(arm, scenarios, cfg, SafetyConfig(mode=mode))
+    episodes = [dataclasses.replace(e, faults=faults)
+                for e in comparison_episodes(arm, scenarios, cfg, SafetyConfig(mode=mode))]
     want_figures = not args.no_figures
     nstep = max(round(e.scenario.duration_s * 1000) for e in episodes)
     bar, update = _progress(nstep, f"{len(episodes)} episodes")

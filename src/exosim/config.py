@@ -1,7 +1,8 @@
 """Named overrides of an episode's controller and exercise: one vocabulary for `--set` and sweeps.
 
-Keys are the fields of `control.hybrid.ControllerConfig` (e.g. `kp`, `rls_forgetting`) and, prefixed
-with `scenario.`, the fields of `scenarios.Scenario` (e.g. `scenario.human_torque_scale`).
+Keys are the fields of `control.hybrid.ControllerConfig` (e.g. `kp`, `rls_forgetting`), prefixed
+with `scenario.` the fields of `scenarios.Scenario` (e.g. `scenario.human_torque_scale`), and
+prefixed with `faults.` the fields of `faults.FaultConfig` (e.g. `faults.encoder_noise_rad`).
 Per-joint keys take a list with one number per joint; `scenario.human_torque` takes a list of
 [start_s, end_s, torque_nm] windows; every other key takes one number. Unknown keys and values of
 the wrong kind are errors that name the key and where it came from.
@@ -15,6 +16,7 @@ from typing import Any, Mapping
 
 from exosim.control.hybrid import ControllerConfig
 from exosim.errors import ConfigError
+from exosim.faults import FaultConfig
 from exosim.scenarios import Scenario, TorqueWindow
 
 PER_JOINT_CONTROLLER_KEYS = ("kp", "kd")
@@ -23,7 +25,9 @@ OPTIONAL_CONTROLLER_KEYS = ("admittance_damping", "rls_beta0", "stiffness_max", 
 CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerConfig) if f.name != "kind")
 PER_JOINT_SCENARIO_KEYS = ("step_rad", "sine_amplitude_rad", "initial_angle_rad")
 SCENARIO_KEYS = tuple("scenario." + f.name for f in dataclasses.fields(Scenario) if f.name != "name")
-ALL_KEYS = CONTROLLER_KEYS + SCENARIO_KEYS
+FAULT_KEYS = tuple("faults." + f.name for f in dataclasses.fields(FaultConfig))
+INTEGER_FAULT_KEYS = ("faults.seed", "faults.sensor_delay_ticks", "faults.actuator_delay_ticks")
+ALL_KEYS = CONTROLLER_KEYS + SCENARIO_KEYS + FAULT_KEYS
 
 
 def _number(value: Any, key: str, where: str) -> float:
@@ -42,14 +46,15 @@ def _numbers(value: Any, key: str, where: str) -> tuple[float, ...]:
 
 def check_key(key: str, where: str) -> None:
     if key not in ALL_KEYS:
-        kind = "scenario" if key.startswith("scenario.") else "controller"
-        known = SCENARIO_KEYS if kind == "scenario" else CONTROLLER_KEYS
+        kind = key.split(".")[0] if key.startswith(("scenario.", "faults.")) else "controller"
+        known = {"scenario": SCENARIO_KEYS, "faults": FAULT_KEYS, "controller": CONTROLLER_KEYS}[kind]
+        kind = {"faults": "fault"}.get(kind, kind)
         raise ConfigError(f"{where}: unknown {kind} key '{key}' (known: {', '.join(known)})")
 
 
 def apply_overrides(controller: ControllerConfig, scenario: Scenario, values: Mapping[str, Any],
-                    where: str) -> tuple[ControllerConfig, Scenario]:
-    """Return the controller and the scenario with `values` applied, validated by key.
+                    where: str, faults: FaultConfig = FaultConfig()) -> tuple[ControllerConfig, Scenario, FaultConfig]:
+    """Return the controller, the scenario and the faults with `values` applied, validated by key.
 
     Args:
       values: key -> value, keys as described in the module doc; values are numbers, lists of
@@ -58,9 +63,22 @@ def apply_overrides(controller: ControllerConfig, scenario: Scenario, values: Ma
     """
     c_over: dict[str, Any] = {}
     s_over: dict[str, Any] = {}
+    f_over: dict[str, Any] = {}
     for key, value in values.items():
         check_key(key, where)
-        if key.startswith("scenario."):
+        if key.startswith("faults."):
+            name = key[len("faults."):]
+            if value is None and name in ("nan_control_at_s", "nan_state_at_s"):
+                f_over[name] = None
+            elif key in INTEGER_FAULT_KEYS:
+                if isinstance(value, float) and value.is_integer():
+                    value = int(value)
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise ConfigError(f"{where}: {key} must be an integer, got {value!r}")
+                f_over[name] = value
+            else:
+                f_over[name] = _number(value, key, where)
+        elif key.startswith("scenario."):
             name = key[len("scenario."):]
             if name == "human_torque":
                 if not isinstance(value, (list, tuple)):
@@ -89,11 +107,13 @@ def apply_overrides(controller: ControllerConfig, scenario: Scenario, values: Ma
             c_over[key] = _number(value, key, where)
     controller = dataclasses.replace(controller, **c_over)
     scenario = dataclasses.replace(scenario, **s_over)
+    faults = dataclasses.replace(faults, **f_over)
     try:
         controller.validate()
+        faults.validate()
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
-    return controller, scenario
+    return controller, scenario, faults
 
 
 def parse_cli_value(key: str, text: str) -> Any:

@@ -68,8 +68,9 @@ class FaultConfig:
                 raise ConfigError(f"faults.{name} must be an integer in [0, {1000 if name != 'seed' else 'inf'}], got {v!r}")
         for name in ("nan_control_at_s", "nan_state_at_s"):
             v = getattr(self, name)
-            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0):
-                raise ConfigError(f"faults.{name} must be a non-negative time in s, got {v!r}")
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                                  or not 0 <= v <= 3600):
+                raise ConfigError(f"faults.{name} must be a time in [0, 3600] s, got {v!r}")
 
 
 class FaultNoise:

@@ -24,6 +24,9 @@ import numpy as np
 from exosim.errors import ConfigError
 
 
+MAX_DURATION_S = 3600.0
+"""An hour of exercise: longer episodes are refused as a likely mistake."""
+
 DISTAL_REFERENCE_RAD = 0.30
 """Case I step / Case II amplitude of joints past the elbow (exosim's choice)."""
 
@@ -76,8 +79,8 @@ class Scenario:
                 raise ConfigError(f"scenario.{field} must have {ndof} values (one per joint), got {v.size}")
             if not np.all(np.isfinite(v)):
                 raise ConfigError(f"scenario.{field} must be finite, got {v.tolist()}")
-        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ConfigError(f"scenario.duration_s must be a positive number, got {self.duration_s!r}")
+        if not (math.isfinite(self.duration_s) and 0 < self.duration_s <= MAX_DURATION_S):
+            raise ConfigError(f"scenario.duration_s must be in (0, {MAX_DURATION_S:g}] s, got {self.duration_s!r}")
         if not math.isfinite(self.human_torque_scale):
             raise ConfigError(f"scenario.human_torque_scale must be finite, got {self.human_torque_scale!r}")
         if not (math.isfinite(self.sine_period_s) and self.sine_period_s > 0):

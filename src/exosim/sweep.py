@@ -17,6 +17,10 @@ The sweep file, key by key (every key optional unless said; unknown keys are err
     [scenario]                          # fixed overrides of the exercise, without the prefix
     duration_s = 10.0
 
+    [faults]                            # device faults (exosim.faults), without the prefix
+    encoder_noise_rad = 0.001           # in [grid] or [random] as "faults.encoder_noise_rad"
+    seed = 3
+
     [safety]                            # the supervisor (exosim.safety); default: mode "stop"
     mode = "monitor"                    # stop, monitor or off
     speed_limit_rad_s = 3.14
@@ -76,7 +80,7 @@ from exosim.scenarios import ScenarioName, paper_scenario
 from exosim.simulate import Episode, simulate
 
 TOP_KEYS = {"name", "seed", "batch_size", "scenarios", "controllers", "models", "controller",
-            "scenario", "grid", "random", "recordings", "safety"}
+            "scenario", "grid", "random", "recordings", "safety", "faults"}
 SAFETY_KEYS = {"mode", "range_deg", "speed_limit_rad_s", "interaction_limit_nm"}
 RANDOM_KEYS = {"samples", "uniform", "loguniform"}
 METRIC_COLUMNS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
@@ -184,6 +188,9 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
     for key, value in table("scenario").items():
         check_key("scenario." + key, f"{where} [scenario]")
         fixed["scenario." + key] = value
+    for key, value in table("faults").items():
+        check_key("faults." + key, f"{where} [faults]")
+        fixed["faults." + key] = value
 
     if gains is not None:
         from exosim.tune import read_gains
@@ -279,13 +286,13 @@ def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
     arm = plan.arms[spec.model]
     base = ControllerConfig(kind=ControllerKind.parse(spec.controller))
     scenario = paper_scenario(spec.scenario, arm.ndof)
-    controller, scenario = apply_overrides(base, scenario, {**plan.fixed, **spec.values}, str(plan.path))
+    controller, scenario, faults = apply_overrides(base, scenario, {**plan.fixed, **spec.values}, str(plan.path))
     try:
         controller.per_joint("kp", arm.rest_mass_matrix), controller.per_joint("kd", arm.rest_mass_matrix)
         scenario.validate(ndof)
     except ConfigError as exc:
         raise ConfigError(f"{plan.path}: {exc}") from None
-    return Episode(arm, scenario, controller, f"{spec.scenario}/{spec.controller}", plan.safety)
+    return Episode(arm, scenario, controller, f"{spec.scenario}/{spec.controller}", plan.safety, faults)
 
 
 def _columns(plan: SweepPlan, joints) -> list[str]:
@@ -303,7 +310,12 @@ def _rows(plan, specs, result) -> list[list]:
         row: list[Any] = [spec.index, spec.model, spec.scenario, spec.controller, spec.sample]
         for key in plan.swept_keys:
             v = spec.values[key]
-            row += [repr(float(x)) for x in v] if _is_per_joint(key) else [repr(float(v))]
+            if _is_per_joint(key):
+                row += [repr(float(x)) for x in v]
+            elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                row.append(repr(float(v)))
+            else:  # torque windows, strings
+                row.append(json.dumps(v))
         for m in METRIC_COLUMNS:
             row += [repr(float(x)) for x in result.metrics[m][n]]
         t = result.diverged_time_s[n]

@@ -1,0 +1,100 @@
+"""Property-based: mutated sweep files and models give a clean error or a clean run, never a
+traceback (an exception other than exosim's) and never a hang."""
+
+import dataclasses
+import math
+import re
+import tempfile
+import pathlib
+
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from exosim.arm import PAPER_MODEL, load_arm
+from exosim.config import ALL_KEYS
+from exosim.control.hybrid import ControllerConfig
+from exosim.errors import ExosimError
+from exosim.safety import SafetyConfig
+from exosim.scenarios import paper_scenario
+from exosim.simulate import Episode, simulate
+from exosim.sweep import load_plan, run_sweep
+
+numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64), st.integers(-10**6, 10**6))
+values = st.one_of(numbers, st.booleans(), st.text(max_size=5),
+                   st.lists(numbers, max_size=4), st.lists(st.lists(numbers, max_size=3), max_size=3))
+keys = st.one_of(st.sampled_from(ALL_KEYS), st.text(alphabet="abcdefgh_.", min_size=1, max_size=12))
+
+
+def _toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(section=st.sampled_from(["controller", "scenario", "grid", "faults", "safety", "top"]),
+       entries=st.dictionaries(keys, values, min_size=1, max_size=3))
+def test_mutated_sweep_files(section, entries):
+    lines = ['batch_size = 4', 'controllers = ["haipc", "hipcsw"]', 'scenarios = ["isotonic"]']
+    body = [f'"{k}" = {_toml_value(v if section != "grid" else [v])}' for k, v in entries.items()]
+    if section == "top":
+        lines += body
+        body = []
+    text = "\n".join(lines) + "\n[scenario]\nduration_s = 0.05\n"
+    if section == "scenario":
+        text = "\n".join(lines) + "\n[scenario]\n" + "\n".join(body + ["duration_s = 0.05"] if not any(
+            '"duration_s"' in b for b in body) else body) + "\n"
+    elif section != "top":
+        text += f"[{section}]\n" + "\n".join(body) + "\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = pathlib.Path(tmp) / "s.toml"
+        path.write_text(text)
+        try:
+            plan = load_plan(path)
+        except ExosimError as exc:
+            assert str(exc) and "\n" not in str(exc)
+            return
+        # keep the run short whatever the file asked for
+        plan = dataclasses.replace(plan, episodes=plan.episodes[:4])
+        try:
+            run_sweep(plan, pathlib.Path(tmp) / "out")
+        except ExosimError as exc:
+            assert str(exc) and "\n" not in str(exc)
+
+
+NUMBER = re.compile(r'(?<=")-?\d+(\.\d+)?(?=[ "])')
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_mutated_models(data):
+    text = (PAPER_MODEL).read_text()
+    spots = [m.span() for m in NUMBER.finditer(text)]
+    picks = data.draw(st.lists(st.sampled_from(spots), min_size=1, max_size=3, unique=True))
+    for start, end in sorted(picks, reverse=True):
+        value = data.draw(st.sampled_from(["nan", "inf", "-inf", "0", "-1", "1e12", "1e-12", "3"]))
+        text = text[:start] + value + text[end:]
+    if data.draw(st.booleans()):
+        text = text.replace('type="hinge"', data.draw(st.sampled_from(['type="slide"', 'type="ball"', 'type="hinge"'])))
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = pathlib.Path(tmp)
+        (folder / "common").mkdir()
+        (folder / "common" / "visual.xml").write_text((PAPER_MODEL.parent / "common" / "visual.xml").read_text())
+        (folder / "m.xml").write_text(text)
+        try:
+            arm = load_arm(folder / "m.xml", notify=lambda msg: None)
+        except ExosimError as exc:
+            assert str(exc) and "\n" not in str(exc)
+            return
+        scen = dataclasses.replace(paper_scenario("isotonic", arm.ndof), duration_s=0.05)
+        try:
+            r = simulate([Episode(arm, scen, ControllerConfig(), "x", SafetyConfig())], record=False)
+        except ExosimError as exc:
+            assert str(exc) and "\n" not in str(exc)
+            return
+        assert len(r.diverged) == 1  # a clean run: finite, or diverged and said so
