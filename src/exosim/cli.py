@@ -94,6 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--out", type=pathlib.Path, default=None, help="default: results/sweeps/FILE-STEM")
     sweep.add_argument("--gains", type=pathlib.Path, default=None, metavar="FILE.toml",
                        help="PD gains from `exosim tune --out` for every episode (the file's kp/kd keys win)")
+    sweep.add_argument("--backend", default="local", help="local (this machine) or ray (exosim[ray])")
+    sweep.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
+    sweep.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray (default: all)")
     tune = sub.add_parser("tune", help="evolutionary tuning of the PD gains (the paper's GA_PD)")
     tune.add_argument("--scenario", default="isotonic")
     tune.add_argument("--controller", default="haipc")
@@ -108,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--divergence-penalty", type=float, default=1000.0)
     tune.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/tuned_gains.toml"))
     tune.add_argument("--json", action="store_true")
+    tune.add_argument("--backend", default="local", help="local (this machine) or ray (exosim[ray])")
+    tune.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
+    tune.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray (default: all)")
     bench = sub.add_parser("bench", help="closed-loop speed against MuJoCo's own, as ratios")
     bench.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
     bench.add_argument("--batch-size", type=int, default=1024)
@@ -259,7 +265,8 @@ def cmd_tune(args) -> int:
         bar.set_postfix(best_cost=f"{best:.5f}")
         bar.update(1)
     t0 = time.perf_counter()
-    summary = tune(arm, settings, progress=progress)
+    summary = tune(arm, settings, progress=progress, backend=args.backend, address=args.address,
+                   num_cpus=args.num_cpus)
     bar.close()
     wall = time.perf_counter() - t0
     write_gains(args.out, summary)
@@ -296,13 +303,16 @@ def cmd_sweep(args) -> int:
 
     from exosim.sweep import load_plan, run_sweep
 
+    if args.backend not in ("local", "ray"):
+        raise ConfigError(f"unknown backend '{args.backend}' (choose from local, ray)")
     plan = load_plan(args.file, gains=args.gains)
     out = args.out or pathlib.Path("results/sweeps") / args.file.stem
     bar = tqdm(total=len(plan.episodes), unit="episode", desc=args.file.stem, file=sys.stderr, disable=None,
                bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} [{elapsed}<{remaining}]")
     t0 = time.perf_counter()
     try:
-        manifest = run_sweep(plan, out, progress=bar.update)
+        manifest = run_sweep(plan, out, progress=bar.update, backend=args.backend, address=args.address,
+                             num_cpus=args.num_cpus)
     except KeyboardInterrupt:
         bar.close()
         done = json.loads((out / "manifest.json").read_text())

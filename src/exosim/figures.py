@@ -30,6 +30,12 @@ def _shade(ax, t, tau_human):
         ax.axvspan(t[a], t[b - 1], color="0.9", zorder=0)
 
 
+def _save_atomic(fig, path: pathlib.Path) -> None:
+    tmp = path.with_name(path.name + ".partial")
+    fig.savefig(tmp, dpi=110, format="png")
+    tmp.replace(path)
+
+
 def write_figures(result: BatchResult, out_dir: pathlib.Path) -> list[pathlib.Path]:
     """Write all figures for every scenario of a recorded comparison batch; returns the paths."""
     import matplotlib
@@ -84,7 +90,7 @@ def write_figures(result: BatchResult, out_dir: pathlib.Path) -> list[pathlib.Pa
             fig.suptitle(f"{scenario}: {kind.replace('_', ' ')}")
             fig.tight_layout()
             path = out_dir / f"{scenario}_{kind}.png"
-            fig.savefig(path, dpi=110)
+            _save_atomic(fig, path)
             plt.close(fig)
             written.append(path)
         if "haipc" in ctrls:
@@ -101,7 +107,7 @@ def write_figures(result: BatchResult, out_dir: pathlib.Path) -> list[pathlib.Pa
             fig.suptitle(f"{scenario}: HAIPC adaptive impedance parameters")
             fig.tight_layout()
             path = out_dir / f"{scenario}_adaptive_gains.png"
-            fig.savefig(path, dpi=110)
+            _save_atomic(fig, path)
             plt.close(fig)
             written.append(path)
     return written

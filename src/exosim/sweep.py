@@ -343,10 +343,34 @@ def _versions() -> dict:
             "numba": numba.__version__, "python": platform.python_version()}
 
 
+def batch_csv(plan: SweepPlan, b: int, *, nthread: int | None = None,
+              progress: Callable[[float], None] | None = None) -> str:
+    """Simulate batch b of the plan; its part file's text (header and one row per episode)."""
+    joints = next(iter(plan.arms.values())).joint_names
+    specs = plan.episodes[b * plan.batch_size:(b + 1) * plan.batch_size]
+    episodes = [_episode(plan, s, len(joints)) for s in specs]
+    nstep = max(round(e.scenario.duration_s * 1000) for e in episodes)
+    last = [0]
+
+    def tick(k):
+        if progress:
+            progress(len(specs) * (k - last[0]) / nstep)
+        last[0] = k
+    result = simulate(episodes, record=False, nthread=nthread, progress=tick)
+    return _csv(_columns(plan, joints), _rows(plan, specs, result))
+
+
 def run_sweep(plan: SweepPlan, out: pathlib.Path, *, progress: Callable[[float], None] | None = None,
-              nthread: int | None = None) -> dict:
+              nthread: int | None = None, backend: str = "local", address: str | None = None,
+              num_cpus: int | None = None) -> dict:
     """Run (or resume) the sweep into `out`. Returns the manifest. KeyboardInterrupt leaves a
-    consistent directory (finished batches, results.csv of them, status "interrupted")."""
+    consistent directory (finished batches, results.csv of them, status "interrupted").
+
+    backend "local" runs the batches one after the other on this machine's threads; "ray" runs
+    them as Ray tasks (exosim.distributed) on the cluster at `address` (default: a local Ray
+    started with `num_cpus`). Both write the same parts, results and manifest, byte for byte."""
+    if backend not in ("local", "ray"):
+        raise ConfigError(f"unknown backend '{backend}' (choose from local, ray)")
     out = pathlib.Path(out)
     parts = out / "parts"
     manifest_path = out / "manifest.json"
@@ -382,20 +406,16 @@ def run_sweep(plan: SweepPlan, out: pathlib.Path, *, progress: Callable[[float],
         done = set(finished())
         if progress:
             progress(sum(min(plan.batch_size, len(plan.episodes) - b * plan.batch_size) for b in done))
-        for b in range(plan.nbatch):
-            if b in done:
-                continue
-            specs = plan.episodes[b * plan.batch_size:(b + 1) * plan.batch_size]
-            episodes = [_episode(plan, s, ndof) for s in specs]
-            nstep = max(round(e.scenario.duration_s * 1000) for e in episodes)
-            last = [0]
-
-            def tick(k, n=len(specs), nstep=nstep):
+        todo = [b for b in range(plan.nbatch) if b not in done]
+        if backend == "ray":
+            from exosim.distributed import run_batches
+            for b, text in run_batches(plan, todo, address=address, num_cpus=num_cpus):
+                write_atomic(parts / f"batch-{b:06d}.csv", text)
                 if progress:
-                    progress(n * (k - last[0]) / nstep)
-                last[0] = k
-            result = simulate(episodes, record=False, nthread=nthread, progress=tick)
-            write_atomic(parts / f"batch-{b:06d}.csv", _csv(header, _rows(plan, specs, result)))
+                    progress(min(plan.batch_size, len(plan.episodes) - b * plan.batch_size))
+        else:
+            for b in todo:
+                write_atomic(parts / f"batch-{b:06d}.csv", batch_csv(plan, b, nthread=nthread, progress=progress))
         _write_recordings(plan, out / "recordings", ndof, nthread)
         write_results("complete")
     except KeyboardInterrupt:

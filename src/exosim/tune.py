@@ -86,16 +86,31 @@ def _episodes(arm: Arm, s: TuneSettings, gains: np.ndarray, base: ControllerConf
                     f"{s.scenario}/{s.controller}") for g in gains]
 
 
-def evaluate(arm: Arm, s: TuneSettings, gains: np.ndarray, base: ControllerConfig = ControllerConfig()):
+def evaluate(arm: Arm, s: TuneSettings, gains: np.ndarray, base: ControllerConfig = ControllerConfig(),
+             nthread: int | None = None):
     """Simulate one episode per gain vector (rows [kp..., kd...]) as one batch: (cost, result)."""
-    result = simulate(_episodes(arm, s, gains, base), record=False)
+    result = simulate(_episodes(arm, s, gains, base), record=False, nthread=nthread)
     return episode_cost(result.metrics, result.diverged, s), result
 
 
 def tune(arm: Arm, s: TuneSettings, *, start: ControllerConfig = ControllerConfig(),
-         progress: Callable[[int, float], None] | None = None) -> dict:
-    """Run the evolution. Returns the JSON/TOML-ready summary (gains, cost, settings, metrics)."""
+         progress: Callable[[int, float], None] | None = None, backend: str = "local",
+         address: str | None = None, num_cpus: int | None = None) -> dict:
+    """Run the evolution. Returns the JSON/TOML-ready summary (gains, cost, settings, metrics).
+
+    backend "ray" evaluates each generation as Ray tasks (exosim.distributed); the result is the
+    same as the local backend's, to the bit."""
     s.validate()
+    if backend not in ("local", "ray"):
+        raise ConfigError(f"unknown backend '{backend}' (choose from local, ray)")
+    if backend == "ray":
+        from exosim.distributed import ray_session
+        with ray_session(address, num_cpus):
+            return _tune(arm, s, start, progress, backend)
+    return _tune(arm, s, start, progress, backend)
+
+
+def _tune(arm, s, start, progress, backend):
     ndof = arm.ndof
     x0 = np.concatenate([start.per_joint("kp", arm.rest_mass_matrix), start.per_joint("kd", arm.rest_mass_matrix)])
     lo = np.array([s.kp_bounds[0]] * ndof + [s.kd_bounds[0]] * ndof)
@@ -107,7 +122,11 @@ def tune(arm: Arm, s: TuneSettings, *, start: ControllerConfig = ControllerConfi
     evaluations = []
 
     def batch_cost(x):  # x: (nparam, S) from scipy's vectorized mode
-        cost, _ = evaluate(arm, s, x.T, start)
+        if backend == "ray":
+            from exosim.distributed import evaluate_on_ray
+            cost = evaluate_on_ray(arm, s, np.ascontiguousarray(x.T), start)
+        else:
+            cost, _ = evaluate(arm, s, x.T, start)
         evaluations.append(len(cost))
         return cost
 
