@@ -6,7 +6,7 @@ torque limits, joint ranges) is read from the loaded model, so another arm works
 
 The controller stack needs two model terms at every 1 ms tick for every episode of a batch:
 the gravity torque G(theta) (Eq. 4, Eqs. 12-13) and the mass matrix M(theta) (Eq. 2; the ESO's
-input gain and torque scale, Section 4.2). `mujoco.rollout` steps a whole batch in C but returns only
+input gain and torque scale, Section 4.2). The batched loop steps MuJoCo in C and keeps only
 states, so these terms are computed here, batched, from the model's own kinematic tree (body
 frames, joint anchors and axes, masses, centres of mass, inertias). tests/test_model.py checks
 them against MuJoCo's `qfrc_bias` and `mj_fullM` at random states.
