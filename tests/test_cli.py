@@ -53,3 +53,16 @@ def test_bad_input_is_one_line_and_exit_2(args, needle):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("exosim: error:"), r.stderr
     assert needle in lines[0]
+
+
+def test_paper_rerun_writes_one_recording_per_episode(tmp_path):
+    r = exosim("paper", "--no-figures", "--out", str(tmp_path / "p"), "--rerun", str(tmp_path / "rec"),
+               "--set", "scenario.duration_s=0.2")
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in (tmp_path / "rec").iterdir())
+    assert names == sorted(f"{s}_{c}.rrd" for s in ("isotonic", "active-assistive") for c in ("haipc", "hipc", "hipcsw"))
+
+
+def test_run_rerun_needs_rrd_suffix(tmp_path):
+    r = exosim("run", "--scenario", "isotonic", "--controller", "haipc", "--rerun", str(tmp_path / "x.txt"))
+    assert r.returncode == 2 and "ending in .rrd" in r.stderr

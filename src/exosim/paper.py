@@ -129,7 +129,7 @@ def tables_text(result: BatchResult, show_paper: bool = True) -> str:
             lines.append(row.rstrip())
         red = reductions(result).get(scenario, {})
         for other, vals in red.items():
-            txt = ", ".join(f"{j} {v:+.1f} %" for j, v in zip(joints, vals))
+            txt = ", ".join(f"{j} {v:+.2f} %" for j, v in zip(joints, vals))
             ref = PAPER_REDUCTIONS.get(scenario, {}).get(other) if paper else None
             ptxt = f"   (paper: {', '.join(f'{v:.1f} %' for v in ref)})" if ref else ""
             lines.append(f"  HAIPC control-MAV reduction vs {CONTROLLER_LABELS[other]}: {txt}{ptxt}")
