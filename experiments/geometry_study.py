@@ -4,7 +4,9 @@
 
 Generates one arm per cohort member with `exosim model` (de Leva 1996 segments + exoskeleton links),
 runs both exercises with HAIPC, HIPC and HIPC_SW on every arm as one sweep (default gains: the
-paper's, scaled by each joint's effective inertia), then writes a table (table.md, table.csv) and a
+paper's, scaled by each joint's effective inertia), with the impedance scaled the same way
+(`impedance_scaling = "inertia"`, the default) and as the paper writes it for every joint
+(`"none"`), then writes a table (table.md, table.csv) and a
 plot (metrics_vs_stature.png) of how each metric moves with arm size.
 
 The cohort: women and men near the 5th, 50th and 95th percentiles of adult stature, each with a
@@ -17,7 +19,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import pathlib
+import shutil
 import sys
 
 import numpy as np
@@ -46,21 +50,27 @@ def main(argv=None) -> int:
         "# written by experiments/geometry_study.py\n"
         'name = "geometry-study"\n'
         f"models = [{', '.join(repr('models/' + c[0] + '.xml') for c in COHORT)}]\n"
-        'scenarios = ["isotonic", "active-assistive"]\ncontrollers = ["haipc", "hipc", "hipcsw"]\n')
+        'scenarios = ["isotonic", "active-assistive"]\ncontrollers = ["haipc", "hipc", "hipcsw"]\n'
+        '[safety]\nmode = "monitor"\n'  # see what the controllers do; stops are counted as breaches
+        '[grid]\nimpedance_scaling = ["inertia", "none"]\n')
     plan = load_plan(sweep_file)
-    run_sweep(plan, out / "sweep")
+    manifest = out / "sweep" / "manifest.json"
+    if manifest.exists() and json.loads(manifest.read_text()).get("config_sha256") != plan.sha256:
+        shutil.rmtree(out / "sweep")  # this script's own sweep, from an older version of the study
+    run_sweep(plan, out / "sweep")  # resumes if interrupted
     with open(out / "sweep" / "results.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     joints = [c[len("control_mav_nm_"):] for c in rows[0] if c.startswith("control_mav_nm_")]
     by_label = {c[0]: c for c in COHORT}
 
-    table = [["arm", "stature_m", "mass_kg", "scenario", "controller"]
-             + [f"{m}_{j}" for m in METRICS for j in joints] + ["diverged"]]
+    table = [["arm", "stature_m", "mass_kg", "scenario", "controller", "impedance_scaling"]
+             + [f"{m}_{j}" for m in METRICS for j in joints] + ["diverged", "speed_breach_elbow"]]
     for r in rows:
         label = pathlib.Path(r["model"]).stem
         _, _, height, mass = by_label[label]
-        table.append([label, height, mass, r["scenario"], r["controller"]]
-                     + [float(r[f"{m}_{j}"]) for m in METRICS for j in joints] + [r["diverged"]])
+        table.append([label, height, mass, r["scenario"], r["controller"], json.loads(r["impedance_scaling"])]
+                     + [float(r[f"{m}_{j}"]) for m in METRICS for j in joints]
+                     + [r["diverged"], float(r[f"speed_breach_fraction_{joints[-1]}"])])
     with open(out / "table.csv", "w", newline="") as f:
         csv.writer(f).writerows(table)
     lines = ["| " + " | ".join(map(str, table[0])) + " |", "|" + " --- |" * len(table[0])]
@@ -77,17 +87,20 @@ def main(argv=None) -> int:
         for ji, joint in enumerate(joints):
             ax = axes[mi, ji]
             for ctrl, color in colors.items():
-                for sex, marker in (("female", "o"), ("male", "s")):
-                    pts = sorted((by_label[pathlib.Path(r["model"]).stem][2], float(r[f"{metric}_{joint}"]))
-                                 for r in rows if r["controller"] == ctrl and r["scenario"] == "isotonic"
-                                 and by_label[pathlib.Path(r["model"]).stem][1] == sex)
-                    x, y = np.array(pts).T
-                    ax.plot(x, y, marker=marker, color=color, label=f"{ctrl} {sex}")
+                for scaling, style in (("inertia", "-"), ("none", ":")):
+                    for sex, marker in (("female", "o"), ("male", "s")):
+                        pts = sorted((by_label[pathlib.Path(r["model"]).stem][2], float(r[f"{metric}_{joint}"]))
+                                     for r in rows if r["controller"] == ctrl and r["scenario"] == "isotonic"
+                                     and json.loads(r["impedance_scaling"]) == scaling
+                                     and by_label[pathlib.Path(r["model"]).stem][1] == sex)
+                        x, y = np.array(pts).T
+                        ax.plot(x, y, style, marker=marker, color=color,
+                                label=f"{ctrl} {sex}, impedance {scaling}" if sex == "female" else None)
             ax.set_title(f"{metric} ({joint}), Case I", fontsize=9)
             ax.set_xlabel("stature (m)")
             ax.set_yscale("log")
             ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, ncol=2)
+    axes[0, 0].legend(fontsize=6, ncol=2)
     fig.tight_layout()
     fig.savefig(out / "metrics_vs_stature.png", dpi=110)
     print(f"wrote {out / 'table.md'}, {out / 'table.csv'}, {out / 'metrics_vs_stature.png'}")

@@ -164,3 +164,17 @@ def test_model_command_rejects_bad_values():
         arm_links(1.7, 70.0, "other")
     with pytest.raises(ConfigError, match="--dof"):
         arm_links(1.7, 70.0, "male", 4)
+
+
+def test_impedance_scales_with_effective_inertia_unless_told_not_to():
+    from exosim.control.hybrid import HybridController, inertia_ratio
+    paper, wrist = load_arm(PAPER_MODEL), load_arm(WRIST_MODEL)
+    for arm in (paper, wrist):
+        limits = arm.torque_limits[None]
+        scaled = HybridController([ControllerConfig()], arm.rest_mass_matrix[None], limits, 1e-3)
+        plain = HybridController([ControllerConfig(impedance_scaling="none")], arm.rest_mass_matrix[None], limits, 1e-3)
+        np.testing.assert_allclose(scaled.fixed_stiffness[0], 200.0 * inertia_ratio(arm.rest_mass_matrix), rtol=1e-15)
+        np.testing.assert_allclose(scaled.stiffness_max[0], 200.0 * inertia_ratio(arm.rest_mass_matrix), rtol=1e-15)
+        assert plain.fixed_stiffness[0].tolist() == [200.0] * arm.ndof
+    assert HybridController([ControllerConfig()], paper.rest_mass_matrix[None], paper.torque_limits[None],
+                            1e-3).fixed_stiffness[0].tolist() == [200.0, 200.0]

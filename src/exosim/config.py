@@ -20,7 +20,7 @@ from exosim.faults import FaultConfig
 from exosim.scenarios import Scenario, TorqueWindow
 
 PER_JOINT_CONTROLLER_KEYS = ("kp", "kd")
-STRING_CONTROLLER_KEYS = ("observer_model",)
+STRING_CONTROLLER_KEYS = ("observer_model", "impedance_scaling")
 OPTIONAL_CONTROLLER_KEYS = ("admittance_damping", "rls_beta0", "stiffness_max", "damping_max")
 CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerConfig) if f.name != "kind")
 PER_JOINT_SCENARIO_KEYS = ("step_rad", "sine_amplitude_rad", "initial_angle_rad")

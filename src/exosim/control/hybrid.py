@@ -67,15 +67,20 @@ def default_gains(field: str, rest_mass_matrix: np.ndarray) -> np.ndarray:
     realistic limbs: their strong inertial coupling makes m_j several times smaller than M_jj, and
     Kd h / m passes 2.) The paper's own arm, a ratio of 1 up to rounding, gets its gains exactly.
     """
+    base = np.array(PAPER_KP if field == "kp" else PAPER_KD)
+    idx = np.minimum(np.arange(len(rest_mass_matrix)), 1)
+    return base[idx] * inertia_ratio(rest_mass_matrix)
+
+
+def inertia_ratio(rest_mass_matrix: np.ndarray) -> np.ndarray:
+    """m_j / m_j_paper per joint (joint 0 against the paper's shoulder, the others against its
+    elbow), m = `effective_inertia` at the rest pose; exactly 1 for the paper's own arm."""
     from exosim.analytic import TwoLinkParams, mass_matrix
 
     paper = effective_inertia(mass_matrix(TwoLinkParams(), np.zeros((1, 2)))[0])
-    base = np.array(PAPER_KP if field == "kp" else PAPER_KD)
     m = effective_inertia(np.asarray(rest_mass_matrix, dtype=float))
-    idx = np.minimum(np.arange(len(m)), 1)
-    ratio = m / paper[idx]
-    ratio = np.where(np.abs(ratio - 1.0) < 1e-12, 1.0, ratio)
-    return base[idx] * ratio
+    ratio = m / paper[np.minimum(np.arange(len(m)), 1)]
+    return np.where(np.abs(ratio - 1.0) < 1e-12, 1.0, ratio)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,6 +110,10 @@ class ControllerConfig:
     damping_max: float | None = None               # D_hat bound, Nm s/rad; None: Di
     stiffness_rate_max: float = 2000.0             # |dK_hat/dt|, Nm/rad/s
     damping_rate_max: float = 200.0                # |dD_hat/dt|, Nm s/rad/s
+    impedance_scaling: str = "inertia"             # "inertia": Ki, Di, the D_hat/K_hat bounds and rate
+                                                   # limits scale per joint like `default_gains` (the
+                                                   # paper's values on its own arm); "none": the same
+                                                   # values at every joint of any arm
     switch_period_s: float = 0.010                 # HIPC_SW delta
     switch_duty: float = 0.5                       # HIPC_SW n: impedance share of each period
 
@@ -140,6 +149,8 @@ class ControllerConfig:
                 raise ConfigError(f"{name} must be a positive number, got {v!r}")
         if not 0 < self.rls_forgetting < 1:
             raise ConfigError(f"rls_forgetting must be in (0, 1), got {self.rls_forgetting!r}")
+        if self.impedance_scaling not in ("inertia", "none"):
+            raise ConfigError(f"impedance_scaling must be inertia or none, got {self.impedance_scaling!r}")
         if self.observer_model not in OBSERVER_MODELS:
             raise ConfigError(f"observer_model must be one of {', '.join(OBSERVER_MODELS)}, got {self.observer_model!r}")
         if not 0 <= self.switch_duty <= 1:
@@ -200,16 +211,25 @@ class HybridController:
         self.admittance = AdmittanceDiscretization.build(ma, da, ka, dt)
         self.omega_c = np.sqrt(self.kp / nominal_mass_diagonal)
         self.eso_gains = ESOGains.from_bandwidth(col(lambda c: c.observer_bandwidth_factor) * self.omega_c, dt)
-        self.fixed_stiffness = col(lambda c: c.impedance_stiffness)
-        self.fixed_damping = col(lambda c: c.impedance_damping)
+        # the impedance's per-joint scale (ControllerConfig.impedance_scaling)
+        ratios = {}
+        scale = np.ones((nbatch, ndof))
+        for i, (c, m) in enumerate(zip(configs, rest_mass_matrix)):
+            if c.impedance_scaling == "inertia":
+                key = m.tobytes()
+                if key not in ratios:
+                    ratios[key] = inertia_ratio(m)
+                scale[i] = ratios[key]
+        self.fixed_stiffness = col(lambda c: c.impedance_stiffness) * scale
+        self.fixed_damping = col(lambda c: c.impedance_damping) * scale
         self.rls_params = RLSParams(forgetting=col(lambda c: c.rls_forgetting),
                                     regularization=col(lambda c: c.rls_regularization),
                                     prior=np.zeros((nbatch, ndof, 2)))
         self.rls_beta0 = col(lambda c: c.rls_beta0 if c.rls_beta0 is not None else c.rls_regularization)
-        self.stiffness_max = col(lambda c: c.stiffness_max if c.stiffness_max is not None else c.impedance_stiffness)
-        self.damping_max = col(lambda c: c.damping_max if c.damping_max is not None else c.impedance_damping)
-        self.stiffness_rate_max = col(lambda c: c.stiffness_rate_max)
-        self.damping_rate_max = col(lambda c: c.damping_rate_max)
+        self.stiffness_max = col(lambda c: c.stiffness_max if c.stiffness_max is not None else c.impedance_stiffness) * scale
+        self.damping_max = col(lambda c: c.damping_max if c.damping_max is not None else c.impedance_damping) * scale
+        self.stiffness_rate_max = col(lambda c: c.stiffness_rate_max) * scale
+        self.damping_rate_max = col(lambda c: c.damping_rate_max) * scale
         kinds = [c.kind for c in configs]
         self.adaptive = np.array([[k is ControllerKind.HAIPC] for k in kinds])
         self.coupled_observer = np.array([[c.observer_model == "coupled"] for c in configs])
