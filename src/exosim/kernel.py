@@ -61,7 +61,7 @@ NACC = 9
 # safety modes and breaches: exosim.safety.SafetyMode, exosim.safety.Breach
 MODE_STOP = 2
 B_RANGE, B_SPEED, B_INTERACTION = 1, 2, 3
-# divergence reasons
+# divergence reasons (texts: simulate.DIVERGENCE_REASONS)
 R_NONE, R_TORQUE, R_STATE, R_SPEED = range(4)
 # trace columns, in simulate.TRACE_SIGNALS order
 (T_Q, T_QD, T_QREF, T_QREF_DOT, T_QDES, T_QDES_DOT, T_TAU_HUMAN, T_TAU_HAT, T_TAU, T_TAU_PD,
@@ -572,7 +572,3 @@ def _pack_trees(trees, ndof):
             out["moved"][m, j, list(bodies)] = True
         out["armature"][m], out["gravity"][m] = t.armature, t.gravity
     return out
-
-
-REASONS = {R_NONE: "", R_TORQUE: "non-finite motor torque from the controller",
-           R_STATE: "non-finite joint state", R_SPEED: "joint speed above {limit:g} rad/s"}

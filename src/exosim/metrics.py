@@ -48,15 +48,22 @@ class MetricAccumulator:
 
     def result(self) -> dict[str, np.ndarray]:
         """Per-episode, per-joint metrics, each (nbatch, ndof)."""
-        n = np.maximum(self.count, 1.0)
-        return {
-            "position_mae_deg": np.degrees(self.position_abs / n),
-            "torque_mae_nm": self.torque_abs / n,
-            "control_mav_nm": self.control_abs / n,
-            "saturation_fraction": self.saturated / n,
-            "stability_fraction": self.stable / n,
-            **{f"{kind}_breach_fraction": v / n for kind, v in self.breach.items()},
-        }
+        return metrics_from_sums(self.count, self.position_abs, self.torque_abs, self.control_abs,
+                                 self.saturated, self.stable, self.breach)
+
+
+def metrics_from_sums(count, position_abs, torque_abs, control_abs, saturated, stable, breach) -> dict:
+    """The metrics from running sums over `count` ticks (broadcastable to (nbatch, ndof)); `breach`
+    maps a breach kind to its tick count. Shared by both engines."""
+    n = np.maximum(count, 1.0)
+    return {
+        "position_mae_deg": np.degrees(position_abs / n),
+        "torque_mae_nm": torque_abs / n,
+        "control_mav_nm": control_abs / n,
+        "saturation_fraction": saturated / n,
+        "stability_fraction": stable / n,
+        **{f"{kind}_breach_fraction": v / n for kind, v in breach.items()},
+    }
 
 
 def reduction_percent(baseline: np.ndarray, value: np.ndarray) -> np.ndarray:

@@ -35,13 +35,17 @@ from exosim.arm import CONTROL_TIMESTEP_S, Arm
 from exosim import safety
 from exosim.control.hybrid import ControllerConfig, HybridController
 from exosim.errors import ConfigError
-from exosim.metrics import MetricAccumulator
+from exosim.metrics import MetricAccumulator, metrics_from_sums
 from exosim.faults import FaultConfig, FaultNoise
 from exosim.safety import SafetyConfig
 from exosim.scenarios import Scenario, ScenarioBatch
 
 DIVERGENCE_SPEED = 1e3
 """rad/s. No arm moves at this speed: a joint above it has numerically diverged."""
+
+DIVERGENCE_REASONS = ("", "non-finite motor torque from the controller", "non-finite joint state",
+                      f"joint speed above {DIVERGENCE_SPEED:g} rad/s")
+"""Why an episode diverged, by code (exosim.kernel's R_NONE, R_TORQUE, R_STATE, R_SPEED)."""
 
 TRACE_SIGNALS = ("q", "qd", "q_reference", "q_reference_dot", "q_desired", "q_desired_dot",
                  "tau_human", "tau_hat", "tau", "tau_pd", "tau_impedance", "tau_gravity",
@@ -221,19 +225,13 @@ def _run_compiled(episodes, scen, controller, models, nstep, record, progress, n
         kernel.run_block(k0, k1, *args, noise, uniform, sensor_hist, act_hist, *tree_args)
         if progress is not None:
             progress(k1)
-    n = np.maximum(acc[..., kernel.A_COUNT], 1.0)
-    metrics = {
-        "position_mae_deg": np.degrees(acc[..., kernel.A_POS] / n),
-        "torque_mae_nm": acc[..., kernel.A_TORQUE] / n,
-        "control_mav_nm": acc[..., kernel.A_CONTROL] / n,
-        "saturation_fraction": acc[..., kernel.A_SAT] / n,
-        "stability_fraction": acc[..., kernel.A_STABLE] / n,
-        "range_breach_fraction": acc[..., kernel.A_RANGE] / n,
-        "speed_breach_fraction": acc[..., kernel.A_SPEED] / n,
-        "interaction_breach_fraction": acc[..., kernel.A_INTERACTION] / n,
-    }
+    metrics = metrics_from_sums(
+        acc[..., kernel.A_COUNT], position_abs=acc[..., kernel.A_POS], torque_abs=acc[..., kernel.A_TORQUE],
+        control_abs=acc[..., kernel.A_CONTROL], saturated=acc[..., kernel.A_SAT], stable=acc[..., kernel.A_STABLE],
+        breach={"range": acc[..., kernel.A_RANGE], "speed": acc[..., kernel.A_SPEED],
+                "interaction": acc[..., kernel.A_INTERACTION]})
     trace_dict = {name: traces[..., c] for c, name in enumerate(TRACE_SIGNALS)} if record else None
-    reasons = [kernel.REASONS[r].format(limit=DIVERGENCE_SPEED) for r in reason]
+    reasons = [DIVERGENCE_REASONS[r] for r in reason]
     stop_reason = [f"{safety.BREACH_TEXT[safety.Breach(c)]} at {arms[i].joint_names[j]}" if st >= 0 else ""
                    for i, (st, c, j) in enumerate(zip(stop_step, stop_code, stop_joint))]
     return metrics, trace_dict, diverged, diverged_step, reasons, stop_step, stop_reason
@@ -292,7 +290,7 @@ def _run_reference(episodes, scen, controller, models, nstep, record, progress, 
 
             bad_torque = ~np.all(np.isfinite(out.tau), axis=1) & ~diverged
             if bad_torque.any():
-                _mark(bad_torque, k, "non-finite motor torque from the controller", diverged, diverged_step, reasons)
+                _mark(bad_torque, k, DIVERGENCE_REASONS[1], diverged, diverged_step, reasons)
             valid = (~diverged[:, None]) & (k < episode_len)
             acc.add(valid, true_theta, out.theta_d, out.tau_hat, tau_human, out.tau, gravity,
                     out.saturated, out.stable, breach)
@@ -314,9 +312,9 @@ def _run_reference(episodes, scen, controller, models, nstep, record, progress, 
                 if k + 1 == sensing.nan_state[i]:  # exosim.faults: the injected numerical fault
                     d.qpos[0] = np.nan
                 if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-                    _mark(np.arange(nbatch) == i, k + 1, "non-finite joint state", diverged, diverged_step, reasons)
+                    _mark(np.arange(nbatch) == i, k + 1, DIVERGENCE_REASONS[2], diverged, diverged_step, reasons)
                 elif np.any(np.abs(d.qvel) > DIVERGENCE_SPEED):
-                    _mark(np.arange(nbatch) == i, k + 1, f"joint speed above {DIVERGENCE_SPEED:g} rad/s", diverged,
+                    _mark(np.arange(nbatch) == i, k + 1, DIVERGENCE_REASONS[3], diverged,
                           diverged_step, reasons)
             if progress is not None and (k + 1) % 100 == 0:
                 progress(k + 1)
