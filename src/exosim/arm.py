@@ -249,8 +249,7 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
         _check_finite(values, what, path)
     for b in range(1, model.nbody):
         name = _name(model, mujoco.mjtObj.mjOBJ_BODY, b)
-        moved = model.body_dofnum[b] > 0 or model.body_parentid[b] != 0
-        if moved and model.body_mass[b] <= 0 and model.body_dofnum[b] > 0:
+        if model.body_dofnum[b] > 0 and model.body_mass[b] <= 0:
             raise ModelError(f"{path}: body '{name}' has a non-positive mass {model.body_mass[b]:g} kg")
         if model.body_mass[b] < 0 or np.any(model.body_inertia[b] < 0):
             raise ModelError(f"{path}: body '{name}' has a negative mass or inertia")

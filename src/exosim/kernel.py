@@ -52,9 +52,10 @@ NPARAM = 35
  F_ACT_DELAY, F_NAN_CONTROL, F_NAN_STATE) = range(12)
 NFLAG = 12
 # controller state columns
-(S_Z1, S_Z2, S_Z3, S_XD, S_VD, S_SIG_D, S_SIG_K, S_B11, S_B12, S_B22, S_DHAT, S_KHAT, S_ACC_IN,
- S_PREV_D, S_PREV_K, S_LAST_TH, S_LAST_THD) = range(17)
-NCSTATE = 17
+# (S_SIG_D, S_SIG_K: the projected RLS estimate, i.e. the D_hat, K_hat in use)
+(S_Z1, S_Z2, S_Z3, S_XD, S_VD, S_SIG_D, S_SIG_K, S_B11, S_B12, S_B22, S_ACC_IN,
+ S_PREV_D, S_PREV_K, S_LAST_TH, S_LAST_THD) = range(15)
+NCSTATE = 15
 # metric accumulators
 A_POS, A_TORQUE, A_CONTROL, A_SAT, A_STABLE, A_COUNT, A_RANGE, A_SPEED, A_INTERACTION = range(9)
 NACC = 9
@@ -288,7 +289,6 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
             else:
                 tau_hat_v[j] = mdiag[j] * z3[j]
         # exosim.safety.breaches, then the latch of the protective stop
-        valid = k < flags[i, F_NSTEP]
         for j in range(ndof):
             breach[j] = 0
             if flags[i, F_SAFETY] == 0:
@@ -323,31 +323,27 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
                 theta_d, theta_d_dot = cstate[i, j, S_XD], cstate[i, j, S_VD]
             e = theta_d - theta
             e_dot = theta_d_dot - theta_dot
-            # control.rls.rls_step (Eq. 39 and the corrected Eq. 37), phi = [e', e]
-            rp, rq = params[i, j, P_RLS_P], params[i, j, P_RLS_Q]
-            reg = rq * (1.0 - rp)
-            b11 = rp * cstate[i, j, S_B11] + e_dot * e_dot + reg
-            b12 = rp * cstate[i, j, S_B12] + e_dot * e
-            b22 = rp * cstate[i, j, S_B22] + e * e + reg
-            s1, s2 = cstate[i, j, S_SIG_D], cstate[i, j, S_SIG_K]
-            residual = tau_hat - (e_dot * s1 + e * s2)
-            g1 = e_dot * residual + reg * (0.0 - s1)
-            g2 = e * residual + reg * (0.0 - s2)
-            det = b11 * b22 - b12 * b12
-            raw_d = s1 + (b22 * g1 - b12 * g2) / det
-            raw_k = s2 + (b11 * g2 - b12 * g1) / det
-            # control.impedance.adaptive_impedance_step: rate limit, then bounds
-            step_d = params[i, j, P_DRATE] * dt
-            step_k = params[i, j, P_KRATE] * dt
-            d_hat = cstate[i, j, S_DHAT] + min(max(raw_d - cstate[i, j, S_DHAT], -step_d), step_d)
-            k_hat = cstate[i, j, S_KHAT] + min(max(raw_k - cstate[i, j, S_KHAT], -step_k), step_k)
-            d_hat = min(max(d_hat, 0.0), params[i, j, P_DMAX])
-            k_hat = min(max(k_hat, 0.0), params[i, j, P_KMAX])
-            cstate[i, j, S_B11], cstate[i, j, S_B12], cstate[i, j, S_B22] = b11, b12, b22
-            cstate[i, j, S_SIG_D], cstate[i, j, S_SIG_K] = d_hat, k_hat
-            cstate[i, j, S_DHAT], cstate[i, j, S_KHAT] = d_hat, k_hat
             if flags[i, F_ADAPTIVE] != 0:
-                damping, stiffness = d_hat, k_hat
+                # control.rls.rls_step (Eq. 39 and the corrected Eq. 37), phi = [e', e]
+                rp, rq = params[i, j, P_RLS_P], params[i, j, P_RLS_Q]
+                reg = rq * (1.0 - rp)
+                b11 = rp * cstate[i, j, S_B11] + e_dot * e_dot + reg
+                b12 = rp * cstate[i, j, S_B12] + e_dot * e
+                b22 = rp * cstate[i, j, S_B22] + e * e + reg
+                s1, s2 = cstate[i, j, S_SIG_D], cstate[i, j, S_SIG_K]
+                residual = tau_hat - (e_dot * s1 + e * s2)
+                g1 = e_dot * residual + reg * (0.0 - s1)
+                g2 = e * residual + reg * (0.0 - s2)
+                det = b11 * b22 - b12 * b12
+                raw_d = s1 + (b22 * g1 - b12 * g2) / det
+                raw_k = s2 + (b11 * g2 - b12 * g1) / det
+                # control.impedance.adaptive_impedance_step: rate limit, then bounds
+                step_d = params[i, j, P_DRATE] * dt
+                step_k = params[i, j, P_KRATE] * dt
+                damping = min(max(s1 + min(max(raw_d - s1, -step_d), step_d), 0.0), params[i, j, P_DMAX])
+                stiffness = min(max(s2 + min(max(raw_k - s2, -step_k), step_k), 0.0), params[i, j, P_KMAX])
+                cstate[i, j, S_B11], cstate[i, j, S_B12], cstate[i, j, S_B22] = b11, b12, b22
+                cstate[i, j, S_SIG_D], cstate[i, j, S_SIG_K] = damping, stiffness
             else:
                 damping, stiffness = params[i, j, P_DFIX], params[i, j, P_KFIX]
             # control.pd.pd_torque (Eq. 11) and control.impedance.impedance_torque (Eq. 32)
@@ -392,7 +388,7 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
             sig[j, T_DAMPING], sig[j, T_STIFFNESS] = damping, stiffness
             sig[j, T_SWITCH] = 1.0 if impedance_phase else 0.0
             sat[j], stab[j] = saturated, stable
-        # the ESO's input for the next tick: b0 u with u the applied torque without gravity
+        # the ESO's input for the next tick: b0 u, u the commanded torque without gravity
         if coupled:
             _solve_spd(mmat, u_v, accel_v, work)
         else:
@@ -408,22 +404,22 @@ def _episode_block(i, k0, k1, m_ptr, d_ptr, state, scratch, qpos_at, qvel_at, sp
         for x in range(control.shape[1]):
             control[i, x] = 0.0
         for j in range(ndof):
-            if valid:
-                acc[i, j, A_POS] += abs(sig[j, T_Q] - sig[j, T_QDES])
-                acc[i, j, A_TORQUE] += abs(sig[j, T_TAU_HAT] - sig[j, T_TAU_HUMAN])
-                acc[i, j, A_CONTROL] += abs(sig[j, T_TAU] - sig[j, T_TAU_G])
-                acc[i, j, A_SAT] += 1.0 if sat[j] else 0.0
-                acc[i, j, A_STABLE] += 1.0 if stab[j] else 0.0
-                acc[i, j, A_COUNT] += 1.0
-                if breach[j] == B_RANGE:
-                    acc[i, j, A_RANGE] += 1.0
-                elif breach[j] == B_SPEED:
-                    acc[i, j, A_SPEED] += 1.0
-                elif breach[j] == B_INTERACTION:
-                    acc[i, j, A_INTERACTION] += 1.0
-                if record:
-                    for c in range(NSIG):
-                        traces[i, k, j, c] = sig[j, c]
+            # every tick here is inside the episode (the loop stops at its end)
+            acc[i, j, A_POS] += abs(sig[j, T_Q] - sig[j, T_QDES])
+            acc[i, j, A_TORQUE] += abs(sig[j, T_TAU_HAT] - sig[j, T_TAU_HUMAN])
+            acc[i, j, A_CONTROL] += abs(sig[j, T_TAU] - sig[j, T_TAU_G])
+            acc[i, j, A_SAT] += 1.0 if sat[j] else 0.0
+            acc[i, j, A_STABLE] += 1.0 if stab[j] else 0.0
+            acc[i, j, A_COUNT] += 1.0
+            if breach[j] == B_RANGE:
+                acc[i, j, A_RANGE] += 1.0
+            elif breach[j] == B_SPEED:
+                acc[i, j, A_SPEED] += 1.0
+            elif breach[j] == B_INTERACTION:
+                acc[i, j, A_INTERACTION] += 1.0
+            if record:
+                for c in range(NSIG):
+                    traces[i, k, j, c] = sig[j, c]
             control[i, act_of_joint[i, j]] = sig[j, T_TAU] / params[i, j, P_GEAR]
             control[i, nu + j] = sig[j, T_TAU_HUMAN]
         # MuJoCo's own step, on this chunk's mjData

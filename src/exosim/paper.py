@@ -8,6 +8,7 @@ printed beside exosim's results; nothing in the simulation reads them.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import pathlib
@@ -54,7 +55,6 @@ def comparison_episodes(arm: Arm, scenarios: Sequence[Scenario] | None = None,
     The safety supervisor only monitors by default here: the paper's simulations had none, and a
     protective stop would end HIPC_SW's Case I in its first 10 ms (its start-up estimate exceeds
     the 8 Nm interaction limit)."""
-    import dataclasses
     scenarios = scenarios or [paper_scenario(s, arm.ndof) for s in ScenarioName]
     return [Episode(arm, s, dataclasses.replace(base, kind=k), f"{s.name}/{k.value}", safety)
             for s in scenarios for k in ControllerKind]
