@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 from exosim.arm import load_arm
-from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers.hybrid import ControllerConfig, ControllerKind
 from exosim.faults import FaultConfig
 from exosim.safety import SafetyConfig
 from exosim.scenarios import ScenarioName, paper_scenario

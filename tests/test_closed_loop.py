@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from exosim.arm import arm_from_model
-from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers.hybrid import ControllerConfig, ControllerKind
 from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
 

@@ -1,11 +1,12 @@
-"""Device faults: seeded, batch-independent, engines agree; NaN injections detected at their tick."""
+"""Device faults: seeded, batch-independent; the mass error is a controller model; NaN injections
+detected at their tick."""
 
 import dataclasses
 
 import numpy as np
 import pytest
 
-from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers.hybrid import ControllerConfig, ControllerKind
 from exosim.errors import ConfigError
 from exosim.faults import FaultConfig
 from exosim.safety import SafetyConfig
@@ -34,12 +35,19 @@ def _batch(arm):
             Episode(arm, _scen(), ControllerConfig(), "clean", MONITOR)]
 
 
-def test_compiled_equals_reference_with_faults(arm):
-    eps = _batch(arm)
-    fast, ref = simulate(eps), simulate(eps, engine="reference")
-    for key in fast.traces:
-        np.testing.assert_allclose(fast.traces[key], ref.traces[key], rtol=0,
-                                   atol=1e-9 * (1 + np.nanmax(np.abs(ref.traces[key]))), err_msg=key)
+def test_mass_error_is_a_controller_model_with_scaled_masses(arm):
+    """faults.mass_error_fraction gives the controller the plant's model with every mass and
+    inertia scaled: the same run as naming that model as the controller's, bit for bit."""
+    fault = Episode(arm, _scen(1.0), ControllerConfig(), "a", MONITOR, FaultConfig(mass_error_fraction=0.15))
+    named = Episode(arm, _scen(1.0), ControllerConfig(), "a", MONITOR, controller_model=arm.with_masses_scaled(1.15))
+    plain = Episode(arm, _scen(1.0), ControllerConfig(), "a", MONITOR)
+    a, b, c = simulate([fault]), simulate([named]), simulate([plain])
+    for key in a.traces:
+        np.testing.assert_array_equal(a.traces[key], b.traces[key], err_msg=key)
+    # the compensation is the heavier model's gravity torque at the (exactly measured) angles
+    np.testing.assert_allclose(a.traces["tau_gravity"][0], arm.with_masses_scaled(1.15).terms(a.traces["q"][0])[0],
+                               rtol=1e-12, atol=1e-12)
+    assert not np.array_equal(a.traces["q"], c.traces["q"])
 
 
 def test_faults_are_seeded_and_independent_of_the_batch(arm):
@@ -71,12 +79,11 @@ def test_torque_limit_scale_saturates_lower(arm):
     assert np.nanmax(np.abs(r.traces["tau"][0][:, 0])) == pytest.approx(15.0)
 
 
-@pytest.mark.parametrize("engine", ["compiled", "reference"])
-def test_nan_control_and_state_are_detected_at_their_tick(arm, engine):
+def test_nan_control_and_state_are_detected_at_their_tick(arm):
     eps = [Episode(arm, _scen(1.0), ControllerConfig(), "control", MONITOR, FaultConfig(nan_control_at_s=0.25)),
            Episode(arm, _scen(1.0), ControllerConfig(), "state", MONITOR, FaultConfig(nan_state_at_s=0.4)),
            Episode(arm, _scen(1.0), ControllerConfig(), "fine", MONITOR)]
-    r = simulate(eps, engine=engine)
+    r = simulate(eps)
     assert r.diverged.tolist() == [True, True, False]
     assert r.diverged_time_s[0] == 0.25 and r.diverged_reason[0] == "non-finite motor torque from the controller"
     assert r.diverged_time_s[1] == 0.4 and r.diverged_reason[1] == "non-finite joint state"

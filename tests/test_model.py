@@ -1,4 +1,4 @@
-"""The MJCF model against the paper's corrected Eqs. 2-4, and the batched model terms against MuJoCo."""
+"""The MJCF model against the paper's corrected Eqs. 2-4, and the loop's model terms (exosim.terms) too."""
 
 import mujoco
 import numpy as np
@@ -59,17 +59,42 @@ def test_paper_eq2_as_printed_is_not_mujocos(arm):
     assert abs(printed_m12 - analytic.mass_matrix(p, q)[0, 0, 1]) > 1e-2
 
 
-def test_batched_model_terms_equal_mujoco(arm, rng):
-    m, d = arm.model, mujoco.MjData(arm.model)
+def test_loop_terms_equal_corrected_eqs_and_mujoco(arm, rng):
+    """exosim.terms (the compiled code the loop runs, posing a scratch mjData) against the corrected
+    Eqs. 2 and 4, and against MuJoCo's own qfrc_bias at zero velocity; M^-1 is M's inverse."""
     q, _ = _random_states(rng)
-    gravity, mass = arm.gravity_and_mass_matrix(q)
-    for i in range(len(q)):
+    p = analytic.TwoLinkParams()
+    gravity, mass, mass_inv = arm.terms(q)
+    np.testing.assert_allclose(gravity, analytic.gravity(p, q), atol=TOL, rtol=0)
+    np.testing.assert_allclose(mass, analytic.mass_matrix(p, q), atol=TOL, rtol=0)
+    np.testing.assert_allclose(mass_inv @ mass, np.broadcast_to(np.eye(2), mass.shape), atol=TOL, rtol=0)
+    m, d = arm.model, mujoco.MjData(arm.model)
+    for i in range(0, len(q), 20):
         d.qpos[:], d.qvel[:] = q[i], 0.0
         mujoco.mj_forward(m, d)
-        full = np.zeros((2, 2))
-        mujoco.mj_fullM(m, d, full)
         np.testing.assert_allclose(gravity[i], d.qfrc_bias, atol=TOL, rtol=0)
-        np.testing.assert_allclose(mass[i], full, atol=TOL, rtol=0)
+
+
+def test_terms_on_the_plants_data_equal_a_posed_second_data(arm, rng):
+    """After mj_step1 the plant's own data gives the terms a second mjData posed at the same angles
+    gives (the loop's two paths), bit for bit."""
+    from exosim import terms
+    m = arm.model
+    plant, posed = mujoco.MjData(m), mujoco.MjData(m)
+    mujoco.mj_forward(m, posed)
+    j = arm.joints
+    work = lambda: (np.empty(m.nv * m.nv), np.empty(2 * m.nv), np.empty(2 * m.nv))  # noqa: E731
+    for q in rng.uniform(-2, 2, (20, 2)):
+        plant.qpos[:], plant.qvel[:] = q, rng.normal(size=2)
+        mujoco.mj_step1(m, plant)
+        out_a = (np.empty(2), np.empty((2, 2)), np.empty((2, 2)))
+        out_b = (np.empty(2), np.empty((2, 2)), np.empty((2, 2)))
+        terms.terms_at(m._address, plant._address, m.nv, terms.addresses(m, plant), j.joint, j.body, j.qpos, j.dof,
+                       m.opt.gravity.copy(), q.copy(), False, *work(), *out_a)
+        terms.terms_at(m._address, posed._address, m.nv, terms.addresses(m, posed), j.joint, j.body, j.qpos, j.dof,
+                       m.opt.gravity.copy(), q.copy(), True, *work(), *out_b)
+        for a, b in zip(out_a, out_b):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_torque_limits_and_ranges_from_model(arm):

@@ -9,7 +9,7 @@ import pytest
 
 from exosim.anthropometry import DE_LEVA_1996, arm_links, write_model
 from exosim.arm import PAPER_MODEL, load_arm
-from exosim.control.hybrid import ControllerConfig, ControllerKind, default_gains
+from exosim.controllers.hybrid import ControllerConfig, ControllerKind, default_gains
 from exosim.errors import ConfigError, ModelError
 from exosim.scenarios import paper_scenario
 from exosim.simulate import Episode, simulate
@@ -71,7 +71,7 @@ def test_gravity_compensation_holds_any_model_still_at_any_pose(model, tmp_path,
     lo, hi = arm.joint_ranges[:, 0] + 0.1, arm.joint_ranges[:, 1] - 0.1
     for _ in range(5):
         q0 = rng.uniform(lo, hi)
-        gravity, _ = arm.gravity_and_mass_matrix(q0[None])
+        gravity = arm.terms(q0[None])[0]
         mujoco.mj_resetData(m, d)
         d.qpos[:] = q0
         d.ctrl[arm.actuator_of_joint] = gravity[0] / arm.gear
@@ -130,10 +130,10 @@ def _minimal(tmp_path, joint='type="hinge" axis="0 1 0"', mass="1", inertia="0.0
 
 
 @pytest.mark.parametrize("kwargs, needle", [
-    (dict(joint='type="free"'), "is a free joint"),
-    (dict(joint='type="ball"'), "is a ball joint"),
-    (dict(joint='type="slide" axis="1 0 0"'), "is a slide joint"),
-    (dict(actuator=""), "joint 'j' has no actuator"),
+    (dict(joint='type="free"'), "a free joint; exosim's motors drive hinge joints only"),
+    (dict(joint='type="ball"'), "a ball joint; exosim's motors drive hinge joints only"),
+    (dict(joint='type="slide" axis="1 0 0"'), "a slide joint; exosim's motors drive hinge joints only"),
+    (dict(actuator=""), "the model has no torque motor"),
     (dict(actuator='<position joint="j" kp="10" ctrlrange="-1 1"/>'), "is not a torque motor"),
     (dict(actuator='<motor joint="j"/>'), "has no ctrlrange"),
     (dict(mass="nan"), "mass and inertia of moving bodies must be larger"),  # MuJoCo's own check
@@ -167,14 +167,18 @@ def test_model_command_rejects_bad_values():
 
 
 def test_impedance_scales_with_effective_inertia_unless_told_not_to():
-    from exosim.control.hybrid import HybridController, inertia_ratio
+    from exosim.controllers import PackContext
+    from exosim.controllers.hybrid import P, inertia_ratio, pack
     paper, wrist = load_arm(PAPER_MODEL), load_arm(WRIST_MODEL)
+
+    def packed(arm, cfg):
+        ctx = PackContext(arm.joint_names, arm.rest_mass_matrix, arm.torque_limits, np.zeros(arm.ndof),
+                          np.zeros(arm.ndof), 1e-3)
+        return pack(cfg, ctx).params
     for arm in (paper, wrist):
-        limits = arm.torque_limits[None]
-        scaled = HybridController([ControllerConfig()], arm.rest_mass_matrix[None], limits, 1e-3)
-        plain = HybridController([ControllerConfig(impedance_scaling="none")], arm.rest_mass_matrix[None], limits, 1e-3)
-        np.testing.assert_allclose(scaled.fixed_stiffness[0], 200.0 * inertia_ratio(arm.rest_mass_matrix), rtol=1e-15)
-        np.testing.assert_allclose(scaled.stiffness_max[0], 200.0 * inertia_ratio(arm.rest_mass_matrix), rtol=1e-15)
-        assert plain.fixed_stiffness[0].tolist() == [200.0] * arm.ndof
-    assert HybridController([ControllerConfig()], paper.rest_mass_matrix[None], paper.torque_limits[None],
-                            1e-3).fixed_stiffness[0].tolist() == [200.0, 200.0]
+        scaled = packed(arm, ControllerConfig())
+        plain = packed(arm, ControllerConfig(impedance_scaling="none"))
+        np.testing.assert_allclose(scaled[:, P.k_fixed], 200.0 * inertia_ratio(arm.rest_mass_matrix), rtol=1e-15)
+        np.testing.assert_allclose(scaled[:, P.k_max], 200.0 * inertia_ratio(arm.rest_mass_matrix), rtol=1e-15)
+        assert plain[:, P.k_fixed].tolist() == [200.0] * arm.ndof
+    assert packed(paper, ControllerConfig())[:, P.k_fixed].tolist() == [200.0, 200.0]

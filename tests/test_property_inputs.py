@@ -10,8 +10,8 @@ import pathlib
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from exosim.arm import PAPER_MODEL, load_arm
-from exosim.config import ALL_KEYS
-from exosim.control.hybrid import ControllerConfig
+from exosim.config import all_keys
+from exosim.controllers.hybrid import ControllerConfig
 from exosim.errors import ExosimError
 from exosim.safety import SafetyConfig
 from exosim.scenarios import paper_scenario
@@ -21,7 +21,7 @@ from exosim.sweep import load_plan, run_sweep
 numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64), st.integers(-10**6, 10**6))
 values = st.one_of(numbers, st.booleans(), st.text(max_size=5),
                    st.lists(numbers, max_size=4), st.lists(st.lists(numbers, max_size=3), max_size=3))
-keys = st.one_of(st.sampled_from(ALL_KEYS), st.text(alphabet="abcdefgh_.", min_size=1, max_size=12))
+keys = st.one_of(st.sampled_from(all_keys()), st.text(alphabet="abcdefgh_.", min_size=1, max_size=12))
 
 
 def _toml_value(v):

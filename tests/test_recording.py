@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers.hybrid import ControllerConfig, ControllerKind
 from exosim.recording import SIGNALS, recording_id, write_recording
 from exosim.scenarios import TorqueWindow, paper_scenario
 from exosim.simulate import Episode, simulate

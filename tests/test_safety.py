@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers.hybrid import ControllerConfig, ControllerKind
 from exosim.errors import ConfigError
 from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
@@ -17,9 +17,9 @@ def _push(torque, start=2.0, end=2.6, duration=4.0):
                                human_torque=(TorqueWindow(start, end, torque),))
 
 
-def _run(arm, scenario, safety, engine="compiled"):
+def _run(arm, scenario, safety):
     ep = Episode(arm, scenario, ControllerConfig(kind=ControllerKind.HAIPC), "isotonic/haipc", safety)
-    return simulate([ep], record=True, engine=engine)
+    return simulate([ep], record=True)
 
 
 def _check_protective_hold(r, k_stop):
@@ -65,12 +65,14 @@ def test_monitor_counts_without_stopping_and_off_ignores(arm):
     np.testing.assert_array_equal(monitor.traces["tau"], off.traces["tau"])  # monitoring changes nothing
 
 
-def test_compiled_and_reference_stop_alike(arm):
+def test_a_stop_does_not_depend_on_the_batch(arm):
     scen = _push((12.0, 0.0), duration=2.5)
-    fast, ref = _run(arm, scen, SafetyConfig()), _run(arm, scen, SafetyConfig(), engine="reference")
-    assert fast.safety_stop_time_s[0] == ref.safety_stop_time_s[0]
-    assert fast.safety_stop_reason == ref.safety_stop_reason
-    np.testing.assert_allclose(fast.traces["tau"], ref.traces["tau"], atol=1e-9)
+    alone = _run(arm, scen, SafetyConfig())
+    ep = Episode(arm, scen, ControllerConfig(kind=ControllerKind.HAIPC), "isotonic/haipc", SafetyConfig())
+    batch = simulate([Episode(arm, _push((0.0, 0.0), duration=2.5), ControllerConfig(), "other"), ep], record=True)
+    assert batch.safety_stop.tolist() == [False, True]
+    assert batch.safety_stop_time_s[1] == alone.safety_stop_time_s[0]
+    np.testing.assert_array_equal(batch.traces["tau"][1], alone.traces["tau"][0])
 
 
 @pytest.mark.parametrize("cfg, needle", [

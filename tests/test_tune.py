@@ -7,7 +7,8 @@ import sys
 import pytest
 
 from exosim.errors import ConfigError
-from exosim.tune import TuneSettings, read_gains, tune, write_gains
+from exosim.gains import read_gains, write_gains
+from exosim.tune import TuneSettings, tune
 
 SMALL = TuneSettings(population=6, generations=2, seed=5)
 

@@ -1,19 +1,17 @@
-"""The arm: a loaded, validated MJCF model and the model terms the controllers need.
+"""The arm: a loaded, validated MJCF model and the map from the controller's joints to MuJoCo's.
 
-exosim simulates serial or tree-shaped arms whose moving joints are hinges, each driven by one
-torque motor. Everything downstream (number of joints, gravity compensation, the observer's inertia,
-torque limits, joint ranges) is read from the loaded model, so another arm works unchanged.
+The controller drives the joints that have a torque motor (the exoskeleton's); every other degree
+of freedom of the model (a human arm, passive joints, free cuff bodies) is simulated by MuJoCo and
+ignored by the controller. Joints are mapped by name to their qpos, dof and actuator addresses:
+nothing assumes nq = nv = nu or that the motorized joints come first.
 
-The controller stack needs two model terms at every 1 ms tick for every episode of a batch:
-the gravity torque G(theta) (Eq. 4, Eqs. 12-13) and the mass matrix M(theta) (Eq. 2; the ESO's
-input gain and torque scale, Section 4.2). The batched loop steps MuJoCo in C and keeps only
-states, so these terms are computed here, batched, from the model's own kinematic tree (body
-frames, joint anchors and axes, masses, centres of mass, inertias). tests/test_model.py checks
-them against MuJoCo's `qfrc_bias` and `mj_fullM` at random states.
+The model terms the controllers need (gravity torque, mass matrix, M^-1) come from MuJoCo itself,
+in the compiled loop (exosim.terms); `Arm.terms` evaluates the same compiled code from Python.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import pathlib
 import sys
@@ -42,141 +40,96 @@ def _name(model: mujoco.MjModel, objtype: mujoco.mjtObj, index: int) -> str:
 
 
 @dataclasses.dataclass(frozen=True)
-class TreeConstants:
-    """Constant kinematic and inertial data of the moving bodies, in topological order.
+class JointMap:
+    """Where the controller's joints live in one MjModel, in the controller's joint order.
 
-    Arrays are indexed by body (1..nbody-1, the world body excluded) unless said otherwise.
+    Attributes (each (ndof,) int): joint id, body id of the joint's body, qpos address, dof address.
     """
 
-    parent: tuple[int, ...]          # parent body position in this list, -1 for the world
-    pos: np.ndarray                  # (nb, 3) body position in its parent frame, m
-    rot: np.ndarray                  # (nb, 3, 3) body orientation in its parent frame
-    dof: tuple[int, ...]             # dof index of the body's hinge, -1 if welded
-    joint_pos: np.ndarray            # (nb, 3) hinge anchor in the body frame, m
-    joint_axis: np.ndarray           # (nb, 3) unit hinge axis in the body frame
-    qpos0: np.ndarray                # (nb,) reference angle of the hinge, rad
-    mass: np.ndarray                 # (nb,) kg
-    com: np.ndarray                  # (nb, 3) centre of mass in the body frame, m
-    inertia: np.ndarray              # (nb, 3, 3) inertia about the CoM in the body frame, kg m^2
-    ancestors: tuple[tuple[int, ...], ...]  # per dof: the bodies moved by it (its subtree)
-    armature: np.ndarray             # (ndof,) kg m^2
-    gravity: np.ndarray              # (3,) m/s^2
+    joint: np.ndarray
+    body: np.ndarray
+    qpos: np.ndarray
+    dof: np.ndarray
+
+    @classmethod
+    def by_name(cls, model: mujoco.MjModel, names, path) -> "JointMap":
+        ids = []
+        for name in names:
+            j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if j < 0:
+                raise ModelError(f"{path}: has no joint '{name}' (the controller's joints: {', '.join(names)})")
+            if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise ModelError(f"{path}: joint '{name}' is a {_JOINT_TYPE_NAMES[mujoco.mjtJoint(model.jnt_type[j])]} "
+                                 "joint; the controller's joints must be hinges")
+            ids.append(j)
+        ids = np.array(ids, dtype=np.int64)
+        return cls(joint=ids, body=model.jnt_bodyid[ids].astype(np.int64),
+                   qpos=model.jnt_qposadr[ids].astype(np.int64), dof=model.jnt_dofadr[ids].astype(np.int64))
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Arm:
     """A validated arm model.
 
     Attributes:
       path: the MJCF file.
       model: the compiled MjModel (auto-reset disabled, timestep 1 ms).
-      joint_names: names of the hinge joints, in dof order.
+      joint_names: names of the motorized hinge joints, the controller's joints, in dof order.
+      joints: their addresses in `model` (JointMap).
+      passive_joints: names of the model's other joints (simulated, not controlled).
       actuator_of_joint: (ndof,) index of the torque motor driving each joint.
       gear: (ndof,) motor gear of each joint (joint torque = gear * ctrl).
       torque_limits: (ndof, 2) lower/upper joint torque the motors can give, Nm.
       joint_ranges: (ndof, 2) mechanical range of each joint, rad.
-      tree: constant kinematic data for the batched model terms.
-      rest_mass_matrix: (ndof, ndof) M at qpos0, kg m^2 (sets the ESO's w_c and default gains).
+      rest_mass_matrix: (ndof, ndof) M at qpos0 over the controller's joints, kg m^2 (sets the
+        ESO's w_c and the default gains).
     """
 
     path: pathlib.Path
     model: mujoco.MjModel
     joint_names: tuple[str, ...]
+    joints: JointMap
+    passive_joints: tuple[str, ...]
     actuator_of_joint: np.ndarray
     gear: np.ndarray
     torque_limits: np.ndarray
     joint_ranges: np.ndarray
-    tree: TreeConstants
     rest_mass_matrix: np.ndarray
 
     @property
     def ndof(self) -> int:
         return len(self.joint_names)
 
-    # -- model terms, batched --------------------------------------------------------------
+    @property
+    def split_step(self) -> bool:
+        """Whether the model's integrator has MuJoCo's split step (not RK4)."""
+        from exosim.mj import SPLIT_INTEGRATORS
+        return mujoco.mjtIntegrator(self.model.opt.integrator) in SPLIT_INTEGRATORS
 
-    def gravity_and_mass_matrix(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Gravity torque G(q) and mass matrix M(q) for a batch of poses.
+    def terms(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gravity torque, mass matrix and M^-1 over the controller's joints, at angles q.
 
-        G is the joint torque that holds the arm still against gravity (MuJoCo's `qfrc_bias` at
-        zero velocity; the paper's Eq. 4 and Eqs. 12-13). M includes joint armature (Eq. 2 for
-        the paper's arm).
+        The compiled code of the loop (exosim.terms.terms_at), on a scratch mjData; the model's
+        other joints are at qpos0.
 
         Args:
           q: (nbatch, ndof) joint angles, rad.
 
         Returns:
-          gravity: (nbatch, ndof) Nm.  mass_matrix: (nbatch, ndof, ndof) kg m^2.
+          gravity (nbatch, ndof) Nm, the torque that holds the arm still against gravity;
+          mass (nbatch, ndof, ndof) kg m^2; mass_inv (nbatch, ndof, ndof), the rows and columns
+          of M^-1 of the whole model at the controller's joints.
         """
-        return tree_gravity_and_mass_matrix(self.tree, q)
+        from exosim import terms
+        return terms.evaluate(self, np.atleast_2d(np.asarray(q, dtype=float)))
 
-
-def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices about unit axes by angles. axis (n, 3), angle (n,) -> (n, 3, 3)."""
-    c, s = np.cos(angle), np.sin(angle)
-    x, y, z = axis[:, 0], axis[:, 1], axis[:, 2]
-    omc = 1.0 - c
-    r = np.empty(angle.shape + (3, 3))
-    r[:, 0, 0] = c + x * x * omc
-    r[:, 0, 1] = x * y * omc - z * s
-    r[:, 0, 2] = x * z * omc + y * s
-    r[:, 1, 0] = y * x * omc + z * s
-    r[:, 1, 1] = c + y * y * omc
-    r[:, 1, 2] = y * z * omc - x * s
-    r[:, 2, 0] = z * x * omc - y * s
-    r[:, 2, 1] = z * y * omc + x * s
-    r[:, 2, 2] = c + z * z * omc
-    return r
-
-
-def tree_gravity_and_mass_matrix(tree: TreeConstants, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Batched forward kinematics, then with the lever J_jb = a_j x (c_b - p_j) of joint j on the
-    centre of mass of body b: G_j = -sum_b m_b g . J_jb over the bodies b that joint j moves, and
-    M_ij = sum_b [m_b J_ib . J_jb + a_i^T I_b a_j] over the bodies both joints move (+ armature on
-    the diagonal). See `Arm.gravity_and_mass_matrix`."""
-    q = np.asarray(q, dtype=float)
-    n, ndof = q.shape
-    nb = len(tree.parent)
-    body_rot = [None] * nb
-    body_pos = [None] * nb
-    anchor = [None] * ndof
-    axis = [None] * ndof
-    com = [None] * nb
-    inertia = [None] * nb
-    for b in range(nb):
-        p = tree.parent[b]
-        if p < 0:
-            rot = np.broadcast_to(tree.rot[b], (n, 3, 3))
-            pos = np.broadcast_to(tree.pos[b], (n, 3))
-        else:
-            rot = body_rot[p] @ tree.rot[b]
-            pos = body_pos[p] + body_rot[p] @ tree.pos[b]
-        j = tree.dof[b]
-        if j >= 0:
-            a = rot @ tree.joint_axis[b]
-            anc = pos + rot @ tree.joint_pos[b]
-            turn = _rodrigues(a, q[:, j] - tree.qpos0[b])
-            rot = turn @ rot
-            pos = anc + (turn @ (pos - anc)[:, :, None])[:, :, 0]
-            anchor[j], axis[j] = anc, a
-        body_rot[b], body_pos[b] = rot, pos
-        com[b] = pos + rot @ tree.com[b]
-        inertia[b] = rot @ tree.inertia[b] @ np.swapaxes(rot, 1, 2)
-    gravity = np.zeros((n, ndof))
-    mass = np.zeros((n, ndof, ndof))
-    levers = {(j, b): np.cross(axis[j], com[b] - anchor[j]) for j in range(ndof) for b in tree.ancestors[j]}
-    for j in range(ndof):
-        mass[:, j, j] += tree.armature[j]
-        for b in tree.ancestors[j]:
-            gravity[:, j] -= tree.mass[b] * (levers[j, b] @ tree.gravity)
-        for i in range(j + 1):
-            for b in sorted(set(tree.ancestors[i]) & set(tree.ancestors[j])):
-                mij = tree.mass[b] * np.sum(levers[i, b] * levers[j, b], axis=1)
-                mij += np.einsum("ni,nij,nj->n", axis[i], inertia[b], axis[j])
-                mass[:, i, j] += mij
-                if i != j:
-                    mass[:, j, i] += mij
-    return gravity, mass
+    def with_masses_scaled(self, factor: float) -> "Arm":
+        """This arm with every body mass and inertia times `factor` (a controller's wrong model)."""
+        model = copy.deepcopy(self.model)
+        model.body_mass[:] *= factor
+        model.body_inertia[:] *= factor
+        mujoco.mj_setConst(model, mujoco.MjData(model))
+        return arm_from_model(model, self.path, notify=lambda _: None)
 
 
 # -- loading and validation -------------------------------------------------------------------
@@ -215,20 +168,46 @@ def _check_finite(values, what: str, path) -> None:
         raise ModelError(f"{path}: {what} has a NaN or infinite value")
 
 
+def _motors(model: mujoco.MjModel, path) -> dict[int, int]:
+    """joint id -> actuator id of every torque motor; refuses any other kind of actuator."""
+    out: dict[int, int] = {}
+    for a in range(model.nu):
+        aname = _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+        if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+            raise ModelError(f"{path}: actuator '{aname}' does not act on a joint")
+        is_motor = (model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+                    and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+                    and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+                    and model.actuator_gainprm[a, 0] == 1.0)
+        if not is_motor:
+            raise ModelError(f"{path}: actuator '{aname}' is not a torque motor "
+                             "(use <motor>: no dynamics, no bias, gain 1)")
+        if model.actuator_gear[a, 0] == 0:
+            raise ModelError(f"{path}: actuator '{aname}' has gear 0")
+        if not model.actuator_ctrllimited[a]:
+            raise ModelError(f"{path}: actuator '{aname}' has no ctrlrange; exosim needs the torque limits")
+        lo, hi = model.actuator_ctrlrange[a]
+        if not lo < hi:
+            raise ModelError(f"{path}: actuator '{aname}' has an empty ctrlrange [{lo:g}, {hi:g}]")
+        j = int(model.actuator_trnid[a, 0])
+        jname = _name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            raise ModelError(f"{path}: actuator '{aname}' drives joint '{jname}', a "
+                             f"{_JOINT_TYPE_NAMES[mujoco.mjtJoint(model.jnt_type[j])]} joint; "
+                             "exosim's motors drive hinge joints only")
+        if j in out:
+            raise ModelError(f"{path}: joint '{jname}' has more than one actuator")
+        out[j] = a
+    if not out:
+        raise ModelError(f"{path}: the model has no torque motor; exosim controls the joints its motors drive")
+    return out
+
+
 def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notify=None) -> Arm:
     """Validate a compiled MjModel and build an `Arm`. See `load_arm`."""
     notify = notify or (lambda msg: print(msg, file=sys.stderr))
     if model.njnt == 0:
         raise ModelError(f"{path}: the model has no joints")
-    for j in range(model.njnt):
-        jtype = mujoco.mjtJoint(model.jnt_type[j])
-        if jtype != mujoco.mjtJoint.mjJNT_HINGE:
-            raise ModelError(
-                f"{path}: joint '{_name(model, mujoco.mjtObj.mjOBJ_JOINT, j)}' is a "
-                f"{_JOINT_TYPE_NAMES[jtype]} joint; exosim supports hinge joints only")
-    bodies_with_joint = model.jnt_bodyid
-    if len(set(bodies_with_joint.tolist())) != model.njnt:
-        raise ModelError(f"{path}: a body has more than one hinge; give each hinge its own body")
     ts = float(model.opt.timestep)
     if not np.isfinite(ts) or ts <= 0:
         raise ModelError(f"{path}: option timestep must be a positive number, got {ts}")
@@ -256,96 +235,23 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
         if model.body_dofnum[b] > 0 and np.all(model.body_inertia[b] <= 0):
             raise ModelError(f"{path}: body '{name}' has a non-positive inertia")
 
-    ndof = model.nv
-    actuator_of_joint = np.full(ndof, -1)
-    for a in range(model.nu):
-        aname = _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
-        if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
-            raise ModelError(f"{path}: actuator '{aname}' does not act on a joint")
-        is_motor = (model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
-                    and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
-                    and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
-                    and model.actuator_gainprm[a, 0] == 1.0)
-        if not is_motor:
-            raise ModelError(f"{path}: actuator '{aname}' is not a torque motor "
-                             "(use <motor>: no dynamics, no bias, gain 1)")
-        if model.actuator_gear[a, 0] == 0:
-            raise ModelError(f"{path}: actuator '{aname}' has gear 0")
-        if not model.actuator_ctrllimited[a]:
-            raise ModelError(f"{path}: actuator '{aname}' has no ctrlrange; exosim needs the torque limits")
-        lo, hi = model.actuator_ctrlrange[a]
-        if not lo < hi:
-            raise ModelError(f"{path}: actuator '{aname}' has an empty ctrlrange [{lo:g}, {hi:g}]")
-        j = model.actuator_trnid[a, 0]
-        dof = model.jnt_dofadr[j]
-        if actuator_of_joint[dof] >= 0:
-            raise ModelError(f"{path}: joint '{_name(model, mujoco.mjtObj.mjOBJ_JOINT, j)}' "
-                             "has more than one actuator")
-        actuator_of_joint[dof] = a
-    joint_of_dof = {int(model.jnt_dofadr[j]): j for j in range(model.njnt)}
-    for dof in range(ndof):
-        if actuator_of_joint[dof] < 0:
-            raise ModelError(f"{path}: joint '{_name(model, mujoco.mjtObj.mjOBJ_JOINT, joint_of_dof[dof])}' "
-                             "has no actuator")
+    motors = _motors(model, path)
+    driven = sorted(motors, key=lambda j: model.jnt_dofadr[j])  # the controller's joints, in dof order
+    names = tuple(_name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in driven)
+    if len(set(names)) != len(names):
+        raise ModelError(f"{path}: motorized joints need distinct names, got {', '.join(names)}")
+    joints = JointMap.by_name(model, names, path)
+    passive = tuple(_name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt) if j not in motors)
+    actuator_of_joint = np.array([motors[j] for j in driven], dtype=np.int64)
     gear = model.actuator_gear[actuator_of_joint, 0].copy()
-    ctrl = model.actuator_ctrlrange[actuator_of_joint]
-    torque_limits = np.sort(ctrl * gear[:, None], axis=1)
-    ranges = np.empty((ndof, 2))
-    for dof in range(ndof):
-        j = joint_of_dof[dof]
-        ranges[dof] = model.jnt_range[j] if model.jnt_limited[j] else (-np.inf, np.inf)
-    names = tuple(_name(model, mujoco.mjtObj.mjOBJ_JOINT, joint_of_dof[d]) for d in range(ndof))
-    tree = _tree_constants(model)
-    rest = tree_gravity_and_mass_matrix(tree, model.qpos0[None, :ndof].astype(float))[1][0]
+    torque_limits = np.sort(model.actuator_ctrlrange[actuator_of_joint] * gear[:, None], axis=1)
+    ranges = np.array([model.jnt_range[j] if model.jnt_limited[j] else (-np.inf, np.inf) for j in driven], dtype=float)
+    arm = Arm(path=pathlib.Path(path), model=model, joint_names=names, joints=joints, passive_joints=passive,
+              actuator_of_joint=actuator_of_joint, gear=gear, torque_limits=torque_limits,
+              joint_ranges=ranges, rest_mass_matrix=np.zeros((len(names), len(names))))
+    rest = arm.terms(model.qpos0[joints.qpos][None])[1][0]
     cond = np.linalg.cond(rest) if np.all(np.isfinite(rest)) else np.inf
     if not cond < 1e10:
         raise ModelError(f"{path}: the mass matrix at the rest pose is singular or ill-conditioned "
                          f"(condition number {cond:.3g}): masses and inertias out of proportion")
-    return Arm(path=pathlib.Path(path), model=model, joint_names=names,
-               actuator_of_joint=actuator_of_joint, gear=gear, torque_limits=torque_limits,
-               joint_ranges=ranges, tree=tree, rest_mass_matrix=rest)
-
-
-def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
-    mat = np.empty(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=float))
-    return mat.reshape(3, 3)
-
-
-def _tree_constants(model: mujoco.MjModel) -> TreeConstants:
-    nb = model.nbody - 1
-    dof = [-1] * nb
-    joint_pos = np.zeros((nb, 3))
-    joint_axis = np.zeros((nb, 3))
-    qpos0 = np.zeros(nb)
-    for j in range(model.njnt):
-        b = model.jnt_bodyid[j] - 1
-        dof[b] = int(model.jnt_dofadr[j])
-        joint_pos[b] = model.jnt_pos[j]
-        joint_axis[b] = model.jnt_axis[j] / np.linalg.norm(model.jnt_axis[j])
-        qpos0[b] = model.qpos0[model.jnt_qposadr[j]]
-    inertia = np.empty((nb, 3, 3))
-    for b in range(nb):
-        r = _quat_to_mat(model.body_iquat[b + 1])
-        inertia[b] = r @ np.diag(model.body_inertia[b + 1]) @ r.T
-    parent = tuple(int(model.body_parentid[b + 1]) - 1 for b in range(nb))
-    # the bodies each dof moves: the body of its hinge and all descendants
-    ancestors = []
-    for d in range(model.nv):
-        owner = dof.index(d)
-        moved = []
-        for b in range(nb):
-            x = b
-            while x >= 0 and x != owner:
-                x = parent[x]
-            if x == owner:
-                moved.append(b)
-        ancestors.append(tuple(moved))
-    return TreeConstants(
-        parent=parent,
-        pos=model.body_pos[1:].copy(),
-        rot=np.stack([_quat_to_mat(model.body_quat[b]) for b in range(1, model.nbody)]),
-        dof=tuple(dof), joint_pos=joint_pos, joint_axis=joint_axis, qpos0=qpos0,
-        mass=model.body_mass[1:].copy(), com=model.body_ipos[1:].copy(), inertia=inertia,
-        ancestors=tuple(ancestors), armature=model.dof_armature.copy(),
-        gravity=model.opt.gravity.copy())
+    return dataclasses.replace(arm, rest_mass_matrix=rest)

@@ -1,24 +1,26 @@
 """`exosim bench`: the closed loop's speed against MuJoCo's own, measured in one process.
 
 The machines this runs on are shared and noisy, so every figure that matters is a ratio against a
-baseline measured in the same process, seconds apart:
+baseline measured in the same process, interleaved with it (A B A B ...), and reported as the
+median of the per-round ratios with their min and max, so that one disturbed moment does not
+decide the figure:
 
   (a) open_loop_us_per_env_step     MuJoCo's open-loop `mujoco.rollout` (C, thread pool), the same
                                     thread count and batch size, controls held at the gravity torque
-  (b) closed_loop_us_per_env_step   the full HAIPC closed loop (exosim.simulate, compiled engine,
-                                    no traces) on the same batch size
-  (c) single_episode_s              one 20 s HAIPC episode alone (a batch of one)
+  (b) closed_loop_us_per_env_step   the full HAIPC closed loop (exosim.simulate, no traces) on the
+                                    same batch size
+  (c) single_episode_s              one 20 s HAIPC episode alone (a batch of one), whole call
   (d) bare_step_loop_s              a bare Python loop of 20 000 `mujoco.mj_step` calls
   closed_over_open = b / a,  single_over_bare = c / d
 
-Each measurement is the best of `repeats` runs (the least disturbed by other load). Compilation
-is excluded: a warm-up run precedes the timed ones.
+Compilation is excluded: a warm-up run precedes the timed ones.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import statistics
 import time
 
 import mujoco
@@ -26,23 +28,24 @@ import mujoco.rollout
 import numpy as np
 
 from exosim.arm import Arm
-from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers import ControllerConfig, ControllerKind
 from exosim.scenarios import paper_scenario
 from exosim.simulate import Episode, simulate
 
 
-def _best(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+def _time(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
-def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000, repeats: int = 3,
+def _summary(ratios) -> dict:
+    return {"median": statistics.median(ratios), "min": min(ratios), "max": max(ratios)}
+
+
+def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000, repeats: int = 5,
               nthread: int | None = None) -> dict:
-    """Measure (a)-(d) and the ratios. Returns the JSON-ready dict."""
+    """Measure (a)-(d) in `repeats` interleaved rounds. Returns the JSON-ready dict."""
     nthread = nthread or os.cpu_count() or 1
     m = arm.model
     scenario = paper_scenario("isotonic", arm.ndof)
@@ -55,48 +58,48 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
     state0 = np.zeros(mujoco.mj_stateSize(m, spec))
     mujoco.mj_getState(m, d, state0, spec)
     hold = np.zeros(m.nu)
-    hold[arm.actuator_of_joint] = d.qfrc_bias[:arm.ndof] / arm.gear
+    hold[arm.actuator_of_joint] = arm.terms(m.qpos0[arm.joints.qpos][None])[0][0] / arm.gear
     nstep = closed_loop_ticks
     control = np.tile(hold, (batch_size, nstep, 1))
     initial = np.tile(state0, (batch_size, 1))
     out_state = np.empty((batch_size, nstep, state0.size))
     out_sens = np.empty((batch_size, nstep, m.nsensordata))
     datas = [mujoco.MjData(m) for _ in range(nthread)]
-    with mujoco.rollout.Rollout(nthread=nthread) as pool:
-        def open_loop():
-            pool.rollout([m] * batch_size, datas, initial, control, state=out_state, sensordata=out_sens)
-        open_loop()
-        open_s = _best(open_loop, repeats)
-    open_us = open_s / (batch_size * nstep) * 1e6
-    del out_state
-
-    # (b) closed loop at the same batch size
     short = dataclasses.replace(scenario, duration_s=closed_loop_ticks * 1e-3)
     batch = [Episode(arm, short, haipc, f"bench/{i}") for i in range(batch_size)]
-    simulate(batch[:2], record=False, nthread=nthread)  # compile / warm up
-    closed_s = _best(lambda: simulate(batch, record=False, nthread=nthread), repeats)
-    closed_us = closed_s / (batch_size * closed_loop_ticks) * 1e6
-
-    # (c) one 20 s episode alone; (d) a bare mj_step loop of as many steps
     single = [Episode(arm, scenario, haipc, "bench/single")]
-    single_s = _best(lambda: simulate(single, record=False, nthread=nthread), repeats)
-    nsingle = round(scenario.duration_s * 1000)
+    nsingle = scenario.nstep(1e-3)
 
     def bare():
         dd = mujoco.MjData(m)
         dd.ctrl[:] = hold
         for _ in range(nsingle):
             mujoco.mj_step(m, dd)
-    bare_s = _best(bare, repeats)
 
+    rows = []
+    with mujoco.rollout.Rollout(nthread=nthread) as pool:
+        def open_loop():
+            pool.rollout([m] * batch_size, datas, initial, control, state=out_state, sensordata=out_sens)
+        open_loop()
+        simulate(batch[:2], record=False, nthread=nthread)  # compile / warm up
+        for _ in range(repeats):
+            a = _time(open_loop)
+            b = _time(lambda: simulate(batch, record=False, nthread=nthread))
+            c = _time(lambda: simulate(single, record=False, nthread=nthread))
+            dd = _time(bare)
+            rows.append((a, b, c, dd))
+    a, b, c, dd = (np.array(col) for col in zip(*rows))
+    per_step = batch_size * closed_loop_ticks
     return {
-        "open_loop_us_per_env_step": open_us,
-        "closed_loop_us_per_env_step": closed_us,
+        "open_loop_us_per_env_step": float(np.median(a)) / per_step * 1e6,
+        "closed_loop_us_per_env_step": float(np.median(b)) / per_step * 1e6,
         "batch_size": batch_size,
-        "single_episode_s": single_s,
-        "bare_step_loop_s": bare_s,
-        "closed_over_open": closed_us / open_us,
-        "single_over_bare": single_s / bare_s,
+        "single_episode_s": float(np.median(c)),
+        "bare_step_loop_s": float(np.median(dd)),
+        "closed_over_open": float(np.median(b / a)),
+        "closed_over_open_range": [float((b / a).min()), float((b / a).max())],
+        "single_over_bare": float(np.median(c / dd)),
+        "single_over_bare_range": [float((c / dd).min()), float((c / dd).max())],
         "threads": nthread,
         "closed_loop_ticks": closed_loop_ticks,
         "repeats": repeats,
@@ -105,12 +108,14 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
 
 
 def format_bench(r: dict) -> str:
+    lo, hi = r["closed_over_open_range"]
+    slo, shi = r["single_over_bare_range"]
     return "\n".join([
-        f"exosim bench on {os.path.basename(r['model'])}, {r['threads']} threads, best of {r['repeats']}",
+        f"exosim bench on {os.path.basename(r['model'])}, {r['threads']} threads, {r['repeats']} interleaved rounds (medians)",
         f"  (a) open-loop mujoco.rollout      {r['open_loop_us_per_env_step']:8.3f} us/env-step  (N={r['batch_size']})",
         f"  (b) HAIPC closed loop             {r['closed_loop_us_per_env_step']:8.3f} us/env-step  (N={r['batch_size']})",
         f"  (c) one 20 s episode alone        {r['single_episode_s']:8.3f} s",
         f"  (d) bare Python mj_step loop      {r['bare_step_loop_s']:8.3f} s  (20 000 steps)",
-        f"  closed_over_open = b/a = {r['closed_over_open']:.3f}   (target <= 1.5)",
-        f"  single_over_bare = c/d = {r['single_over_bare']:.3f}   (target <= 5)",
+        f"  closed_over_open = b/a = {r['closed_over_open']:.3f}  [{lo:.3f}, {hi:.3f}]   (target <= 1.5)",
+        f"  single_over_bare = c/d = {r['single_over_bare']:.3f}  [{slo:.3f}, {shi:.3f}]   (target <= 5)",
     ])

@@ -1,7 +1,8 @@
 """The `exosim` command.
 
-  exosim run --scenario {isotonic,active-assistive} --controller {haipc,hipc,hipcsw} [--json]
-  exosim paper [--out DIR] [--json] [--no-figures]
+  exosim run --scenario {isotonic,active-assistive} --controller {haipc,hipc,hipcsw,FILE.py:NAME} [--json]
+  exosim paper [--out DIR] [--json] [--no-figures] [--controller FILE.py:NAME ...]
+  exosim sweep FILE.toml | tune | bench | model
 
 Bad input (an unknown scenario, controller or key, a missing file, a non-numeric or wrong-length
 parameter) gives one line `exosim: error: ...` on stderr and exit code 2.
@@ -37,22 +38,39 @@ def _parse_number_list(text: str, what: str) -> tuple[float, ...]:
     return values
 
 
-def _apply_settings(settings: list[str], controller, scenario):
-    """Apply `--set KEY=VALUE` overrides (keys: exosim.config)."""
-    from exosim.config import apply_overrides, check_key, parse_cli_value
+def _settings(settings: list[str]) -> dict:
+    """`--set KEY=VALUE` items as key -> value (values: exosim.config.parse_cli_value)."""
+    from exosim.config import parse_cli_value
 
     values = {}
     for item in settings:
         if "=" not in item:
             raise ConfigError(f"--set expects KEY=VALUE, got '{item}'")
         key, text = (part.strip() for part in item.split("=", 1))
-        check_key(key, "--set")
         values[key] = parse_cli_value(key, text)
+    return values
+
+
+def _apply_settings(settings: list[str], controller, scenario, *, ignore_controller_keys=False):
+    """Apply `--set KEY=VALUE` overrides (keys: exosim.config) to one episode's configs.
+
+    ignore_controller_keys: apply only the scenario and fault keys (a controller that does not have
+    a key given for another one of the same command)."""
+    from exosim.config import apply_overrides, check_key
+
+    values = _settings(settings)
+    if ignore_controller_keys:
+        values = {k: v for k, v in values.items() if k.startswith(("scenario.", "faults."))}
+    for key in values:
+        check_key(key, "--set", type(controller))
     return apply_overrides(controller, scenario, values, "--set")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
+    p.add_argument("--controller-model", type=pathlib.Path, default=None, metavar="FILE.xml",
+                   help="the controller's own nominal model (gravity compensation, inertias), with the "
+                        "arm's motorized joints by name (default: the simulated arm itself)")
     p.add_argument("--kp", default=None, help="PD proportional gains, one per joint, e.g. 600,570 (Nm/rad)")
     p.add_argument("--kd", default=None, help="PD derivative gains, one per joint, e.g. 100,70 (Nm s/rad)")
     p.add_argument("--gains", type=pathlib.Path, default=None, metavar="FILE.toml",
@@ -71,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="simulate one episode and print its metrics")
     run.add_argument("--scenario", required=True, help="isotonic or active-assistive")
-    run.add_argument("--controller", required=True, help="haipc, hipc or hipcsw")
+    run.add_argument("--controller", required=True,
+                     help="haipc, hipc, hipcsw, or FILE.py:NAME for your own (README: Write your own controller)")
     run.add_argument("--rerun", type=pathlib.Path, default=None, metavar="FILE.rrd",
                      help="write a Rerun recording of the episode (open it with `rerun FILE.rrd`)")
     _add_common(run)
@@ -80,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     paper.add_argument("--rerun", type=pathlib.Path, default=None, metavar="DIR",
                        help="write one Rerun recording per episode into DIR")
+    paper.add_argument("--controller", action="append", default=[], metavar="FILE.py:NAME",
+                       help="also run your own controller beside the paper's three (repeatable)")
     _add_common(paper)
     model = sub.add_parser("model", help="generate an arm MJCF from anthropometric tables (de Leva 1996)")
     model.add_argument("--height", type=float, required=True, help="stature, m")
@@ -99,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray (default: all)")
     tune = sub.add_parser("tune", help="evolutionary tuning of the PD gains (the paper's GA_PD)")
     tune.add_argument("--scenario", default="isotonic")
-    tune.add_argument("--controller", default="haipc")
+    tune.add_argument("--controller", default="haipc", help="haipc, hipc or hipcsw (its kp and kd are tuned)")
     tune.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
     tune.add_argument("--population", type=int, default=24, help="members per generation (one batch)")
     tune.add_argument("--generations", type=int, default=20)
@@ -118,23 +139,49 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
     bench.add_argument("--batch-size", type=int, default=1024)
     bench.add_argument("--ticks", type=int, default=2000, help="closed-loop ticks per batch run")
-    bench.add_argument("--repeats", type=int, default=3)
+    bench.add_argument("--repeats", type=int, default=5, help="interleaved rounds (median reported)")
     bench.add_argument("--json", action="store_true")
     return parser
 
 
-def _base_config(args, ndof):
-    from exosim.control.hybrid import ControllerConfig
-    cfg = ControllerConfig()
+def _base_config(args, ndof, spec=None):
+    """The controller config of `spec` (default HAIPC) with --gains, --kp, --kd applied."""
+    from exosim.controllers import BUILTIN, default_config
+
+    spec = spec or BUILTIN["haipc"]
+    cfg = default_config(spec)
+    gains = {}
     if getattr(args, "gains", None) is not None:
-        from exosim.tune import read_gains
-        kp, kd = read_gains(args.gains, ndof)
-        cfg = dataclasses.replace(cfg, kp=kp, kd=kd)
+        from exosim.gains import read_gains
+        gains["kp"], gains["kd"] = read_gains(args.gains, ndof)
     if args.kp is not None:
-        cfg = dataclasses.replace(cfg, kp=_parse_number_list(args.kp, "--kp"))
+        gains["kp"] = _parse_number_list(args.kp, "--kp")
     if args.kd is not None:
-        cfg = dataclasses.replace(cfg, kd=_parse_number_list(args.kd, "--kd"))
+        gains["kd"] = _parse_number_list(args.kd, "--kd")
+    fields = {f.name for f in dataclasses.fields(cfg)}
+    for name, value in gains.items():
+        if name not in fields:
+            raise ConfigError(f"controller '{spec.name}' has no {name} (--kp, --kd and --gains set the PD gains)")
+        cfg = dataclasses.replace(cfg, **{name: value})
     return cfg
+
+
+def _load_models(args):
+    """The simulated arm and the controller's model (None: the arm's own)."""
+    from exosim.arm import PAPER_MODEL, load_arm
+
+    arm = load_arm(args.model or PAPER_MODEL)
+    nominal = load_arm(args.controller_model) if args.controller_model is not None else None
+    if nominal is not None:
+        from exosim.arm import JointMap
+        JointMap.by_name(nominal.model, arm.joint_names, args.controller_model)
+    return arm, nominal
+
+
+def _check_rk4(arm) -> None:
+    if not arm.split_step:
+        print(f"notice: {arm.path.name} integrates with RK4, which has no split step: it runs on mj_step, "
+              "with the controller's model terms from its own mjData", file=sys.stderr)
 
 
 def _progress(total: int, desc: str):
@@ -149,23 +196,24 @@ def _progress(total: int, desc: str):
 
 
 def cmd_run(args) -> int:
-    from exosim.arm import PAPER_MODEL, load_arm
-    from exosim.control.hybrid import ControllerKind
+    from exosim.controllers import resolve
     from exosim.paper import result_json
     from exosim.scenarios import ScenarioName, paper_scenario
     from exosim.simulate import Episode, simulate
 
     scenario_name = ScenarioName.parse(args.scenario)
-    kind = ControllerKind.parse(args.controller)
-    arm = load_arm(args.model or PAPER_MODEL)
-    cfg = dataclasses.replace(_base_config(args, arm.ndof), kind=kind)
+    spec = resolve(args.controller)
+    arm, nominal = _load_models(args)
+    _check_rk4(arm)
+    cfg = _base_config(args, arm.ndof, spec)
     cfg, scenario, faults = _apply_settings(args.set, cfg, paper_scenario(scenario_name, arm.ndof))
     from exosim.safety import SafetyConfig, SafetyMode
     mode = SafetyMode.parse(args.safety).name.lower() if args.safety else "stop"
-    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{kind.value}", SafetyConfig(mode=mode), faults)
+    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{spec.name}", SafetyConfig(mode=mode), faults, nominal)
     if args.rerun is not None and args.rerun.suffix != ".rrd":
         raise ConfigError(f"--rerun takes a file name ending in .rrd, got '{args.rerun}'")
-    bar, update = _progress(round(scenario.duration_s * 1000), ep.name)
+    scenario.validate(arm.ndof, arm.joint_names)
+    bar, update = _progress(scenario.nstep(1e-3), ep.name)
     t0 = time.perf_counter()
     result = simulate([ep], record=args.rerun is not None, progress=update)
     bar.close()
@@ -177,8 +225,8 @@ def cmd_run(args) -> int:
     if args.json:
         print(json.dumps(data, indent=2))
     else:
-        entry = data["scenarios"][scenario_name.value][kind.value]
-        print(f"{ep.name} on {arm.path.name}: {scenario.duration_s:g} s simulated in {wall:.2f} s")
+        entry = data["scenarios"][scenario_name.value][spec.name]
+        print(f"{ep.name} on {arm.path.name}: {scenario.duration():g} s simulated in {wall:.2f} s")
         for key in ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
                     "stability_fraction", "range_breach_fraction", "speed_breach_fraction",
                     "interaction_breach_fraction"):
@@ -193,23 +241,32 @@ def cmd_run(args) -> int:
 
 
 def cmd_paper(args) -> int:
-    from exosim.arm import PAPER_MODEL, load_arm
+    from exosim.arm import PAPER_MODEL
+    from exosim.controllers import resolve
     from exosim.paper import comparison_episodes, reductions, result_json, tables_csv, tables_text, write_atomic
     from exosim.scenarios import ScenarioName, paper_scenario
-    from exosim.simulate import simulate
+    from exosim.simulate import Episode, simulate
 
-    arm = load_arm(args.model or PAPER_MODEL)
+    arm, nominal = _load_models(args)
+    _check_rk4(arm)
     base = _base_config(args, arm.ndof)
+    user_specs = [resolve(text) for text in args.controller]
     scenarios = []
     for name in ScenarioName:  # --set overrides apply to both exercises
         cfg, scenario, faults = _apply_settings(args.set, base, paper_scenario(name, arm.ndof))
         scenarios.append(scenario)
     from exosim.safety import SafetyConfig, SafetyMode
     mode = SafetyMode.parse(args.safety).name.lower() if args.safety else "monitor"
-    episodes = [dataclasses.replace(e, faults=faults)
+    episodes = [dataclasses.replace(e, faults=faults, controller_model=nominal)
                 for e in comparison_episodes(arm, scenarios, cfg, SafetyConfig(mode=mode))]
+    for spec in user_specs:  # your own controllers, on the same exercises
+        ucfg = _user_config(args, arm.ndof, spec)
+        for scenario in scenarios:
+            ucfg_s, _, _ = _apply_settings(args.set, ucfg, scenario, ignore_controller_keys=True)
+            episodes.append(Episode(arm, scenario, ucfg_s, f"{scenario.name}/{spec.name}", SafetyConfig(mode=mode),
+                                    faults, nominal))
     want_figures = not args.no_figures
-    nstep = max(round(e.scenario.duration_s * 1000) for e in episodes)
+    nstep = max(e.scenario.nstep(1e-3) for e in episodes)
     bar, update = _progress(nstep, f"{len(episodes)} episodes")
     t0 = time.perf_counter()
     result = simulate(episodes, record=want_figures or args.rerun is not None, progress=update)
@@ -241,11 +298,24 @@ def cmd_paper(args) -> int:
     return 1 if result.diverged.any() else 0
 
 
+def _user_config(args, ndof, spec):
+    """A user controller's config beside the paper's in `exosim paper`: --kp/--kd/--gains apply
+    if it has kp and kd fields."""
+    from exosim.controllers import default_config
+
+    cfg = default_config(spec)
+    fields = {f.name for f in dataclasses.fields(cfg)}
+    if {"kp", "kd"} <= fields:
+        return _base_config(args, ndof, spec)
+    return cfg
+
+
 def cmd_tune(args) -> int:
     from tqdm import tqdm
 
     from exosim.arm import PAPER_MODEL, load_arm
-    from exosim.tune import TuneSettings, tune, write_gains
+    from exosim.gains import write_gains
+    from exosim.tune import TuneSettings, tune
 
     def bounds(text, what):
         v = _parse_number_list(text, what)
@@ -328,6 +398,7 @@ def cmd_sweep(args) -> int:
 def cmd_bench(args) -> int:
     from exosim.arm import PAPER_MODEL, load_arm
     from exosim.bench import format_bench, run_bench
+
 
     for name in ("batch_size", "ticks", "repeats"):
         if getattr(args, name) < 1:

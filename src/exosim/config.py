@@ -1,33 +1,66 @@
-"""Named overrides of an episode's controller and exercise: one vocabulary for `--set` and sweeps.
+"""Named overrides of an episode's controller, exercise and faults: one vocabulary, one type system.
 
-Keys are the fields of `control.hybrid.ControllerConfig` (e.g. `kp`, `rls_forgetting`), prefixed
-with `scenario.` the fields of `scenarios.Scenario` (e.g. `scenario.human_torque_scale`), and
-prefixed with `faults.` the fields of `faults.FaultConfig` (e.g. `faults.encoder_noise_rad`).
-Per-joint keys take a list with one number per joint; `scenario.human_torque` takes a list of
-[start_s, end_s, torque_nm] windows; every other key takes one number. Unknown keys and values of
-the wrong kind are errors that name the key and where it came from.
+Keys are the fields of the episode's controller config (for the paper's controllers
+`controllers.hybrid.ControllerConfig`: `kp`, `rls_forgetting`, ...; for a user's controller the
+fields of its own config dataclass), prefixed with `scenario.` the fields of `scenarios.Scenario`
+(e.g. `scenario.human_torque_scale`, `scenario.reference_csv`), and prefixed with `faults.` the
+fields of `faults.FaultConfig` (e.g. `faults.encoder_noise_rad`). Every value is checked against
+the field's type annotation: numbers, integers, strings, per-joint lists (`tuple[float, ...]`, one
+number per joint), `None` where the field allows it; `scenario.human_torque` takes a list of
+[start_s, end_s, torque_nm] windows. Unknown keys and values of the wrong kind are errors naming the
+key and where it came from.
+
+`--set KEY=VALUE` values are TOML values, as in sweep files (`kp=[600, 570]`,
+`observer_model="coupled"`); the short forms exosim has always accepted still work: numbers
+separated by commas (`kp=600,570`), windows as START:END:NM,... , `none`, and a bare word or path
+for a string (`scenario.reference_csv=ref.csv`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import tomllib
+import types
+import typing
 from typing import Any, Mapping
 
-from exosim.control.hybrid import ControllerConfig
 from exosim.errors import ConfigError
 from exosim.faults import FaultConfig
 from exosim.scenarios import Scenario, TorqueWindow
 
-PER_JOINT_CONTROLLER_KEYS = ("kp", "kd")
-STRING_CONTROLLER_KEYS = ("observer_model", "impedance_scaling")
-OPTIONAL_CONTROLLER_KEYS = ("admittance_damping", "rls_beta0", "stiffness_max", "damping_max")
-CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerConfig) if f.name != "kind")
-PER_JOINT_SCENARIO_KEYS = ("step_rad", "sine_amplitude_rad", "initial_angle_rad")
 SCENARIO_KEYS = tuple("scenario." + f.name for f in dataclasses.fields(Scenario) if f.name != "name")
 FAULT_KEYS = tuple("faults." + f.name for f in dataclasses.fields(FaultConfig))
-INTEGER_FAULT_KEYS = ("faults.seed", "faults.sensor_delay_ticks", "faults.actuator_delay_ticks")
-ALL_KEYS = CONTROLLER_KEYS + SCENARIO_KEYS + FAULT_KEYS
+
+
+def controller_keys(config_type) -> tuple[str, ...]:
+    """The `--set` keys of a controller config type: its fields ("kind" excepted)."""
+    return tuple(f.name for f in dataclasses.fields(config_type) if f.name != "kind")
+
+
+def all_keys() -> tuple[str, ...]:
+    """Every key of the paper's controllers, the scenario and the faults."""
+    from exosim.controllers import ControllerConfig
+    return controller_keys(ControllerConfig) + SCENARIO_KEYS + FAULT_KEYS
+
+
+def _hints(cls) -> dict:
+    return typing.get_type_hints(cls)
+
+
+def _parts(annotation):
+    """(base types, allows None) of an annotation like `float | None`."""
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(annotation)
+        return [a for a in args if a is not type(None)], type(None) in args
+    return [annotation], False
+
+
+def is_per_joint(annotation) -> bool:
+    """Whether a field takes one number per joint (`tuple[float, ...]`)."""
+    bases, _ = _parts(annotation)
+    return any(typing.get_origin(b) is tuple and typing.get_args(b)[:1] == (float,) for b in bases)
 
 
 def _number(value: Any, key: str, where: str) -> float:
@@ -38,78 +71,106 @@ def _number(value: Any, key: str, where: str) -> float:
     return float(value)
 
 
-def _numbers(value: Any, key: str, where: str) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)) or not value:
-        raise ConfigError(f"{where}: {key} must be a list of numbers, one per joint, got {value!r}")
-    return tuple(_number(v, key, where) for v in value)
+def _windows(value, key, where) -> tuple[TorqueWindow, ...]:
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{where}: {key} must be a list of [start_s, end_s, torque_nm]")
+    out = []
+    for w in value:
+        if not isinstance(w, (list, tuple)) or len(w) != 3:
+            raise ConfigError(f"{where}: {key} windows are [start_s, end_s, torque_nm], got {w!r}")
+        torque = (tuple(_number(v, key, where) for v in w[2]) if isinstance(w[2], (list, tuple))
+                  else _number(w[2], key, where))
+        out.append(TorqueWindow(_number(w[0], key, where), _number(w[1], key, where), torque))
+    return tuple(out)
 
 
-def check_key(key: str, where: str) -> None:
-    if key not in ALL_KEYS:
-        kind = key.split(".")[0] if key.startswith(("scenario.", "faults.")) else "controller"
-        known = {"scenario": SCENARIO_KEYS, "faults": FAULT_KEYS, "controller": CONTROLLER_KEYS}[kind]
-        kind = {"faults": "fault"}.get(kind, kind)
+def coerce(value: Any, annotation, key: str, where: str):
+    """`value` as the type `annotation` names, or ConfigError naming `key` and `where`."""
+    bases, optional = _parts(annotation)
+    if value is None:
+        if optional:
+            return None
+        raise ConfigError(f"{where}: {key} cannot be none")
+    base = bases[0]
+    if typing.get_origin(base) is tuple:
+        item = typing.get_args(base)[0]
+        if item is TorqueWindow:
+            return _windows(value, key, where)
+        if not isinstance(value, (list, tuple)):
+            value = [value]
+        if not value:
+            raise ConfigError(f"{where}: {key} must be a list of numbers, one per joint, got []")
+        return tuple(_number(v, key, where) for v in value)
+    if base is float:
+        return _number(value, key, where)
+    if base is int:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: {key} must be an integer, got {value!r}")
+        return value
+    if base is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: {key} must be true or false, got {value!r}")
+        return value
+    if base is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: {key} must be a string, got {value!r}")
+        return value
+    raise ConfigError(f"{where}: {key} cannot be set (type {annotation})")
+
+
+def check_key(key: str, where: str, controller_type=None) -> None:
+    """Raise ConfigError unless `key` is a known key (see the module doc)."""
+    from exosim.controllers import ControllerConfig
+
+    controller_type = controller_type or ControllerConfig
+    if key.startswith("scenario."):
+        known, kind = SCENARIO_KEYS, "scenario"
+    elif key.startswith("faults."):
+        known, kind = FAULT_KEYS, "fault"
+    else:
+        known, kind = controller_keys(controller_type), "controller"
+    if key not in known:
         raise ConfigError(f"{where}: unknown {kind} key '{key}' (known: {', '.join(known)})")
 
 
-def apply_overrides(controller: ControllerConfig, scenario: Scenario, values: Mapping[str, Any],
-                    where: str, faults: FaultConfig = FaultConfig()) -> tuple[ControllerConfig, Scenario, FaultConfig]:
-    """Return the controller, the scenario and the faults with `values` applied, validated by key.
+def key_annotation(key: str, controller_type=None):
+    """The type annotation of a key's field."""
+    from exosim.controllers import ControllerConfig
+
+    if key.startswith("scenario."):
+        return _hints(Scenario)[key[len("scenario."):]]
+    if key.startswith("faults."):
+        return _hints(FaultConfig)[key[len("faults."):]]
+    return _hints(controller_type or ControllerConfig)[key]
+
+
+def apply_overrides(controller, scenario: Scenario, values: Mapping[str, Any], where: str,
+                    faults: FaultConfig = FaultConfig()):
+    """Return the controller config, the scenario and the faults with `values` applied.
 
     Args:
-      values: key -> value, keys as described in the module doc; values are numbers, lists of
-        numbers, or None for the optional controller keys.
+      controller: a controller config (a frozen dataclass); its fields are the controller keys.
+      values: key -> value, keys as described in the module doc.
       where: named in errors (a file, "--set").
     """
-    c_over: dict[str, Any] = {}
-    s_over: dict[str, Any] = {}
-    f_over: dict[str, Any] = {}
+    ctype = type(controller)
+    over: dict[str, dict] = {"controller": {}, "scenario": {}, "faults": {}}
     for key, value in values.items():
-        check_key(key, where)
-        if key.startswith("faults."):
-            name = key[len("faults."):]
-            if value is None and name in ("nan_control_at_s", "nan_state_at_s"):
-                f_over[name] = None
-            elif key in INTEGER_FAULT_KEYS:
-                if isinstance(value, float) and value.is_integer():
-                    value = int(value)
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise ConfigError(f"{where}: {key} must be an integer, got {value!r}")
-                f_over[name] = value
-            else:
-                f_over[name] = _number(value, key, where)
-        elif key.startswith("scenario."):
-            name = key[len("scenario."):]
-            if name == "human_torque":
-                if not isinstance(value, (list, tuple)):
-                    raise ConfigError(f"{where}: {key} must be a list of [start_s, end_s, torque_nm]")
-                windows = []
-                for w in value:
-                    if not isinstance(w, (list, tuple)) or len(w) != 3:
-                        raise ConfigError(f"{where}: {key} windows are [start_s, end_s, torque_nm], got {w!r}")
-                    start, end = _number(w[0], key, where), _number(w[1], key, where)
-                    torque = _numbers(w[2], key, where) if isinstance(w[2], (list, tuple)) else _number(w[2], key, where)
-                    windows.append(TorqueWindow(start, end, torque))
-                s_over[name] = tuple(windows)
-            elif name in PER_JOINT_SCENARIO_KEYS:
-                s_over[name] = _numbers(value, key, where)
-            else:
-                s_over[name] = _number(value, key, where)
-        elif key in PER_JOINT_CONTROLLER_KEYS:
-            c_over[key] = None if value is None else _numbers(value, key, where)
-        elif value is None and key in OPTIONAL_CONTROLLER_KEYS:
-            c_over[key] = None
-        elif key in STRING_CONTROLLER_KEYS:
-            if not isinstance(value, str):
-                raise ConfigError(f"{where}: {key} must be a string, got {value!r}")
-            c_over[key] = value
+        check_key(key, where, ctype)
+        typed = coerce(value, key_annotation(key, ctype), key, where)
+        if key.startswith(("scenario.", "faults.")):
+            group, name = key.split(".", 1)
+            over[group][name] = typed
         else:
-            c_over[key] = _number(value, key, where)
-    controller = dataclasses.replace(controller, **c_over)
-    scenario = dataclasses.replace(scenario, **s_over)
-    faults = dataclasses.replace(faults, **f_over)
+            over["controller"][key] = typed
+    controller = dataclasses.replace(controller, **over["controller"])
+    scenario = dataclasses.replace(scenario, **over["scenario"])
+    faults = dataclasses.replace(faults, **over["faults"])
     try:
-        controller.validate()
+        if hasattr(controller, "validate"):
+            controller.validate()
         faults.validate()
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
@@ -117,21 +178,21 @@ def apply_overrides(controller: ControllerConfig, scenario: Scenario, values: Ma
 
 
 def parse_cli_value(key: str, text: str) -> Any:
-    """A `--set KEY=VALUE` value: numbers separated by commas; windows as START:END:NM,...; none."""
+    """A `--set KEY=VALUE` value: a TOML value, or one of the short forms of the module doc."""
     text = text.strip()
-    if key in STRING_CONTROLLER_KEYS:
-        return text
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        pass
     if text.lower() == "none":
         return None
-    try:
-        if key == "scenario.human_torque":
+    if key == "scenario.human_torque":
+        try:
             return [[float(x) for x in part.split(":")] for part in text.split(",") if part]
+        except ValueError:
+            raise ConfigError(f"--set: {key} takes windows START:END:NM separated by commas, got '{text}'") from None
+    try:
         nums = [float(v) for v in text.split(",")]
     except ValueError:
-        raise ConfigError(f"--set: {key} must be numbers separated by commas, got '{text}'") from None
-    per_joint = key in PER_JOINT_CONTROLLER_KEYS or key[len("scenario."):] in PER_JOINT_SCENARIO_KEYS
-    if per_joint:
-        return nums
-    if len(nums) != 1:
-        raise ConfigError(f"--set: {key} takes one number, got '{text}'")
-    return nums[0]
+        return text  # a bare word or a path, for a string key (checked against the key's type)
+    return nums if len(nums) > 1 else nums[0]

@@ -1,5 +1,8 @@
 """Sweeps and tuning past one machine: batches as Ray tasks (the `[ray]` extra).
 
+This module knows nothing of sweeps or tuning: they hand it their task function (exosim.sweep,
+exosim.tune import it, never the other way).
+
 Each task runs one batch of a sweep (or one slice of a tuning generation) on the batch engine of
 the machine it lands on, single-threaded (Ray provides the parallelism), and returns its rows; the
 driver writes them exactly as the local backend does, so results, manifests and resuming are the
@@ -16,9 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-from typing import Iterator, Sequence
-
-import numpy as np
+from typing import Callable, Iterator, Sequence
 
 from exosim.errors import ConfigError
 
@@ -45,20 +46,24 @@ def ray_session(address: str | None = None, num_cpus: int | None = None):
             ray.shutdown()
 
 
-def _sweep_task(plan, b: int) -> str:
-    from exosim.sweep import batch_csv
-    return batch_csv(plan, b, nthread=1)
+def map_on_ray(fn: Callable, calls: Sequence[tuple], *, address: str | None = None,
+               num_cpus: int | None = None) -> list:
+    """fn(*args) for each args of `calls`, as Ray tasks (one CPU each); results in order."""
+    with ray_session(address, num_cpus) as ray:
+        task = ray.remote(num_cpus=1)(fn)
+        return ray.get([task.remote(*args) for args in calls])
 
 
-def run_batches(plan, batches: Sequence[int], *, address: str | None = None,
-                num_cpus: int | None = None) -> Iterator[tuple[int, str]]:
-    """Yield (batch index, part-file text) as the Ray tasks finish; Ctrl-C cancels the rest."""
-    if not batches:
+def as_completed_on_ray(fn: Callable, keyed_calls: Sequence[tuple], *, address: str | None = None,
+                        num_cpus: int | None = None, shared=None) -> Iterator[tuple]:
+    """Yield (key, fn(shared, *args)) as the Ray tasks of `keyed_calls` ((key, args) pairs) finish;
+    `shared` is put in the object store once. Ctrl-C cancels the rest."""
+    if not keyed_calls:
         return
     with ray_session(address, num_cpus) as ray:
-        task = ray.remote(num_cpus=1)(_sweep_task)
-        plan_ref = ray.put(plan)
-        pending = {task.remote(plan_ref, b): b for b in batches}
+        task = ray.remote(num_cpus=1)(fn)
+        shared_ref = ray.put(shared)
+        pending = {task.remote(shared_ref, *args): key for key, args in keyed_calls}
         try:
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1)
@@ -67,20 +72,3 @@ def run_batches(plan, batches: Sequence[int], *, address: str | None = None,
         finally:
             for ref in pending:
                 ray.cancel(ref)
-
-
-def _tune_task(arm, settings, gains, base):
-    from exosim.tune import evaluate
-    cost, _ = evaluate(arm, settings, gains, base, nthread=1)
-    return cost
-
-
-def evaluate_on_ray(arm, settings, gains: np.ndarray, base, *, address: str | None = None,
-                    num_cpus: int | None = None, slices: int | None = None) -> np.ndarray:
-    """The costs of a generation (rows of `gains`), split into slices run as Ray tasks."""
-    with ray_session(address, num_cpus) as ray:
-        n = slices or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        task = ray.remote(num_cpus=1)(_tune_task)
-        arm_ref = ray.put(arm)
-        parts = [p for p in np.array_split(gains, min(n, len(gains))) if len(p)]
-        return np.concatenate(ray.get([task.remote(arm_ref, settings, p, base) for p in parts]))

@@ -11,7 +11,8 @@ the two, never the physics:
   actuator_delay_ticks     the motors apply the command of that many ticks ago (0 Nm before)
   torque_limit_scale       the motors saturate at this fraction of the model's torque limits
   mass_error_fraction      the controller's own model (its gravity compensation and inertias)
-                           has every mass and inertia off by this fraction (+0.1: 10 % heavier)
+                           has every mass and inertia off by this fraction (+0.1: 10 % heavier):
+                           a controller model (`--controller-model`) made from the plant's
   nan_control_at_s         at this time the motor command becomes NaN (a software fault)
   nan_state_at_s           at this time the physics state becomes NaN (a numerical fault)
 
@@ -27,8 +28,10 @@ import dataclasses
 import math
 from typing import Sequence
 
+import numba
 import numpy as np
 
+from exosim.layout import fields
 from exosim.errors import ConfigError
 
 
@@ -45,6 +48,12 @@ class FaultConfig:
     mass_error_fraction: float = 0.0
     nan_control_at_s: float | None = None
     nan_state_at_s: float | None = None
+
+    @property
+    def exact_measurement(self) -> bool:
+        """Whether the controller measures the true state (no noise, quantization, delay, dropout)."""
+        return (self.encoder_noise_rad == 0 and self.velocity_noise_rad_s == 0 and self.encoder_resolution_rad == 0
+                and self.sensor_delay_ticks == 0 and self.dropout_probability == 0)
 
     @property
     def random(self) -> bool:
@@ -74,7 +83,7 @@ class FaultConfig:
 
 
 class FaultNoise:
-    """The random draws of a batch, block by block, identical for both engines.
+    """The random draws of a batch, block by block.
 
     `block(n)` returns noise (nbatch, n, ndof, 2), standard normal (angle, speed), and dropout
     uniforms (nbatch, n); episodes without random faults get zeros (and never drop)."""
@@ -93,44 +102,48 @@ class FaultNoise:
         return noise, uniform
 
 
-class Sensing:
-    """Measurement and actuation faults for a batch, in numpy (the reference engine's; the
-    compiled kernel implements the same steps inline, in the same order)."""
+SENSOR = fields("theta", "theta_dot")
+"""Columns of the sensing delay line and of the last delivered measurement."""
 
-    def __init__(self, faults: Sequence[FaultConfig], theta0: np.ndarray, theta_dot0: np.ndarray, dt: float):
-        n, ndof = theta0.shape
-        col = lambda name: np.array([[getattr(f, name)] for f in faults], dtype=float)  # noqa: E731
-        self.encoder, self.velocity = col("encoder_noise_rad"), col("velocity_noise_rad_s")
-        self.resolution, self.dropout = col("encoder_resolution_rad"), col("dropout_probability")[:, 0]
-        self.mass_scale = 1.0 + col("mass_error_fraction")
-        self.sensor_delay = np.array([f.sensor_delay_ticks for f in faults])
-        self.actuator_delay = np.array([f.actuator_delay_ticks for f in faults])
-        self.nan_control = np.array([-1 if f.nan_control_at_s is None else round(f.nan_control_at_s / dt) for f in faults])
-        self.nan_state = np.array([-1 if f.nan_state_at_s is None else round(f.nan_state_at_s / dt) for f in faults])
-        self.rows = np.arange(n)
-        self.history = np.empty((n, self.sensor_delay.max() + 1, ndof, 2))
-        self.history[..., 0], self.history[..., 1] = theta0[:, None], theta_dot0[:, None]
-        self.last = np.stack([theta0, theta_dot0], -1)
-        self.commands = np.zeros((n, self.actuator_delay.max() + 1, ndof))
 
-    def measure(self, k: int, theta, theta_dot, noise, uniform):
-        """Measured (theta, theta') at tick k from the true ones, (nbatch, ndof) each; noise
-        (nbatch, ndof, 2) and uniform (nbatch,) are this tick's draws (FaultNoise)."""
-        th = theta + self.encoder * noise[..., 0]
-        thd = theta_dot + self.velocity * noise[..., 1]
-        with np.errstate(all="ignore"):
-            th = np.where(self.resolution > 0, np.floor(th / self.resolution + 0.5) * self.resolution, th)
-        d = self.sensor_delay
-        self.history[self.rows, k % (d + 1)] = np.stack([th, thd], -1)
-        out = self.history[self.rows, np.where(d > 0, (k + 1) % (d + 1), 0)]
-        out = np.where((uniform < self.dropout)[:, None, None], self.last, out)
-        self.last = out
-        return out[..., 0], out[..., 1]
+@numba.njit(cache=True, nogil=True, inline="always")
+def sense(k, n, theta, theta_dot, encoder_noise, velocity_noise, resolution, noise, dropped, delay, history,
+          last, meas):
+    """The measurement the controller receives at tick k (noise, quantization, delay, dropout).
 
-    def actuate(self, k: int, tau):
-        """The torque the motors apply at tick k for the commands so far, (nbatch, ndof)."""
-        a = self.actuator_delay
-        self.commands[self.rows, k % (a + 1)] = tau
-        delayed = np.where((k >= a)[:, None], self.commands[self.rows, (k + 1) % (a + 1)], 0.0)
-        out = np.where((a > 0)[:, None], delayed, tau)
-        return np.where((self.nan_control == k)[:, None], np.nan, out)
+    Args:
+      theta, theta_dot: (ndof,) the true joint state.
+      encoder_noise, velocity_noise, resolution: (ndof,) the fault sizes (0: none).
+      noise: (nblock, ndof, 2) this block's standard normal draws, n: this tick's row;
+        dropped: the measurement is lost.
+      delay: the sensor delay in ticks; history: (delay + 1, ndof, 2) delay line; last: (ndof, 2)
+        the last measurement delivered (updated).
+      meas: (ndof, 2) output [theta, theta'] (controllers.spec.MEAS).
+    """
+    write, read = k % (delay + 1), (k + 1) % (delay + 1) if delay > 0 else 0
+    for j in range(theta.shape[0]):
+        th = theta[j] + encoder_noise[j] * noise[n, j, 0]
+        thd = theta_dot[j] + velocity_noise[j] * noise[n, j, 1]
+        if resolution[j] > 0.0:
+            th = math.floor(th / resolution[j] + 0.5) * resolution[j]
+        history[write, j, SENSOR.theta], history[write, j, SENSOR.theta_dot] = th, thd
+        if not dropped:
+            last[j, SENSOR.theta] = history[read, j, SENSOR.theta]
+            last[j, SENSOR.theta_dot] = history[read, j, SENSOR.theta_dot]
+        meas[j, 0], meas[j, 1] = last[j, SENSOR.theta], last[j, SENSOR.theta_dot]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def actuate(k, tau, delay, history, nan_at, out):
+    """The torque the motors apply at tick k: the command of `delay` ticks ago (0 Nm before), or
+    NaN at the injected software fault's tick. tau, out: (ndof,); history: (delay + 1, ndof)."""
+    for j in range(tau.shape[0]):
+        history[k % (delay + 1), j] = tau[j]
+        if delay == 0:
+            out[j] = tau[j]
+        elif k >= delay:
+            out[j] = history[(k + 1) % (delay + 1), j]
+        else:
+            out[j] = 0.0
+        if k == nan_at:
+            out[j] = np.nan

@@ -1,7 +1,8 @@
 """The metrics of Tables 3 and 4, accumulated online so long batches keep no traces.
 
-Per episode and joint, over every 1 ms tick of the episode:
-  position_mae_deg   mean |theta - theta_d|, degrees (tracking of the desired trajectory)
+Per episode and joint, over every 1 ms tick of the episode (accumulated by the compiled loop):
+  position_mae_deg   mean |theta - theta_d|, degrees (tracking of the desired trajectory the
+                     controller reports: the admittance output for the paper's controllers)
   torque_mae_nm      mean |tau_hat - tau_ext|, Nm (ESO estimate against the applied human torque)
   control_mav_nm     mean |tau - tau_G|, Nm (motor torque without the gravity compensator)
 and, beyond the tables: the share of ticks at a torque limit, the share of ticks at which the
@@ -11,50 +12,44 @@ each kind of breach (range of motion, joint speed, interaction torque; exosim.sa
 
 from __future__ import annotations
 
-import dataclasses
-
+import numba
 import numpy as np
 
+from exosim.layout import fields
 
-@dataclasses.dataclass
-class MetricAccumulator:
-    """Running sums over a batch; arrays (nbatch, ndof)."""
 
-    nbatch: int
-    ndof: int
+ACC = fields("position", "torque", "control", "saturated", "stable", "count", "range", "speed", "interaction")
+"""Columns of the running sums (nbatch, ndof, len(ACC)) the loop accumulates."""
 
-    def __post_init__(self):
-        shape = (self.nbatch, self.ndof)
-        self.position_abs = np.zeros(shape)
-        self.torque_abs = np.zeros(shape)
-        self.control_abs = np.zeros(shape)
-        self.saturated = np.zeros(shape)
-        self.stable = np.zeros(shape)
-        self.breach = {kind: np.zeros(shape) for kind in ("range", "speed", "interaction")}
-        self.count = np.zeros((self.nbatch, 1))
 
-    def add(self, valid, theta, theta_d, tau_hat, tau_human, tau, tau_gravity, saturated, stable, breach) -> None:
-        """Accumulate one tick for the episodes where `valid` (nbatch, 1) is true; `breach`
-        (nbatch, ndof) holds exosim.safety.Breach codes."""
-        w = valid.astype(float)
-        self.position_abs += w * np.abs(theta - theta_d)
-        self.torque_abs += w * np.abs(tau_hat - tau_human)
-        self.control_abs += w * np.abs(tau - tau_gravity)
-        self.saturated += w * saturated
-        self.stable += w * stable
-        for code, kind in enumerate(("range", "speed", "interaction"), start=1):
-            self.breach[kind] += w * (breach == code)
-        self.count += w
+@numba.njit(cache=True, nogil=True, inline="always")
+def accumulate(acc, j, position_error, torque_error, control, saturated, stable, breach):
+    """Add one tick of joint j to its sums acc (ndof, len(ACC))."""
+    acc[j, ACC.position] += abs(position_error)
+    acc[j, ACC.torque] += abs(torque_error)
+    acc[j, ACC.control] += abs(control)
+    acc[j, ACC.saturated] += 1.0 if saturated else 0.0
+    acc[j, ACC.stable] += stable
+    acc[j, ACC.count] += 1.0
+    if breach == 1:
+        acc[j, ACC.range] += 1.0
+    elif breach == 2:
+        acc[j, ACC.speed] += 1.0
+    elif breach == 3:
+        acc[j, ACC.interaction] += 1.0
 
-    def result(self) -> dict[str, np.ndarray]:
-        """Per-episode, per-joint metrics, each (nbatch, ndof)."""
-        return metrics_from_sums(self.count, self.position_abs, self.torque_abs, self.control_abs,
-                                 self.saturated, self.stable, self.breach)
+
+def metrics_from_acc(acc: np.ndarray) -> dict:
+    """The metrics from the loop's sums (nbatch, ndof, len(ACC))."""
+    return metrics_from_sums(acc[..., ACC.count], acc[..., ACC.position], acc[..., ACC.torque],
+                             acc[..., ACC.control], acc[..., ACC.saturated], acc[..., ACC.stable],
+                             {"range": acc[..., ACC.range], "speed": acc[..., ACC.speed],
+                              "interaction": acc[..., ACC.interaction]})
 
 
 def metrics_from_sums(count, position_abs, torque_abs, control_abs, saturated, stable, breach) -> dict:
     """The metrics from running sums over `count` ticks (broadcastable to (nbatch, ndof)); `breach`
-    maps a breach kind to its tick count. Shared by both engines."""
+    maps a breach kind to its tick count."""
     n = np.maximum(count, 1.0)
     return {
         "position_mae_deg": np.degrees(position_abs / n),

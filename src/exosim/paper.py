@@ -17,7 +17,7 @@ from typing import Sequence
 import numpy as np
 
 from exosim.arm import Arm
-from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers import ControllerConfig, ControllerKind
 from exosim.metrics import reduction_percent
 from exosim.safety import SafetyConfig
 from exosim.scenarios import Scenario, ScenarioName, paper_scenario
@@ -114,12 +114,12 @@ def tables_text(result: BatchResult, show_paper: bool = True) -> str:
                 head += f" {j[:width]:<{width}s}"
         lines += [group.rstrip(), head.rstrip()]
         for ctrl, entry in ctrls.items():
-            row = f"  {CONTROLLER_LABELS[ctrl]:10s}"
+            row = f"  {CONTROLLER_LABELS.get(ctrl, ctrl)[:10]:10s}"
             for m in METRICS:
                 for jj in range(len(joints)):
                     v = entry[m][jj]
                     cell = "nan" if v is None else f"{v:.4f}"
-                    if paper:
+                    if paper and ctrl in paper:
                         cell += f" | {paper[ctrl][m][jj]:.4f}"
                     row += f" {cell:<{width}s}"
             if entry["diverged"]:

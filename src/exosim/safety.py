@@ -10,8 +10,9 @@ At every tick, after the controller and before the motors, the supervisor checks
 
 Modes: "stop" (the default): the first breach latches a protective stop, logged with its time,
 reason and joint, for the rest of the episode: the motors hold the arm with gravity compensation
-and damping, tau = tau_G(theta) - Kd theta' (the PD's own damping, saturated), the controller's
-output is discarded. "monitor": breaches are counted, nothing is stopped (used by `exosim paper`,
+and damping, tau = tau_G(theta) - D theta' (D: the controller's hold damping, the PD's Kd for the
+paper's controllers; saturated), the controller's command is discarded (it keeps running, so its
+traces show what it would have commanded). "monitor": breaches are counted, nothing is stopped (used by `exosim paper`,
 since the paper had no supervisor). "off": nothing is checked.
 
 Default limits and their sources (override them per joint):
@@ -32,6 +33,7 @@ import dataclasses
 import enum
 import math
 
+import numba
 import numpy as np
 
 from exosim.errors import ConfigError
@@ -93,16 +95,19 @@ class SafetyConfig:
                 raise ConfigError(f"safety {name} must be a positive number, got {v!r}")
 
 
-def breaches(theta, theta_dot, tau_hat, range_lo, range_hi, speed_limit, interaction_limit):
-    """Which limit each joint breaches at this tick, (nbatch, ndof) of Breach values (the first
-    in the order range, speed, interaction)."""
-    out = np.full(theta.shape, int(Breach.NONE))
-    out = np.where(np.abs(tau_hat) > interaction_limit, int(Breach.INTERACTION), out)
-    out = np.where(np.abs(theta_dot) > speed_limit, int(Breach.SPEED), out)
-    out = np.where((theta < range_lo) | (theta > range_hi), int(Breach.RANGE), out)
-    return out
+@numba.njit(cache=True, nogil=True, inline="always")
+def breach_of(theta, theta_dot, tau_hat, range_lo, range_hi, speed_limit, interaction_limit):
+    """The Breach code of one joint at one tick: the first of range, speed, interaction."""
+    if theta < range_lo or theta > range_hi:
+        return 1  # Breach.RANGE
+    if abs(theta_dot) > speed_limit:
+        return 2  # Breach.SPEED
+    if abs(tau_hat) > interaction_limit:
+        return 3  # Breach.INTERACTION
+    return 0
 
 
-def protective_torque(gravity, theta_dot, damping, lower, upper):
-    """Hold with gravity compensation and damping: clip(tau_G - D theta'), (nbatch, ndof) Nm."""
-    return np.clip(gravity - damping * theta_dot, lower, upper)
+@numba.njit(cache=True, nogil=True, inline="always")
+def protective_torque(gravity, theta_dot, damping):
+    """Hold with gravity compensation and damping: tau_G - D theta' (saturated by the loop), Nm."""
+    return gravity - damping * theta_dot

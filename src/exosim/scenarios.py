@@ -10,19 +10,31 @@ the passive mode at 10 s") and figures (shaded 6-8 s and 14-16 s) disagree on th
 exosim's choices (docs/fidelity.md): theta_r = A (1 - cos(2 pi t / T)) / 2 with the amplitudes of
 Case I, so that the arm swings up from rest and back within the paper's 0-60 degree range, T = 8 s,
 and torque windows [6, 8) s and [14, 16) s as the figures shade them. All are overridable.
+
+Beyond the paper, an exercise may take its reference or its human torque from a CSV file
+(`reference_csv`, `human_torque_csv`; `read_profile_csv` says the format), and the human may be a
+spring toward an intended pose instead of a scripted torque (`human_model = "spring"`). What the
+loop evaluates at each tick are the plug-ins of exosim.references and exosim.humans.
 """
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import enum
+import functools
 import math
-from typing import Sequence
+import pathlib
 
 import numpy as np
 
 from exosim.errors import ConfigError
 
+
+HUMAN_MODELS = ("windows", "spring")
+
+DEFAULT_DURATION_S = 20.0
+"""The paper's exercises last 20 s; an exercise from a CSV file lasts as long as the file."""
 
 MAX_DURATION_S = 3600.0
 """An hour of exercise: longer episodes are refused as a likely mistake."""
@@ -54,32 +66,58 @@ class TorqueWindow:
 
 @dataclasses.dataclass(frozen=True)
 class Scenario:
-    """An exercise: theta_r(t) = step + sine_amplitude (1 - cos(2 pi t / T)) / 2, and torque windows.
+    """An exercise: the reference theta_r(t) and the human's torque.
 
-    Per-joint fields take one value per joint. Angles are from the horizontal (Eq. 4).
+    theta_r(t) = step + sine_amplitude (1 - cos(2 pi t / T)) / 2, or the table of `reference_csv`.
+    The human: the torque windows (`human_model = "windows"`), or in each window a spring toward
+    `human_intent_rad` whose torque is capped at the window's torque (`"spring"`), or the table of
+    `human_torque_csv`. Per-joint fields take one value per joint. Angles are from the horizontal
+    (Eq. 4).
     """
 
     name: str
-    duration_s: float = 20.0
+    duration_s: float | None = None                     # None: the CSV file's length, else 20 s
     step_rad: tuple[float, ...] = (0.0, 0.0)            # reference step applied at t = 0
     sine_amplitude_rad: tuple[float, ...] = (0.0, 0.0)  # peak-to-peak swing of the sinusoid
     sine_period_s: float = 8.0
     human_torque: tuple[TorqueWindow, ...] = ()
     initial_angle_rad: tuple[float, ...] = (0.0, 0.0)
     human_torque_scale: float = 1.0                     # multiplies every window's torque
+    reference_csv: str | None = None                    # theta_r from a file (read_profile_csv), rad
+    human_torque_csv: str | None = None                 # the human torque from a file, Nm
+    human_model: str = "windows"                        # "windows" or "spring"
+    human_intent_rad: tuple[float, ...] | None = None   # spring: the pose the person pulls toward
+    human_stiffness_nm_per_rad: float = 20.0            # spring stiffness
+    human_damping_nm_s_per_rad: float = 1.0             # spring damping
 
     @property
     def ndof(self) -> int:
         return len(self.step_rad)
 
-    def validate(self, ndof: int) -> None:
-        for field in ("step_rad", "sine_amplitude_rad", "initial_angle_rad"):
+    def duration(self) -> float:
+        """The episode's length in s: `duration_s`, else the CSV file's, else 20 s."""
+        if self.duration_s is not None:
+            return self.duration_s
+        for path in (self.reference_csv, self.human_torque_csv):
+            if path is not None:
+                times = _read_csv(path)[1]
+                return float(times[-1])
+        return DEFAULT_DURATION_S
+
+    def nstep(self, dt: float) -> int:
+        return round(self.duration() / dt)
+
+    def validate(self, ndof: int, joint_names: tuple[str, ...] | None = None) -> None:
+        per_joint = ["step_rad", "sine_amplitude_rad", "initial_angle_rad"]
+        if self.human_intent_rad is not None:
+            per_joint.append("human_intent_rad")
+        for field in per_joint:
             v = np.asarray(getattr(self, field), dtype=float)
             if v.shape != (ndof,):
                 raise ConfigError(f"scenario.{field} must have {ndof} values (one per joint), got {v.size}")
             if not np.all(np.isfinite(v)):
                 raise ConfigError(f"scenario.{field} must be finite, got {v.tolist()}")
-        if not (math.isfinite(self.duration_s) and 0 < self.duration_s <= MAX_DURATION_S):
+        if self.duration_s is not None and not (math.isfinite(self.duration_s) and 0 < self.duration_s <= MAX_DURATION_S):
             raise ConfigError(f"scenario.duration_s must be in (0, {MAX_DURATION_S:g}] s, got {self.duration_s!r}")
         if not math.isfinite(self.human_torque_scale):
             raise ConfigError(f"scenario.human_torque_scale must be finite, got {self.human_torque_scale!r}")
@@ -91,6 +129,98 @@ class Scenario:
                 raise ConfigError(f"scenario.human_torque: torque must be 1 or {ndof} finite values, got {tq.tolist()}")
             if not (math.isfinite(w.start_s) and math.isfinite(w.end_s) and w.start_s < w.end_s):
                 raise ConfigError(f"scenario.human_torque: window [{w.start_s}, {w.end_s}) is empty or not finite")
+        if self.human_model not in HUMAN_MODELS:
+            raise ConfigError(f"scenario.human_model must be one of {', '.join(HUMAN_MODELS)}, got {self.human_model!r}")
+        if self.human_model == "spring":
+            if self.human_intent_rad is None:
+                raise ConfigError("scenario.human_intent_rad (one angle per joint) is needed for human_model spring")
+            if self.human_torque_csv is not None:
+                raise ConfigError("scenario.human_torque_csv and human_model spring exclude each other")
+        for name in ("human_stiffness_nm_per_rad", "human_damping_nm_s_per_rad"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"scenario.{name} must be a non-negative number, got {v!r}")
+        d = self.duration()
+        if not 0 < d <= MAX_DURATION_S:
+            raise ConfigError(f"the exercise must last (0, {MAX_DURATION_S:g}] s, got {d:g} s")
+        if joint_names is not None:
+            for key in ("reference_csv", "human_torque_csv"):
+                path = getattr(self, key)
+                if path is not None:
+                    read_profile_csv(path, joint_names)
+
+
+def _read_csv(path: str):
+    """(header, times, rows) of a profile file, cached by path and modification time."""
+    p = pathlib.Path(path)
+    if not p.is_file():
+        raise ConfigError(f"profile file not found: {path}")
+    return _read_csv_cached(str(p.resolve()), p.stat().st_mtime_ns, str(path))
+
+
+@functools.lru_cache(maxsize=64)
+def _read_csv_cached(resolved: str, mtime_ns: int, shown: str):
+    try:
+        with open(resolved, newline="") as f:
+            rows = list(csv.reader(f))
+    except UnicodeDecodeError:
+        raise ConfigError(f"{shown}: not a text CSV file") from None
+    rows = [r for r in rows if any(c.strip() for c in r)]
+    if len(rows) < 2:
+        raise ConfigError(f"{shown}: needs a header row and at least one row of values")
+    header = [c.strip() for c in rows[0]]
+    if "time_s" not in header:
+        raise ConfigError(f"{shown}: row 1: the header has no 'time_s' column (it has: {', '.join(header)})")
+    if len(set(header)) != len(header):
+        raise ConfigError(f"{shown}: row 1: a column name appears twice")
+    values = np.empty((len(rows) - 1, len(header)))
+    for r, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ConfigError(f"{shown}: row {r}: {len(row)} values for {len(header)} columns")
+        for c, cell in enumerate(row):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise ConfigError(f"{shown}: row {r}, column '{header[c]}': not a number: {cell.strip()!r}") from None
+            if not math.isfinite(v):
+                raise ConfigError(f"{shown}: row {r}, column '{header[c]}': not finite: {cell.strip()!r}")
+            values[r - 2, c] = v
+    t = values[:, header.index("time_s")]
+    if t[0] < 0:
+        raise ConfigError(f"{shown}: row 2, column 'time_s': times start at 0 or later, got {t[0]:g}")
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        raise ConfigError(f"{shown}: row {bad[0] + 3}, column 'time_s': times must increase, got {t[bad[0] + 1]:g} "
+                          f"after {t[bad[0]]:g}")
+    if t[-1] <= 0:
+        raise ConfigError(f"{shown}: its last time must be after 0 s")
+    return tuple(header), t, values
+
+
+def read_profile_csv(path: str, joint_names) -> tuple[np.ndarray, np.ndarray]:
+    """A profile over time, one column per joint, from a CSV file.
+
+    The file has a header row naming a `time_s` column and one column per joint name (in any
+    order; no other columns), then one row per sample, at any rate, times increasing from 0 or
+    later. Returns times (n,) s and values (n, ndof) in the order of `joint_names`. Errors name
+    the file, the row and the column.
+    """
+    header, t, values = _read_csv(path)
+    unknown = [h for h in header if h != "time_s" and h not in joint_names]
+    if unknown:
+        raise ConfigError(f"{path}: row 1, column '{unknown[0]}': not a joint of the arm "
+                          f"(its joints: {', '.join(joint_names)})")
+    missing = [j for j in joint_names if j not in header]
+    if missing:
+        raise ConfigError(f"{path}: row 1: no column for joint '{missing[0]}' (columns: time_s, {', '.join(joint_names)})")
+    return t, values[:, [header.index(j) for j in joint_names]]
+
+
+def resample(times: np.ndarray, values: np.ndarray, nstep: int, dt: float) -> np.ndarray:
+    """values (n, ndof) at `times`, linearly interpolated at the ticks k dt, k < nstep; before the
+    first sample and after the last, held. Returns (nstep, ndof)."""
+    ticks = np.arange(nstep) * dt
+    return np.stack([np.interp(ticks, times, values[:, j]) for j in range(values.shape[1])], axis=1)
 
 
 def paper_scenario(name: ScenarioName | str, ndof: int = 2) -> Scenario:
@@ -110,40 +240,3 @@ def paper_scenario(name: ScenarioName | str, ndof: int = 2) -> Scenario:
     return Scenario(name=name.value, step_rad=zeros, sine_amplitude_rad=pad((0.55, 0.75)), sine_period_s=8.0,
                     human_torque=(TorqueWindow(6.0, 8.0, 2.0), TorqueWindow(14.0, 16.0, 1.5)),
                     initial_angle_rad=zeros)
-
-
-class ScenarioBatch:
-    """Per-episode scenario parameters as arrays, evaluated at a tick for the whole batch."""
-
-    def __init__(self, scenarios: Sequence[Scenario], ndof: int, dt: float):
-        for s in scenarios:
-            s.validate(ndof)
-        self.dt = dt
-        self.step = np.array([s.step_rad for s in scenarios], dtype=float)
-        self.amplitude = np.array([s.sine_amplitude_rad for s in scenarios], dtype=float)
-        self.omega = np.array([[2 * math.pi / s.sine_period_s] for s in scenarios])
-        self.initial = np.array([s.initial_angle_rad for s in scenarios], dtype=float)
-        nwin = max((len(s.human_torque) for s in scenarios), default=0)
-        n = len(scenarios)
-        # windows as integer tick ranges [start, end), so membership is exact at 1 kHz
-        self.win_start = np.zeros((n, nwin), dtype=np.int64)
-        self.win_end = np.zeros((n, nwin), dtype=np.int64)
-        self.win_torque = np.zeros((n, nwin, ndof))
-        for i, s in enumerate(scenarios):
-            for w, win in enumerate(s.human_torque):
-                self.win_start[i, w] = round(win.start_s / dt)
-                self.win_end[i, w] = round(win.end_s / dt)
-                self.win_torque[i, w] = s.human_torque_scale * np.broadcast_to(
-                    np.asarray(win.torque_nm, dtype=float), (ndof,))
-        self.nstep = np.array([round(s.duration_s / dt) for s in scenarios])
-
-    def reference(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """theta_r and theta_r' at tick k, each (nbatch, ndof)."""
-        phase = self.omega * (k * self.dt)
-        half = 0.5 * self.amplitude
-        return self.step + half * (1.0 - np.cos(phase)), half * self.omega * np.sin(phase)
-
-    def human_torque(self, k: int) -> np.ndarray:
-        """tau_ext at tick k, (nbatch, ndof) Nm."""
-        active = (self.win_start <= k) & (k < self.win_end)
-        return np.einsum("nw,nwj->nj", active.astype(float), self.win_torque)

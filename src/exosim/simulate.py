@@ -1,68 +1,76 @@
-"""The batched 1 kHz closed loop: the controller stack and MuJoCo's step for many episodes at once.
+"""Run a batch of episodes through the one compiled loop (exosim.loop) and collect the results.
 
-At every tick k (time k * 1 ms), for every episode of the batch:
-  1. read theta, theta' from the episode's MuJoCo state; compute tau_G(theta), M_ii(theta) from its
-     model;
-  2. evaluate the exercise: theta_r, theta_r', and the human torque tau_ext;
-  3. run the controller stack (control.hybrid), which returns the saturated motor torque;
-  4. step MuJoCo by one timestep with the motor torque as `ctrl` and the human torque as
-     `qfrc_applied` (the human never acts through the motors);
-  5. check the new state; a diverged episode stops there while the rest go on.
+`simulate(episodes)` packs every episode (its arm and the controller's model, its controller,
+reference and human plug-ins, faults and safety limits) into the loop's arrays, splits the batch
+into one contiguous chunk per thread (each with its own mjData per model), runs blocks of
+`BLOCK_TICKS` ticks (Python threads calling the GIL-free compiled loop; no OpenMP pool to spin on a
+shared machine), and returns a frozen `BatchResult`.
 
-Two engines run this loop. "compiled" (the default, exosim.kernel) runs blocks of ticks in numba,
-calling MuJoCo's C step directly, one thread per chunk of the batch. "reference" runs the numpy
-modules one array operation at a time over the batch and steps each episode with `mujoco.mj_step`
-from Python: slow, plain, and what the tests compare the compiled engine with.
+An episode that diverges (a non-finite torque or state, or a joint speed above
+`DIVERGENCE_SPEED`) is marked with the time and the reason and is not stepped again: MuJoCo never
+sees a bad value (which it would warn about and, with auto-reset on, silently reset). Its traces
+are NaN from then on and its metrics cover the ticks before the divergence.
 
-An episode that diverges (a non-finite torque or state, or |theta'| above `DIVERGENCE_SPEED`) is
-marked with the time and the reason and is not stepped again: MuJoCo never sees a bad value (which
-it would warn about and, with auto-reset on, silently reset). Its traces are NaN from then on and
-its metrics cover the ticks before the divergence.
-
-A single episode is a batch of one, through the same code.
+A single episode is a batch of one, through the same code; episode i of a batch equals the
+episode alone, bit for bit, whatever the thread count.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import os
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import mujoco
 import numpy as np
+import threadpoolctl
 
-from exosim.arm import CONTROL_TIMESTEP_S, Arm
-from exosim import safety
-from exosim.control.hybrid import ControllerConfig, HybridController
+from exosim import controllers, humans, references, safety, terms
+from exosim.arm import CONTROL_TIMESTEP_S, Arm, JointMap
+from exosim.controllers import COMMIT_SIGNATURE, STEP_SIGNATURE, ControllerConfig, PackContext
 from exosim.errors import ConfigError
-from exosim.metrics import MetricAccumulator, metrics_from_sums
 from exosim.faults import FaultConfig, FaultNoise
+from exosim.loop import EF, EP, JF, JI, PLATFORM_SIGNALS, PTR, STATUS, run_chunk
+from exosim.metrics import ACC, metrics_from_acc
+from exosim.mj import STATE_SPEC
+from exosim.plugins import addresses, pool_tables
 from exosim.safety import SafetyConfig
-from exosim.scenarios import Scenario, ScenarioBatch
+from exosim.scenarios import Scenario
 
 DIVERGENCE_SPEED = 1e3
 """rad/s. No arm moves at this speed: a joint above it has numerically diverged."""
 
 DIVERGENCE_REASONS = ("", "non-finite motor torque from the controller", "non-finite joint state",
                       f"joint speed above {DIVERGENCE_SPEED:g} rad/s")
-"""Why an episode diverged, by code (exosim.kernel's R_NONE, R_TORQUE, R_STATE, R_SPEED)."""
+"""Why an episode diverged, by code (exosim.loop's R_NONE, R_TORQUE, R_STATE, R_SPEED)."""
 
-TRACE_SIGNALS = ("q", "qd", "q_reference", "q_reference_dot", "q_desired", "q_desired_dot",
-                 "tau_human", "tau_hat", "tau", "tau_pd", "tau_impedance", "tau_gravity",
-                 "damping", "stiffness", "switch_state")
-"""Signals kept per tick when traces are recorded, each (nbatch, nstep, ndof)."""
+BLOCK_TICKS = 1000
+"""The loop returns to Python every this many ticks (progress, Ctrl-C)."""
 
 
 @dataclasses.dataclass(frozen=True)
 class Episode:
-    """One simulated exercise: an arm, an exercise, a controller."""
+    """One simulated exercise: an arm, an exercise, a controller.
+
+    Attributes:
+      arm: the simulated arm (the plant).
+      scenario: the exercise (reference and human).
+      controller: the controller's config: a `ControllerConfig` (HAIPC, HIPC, HIPC_SW) or the
+        config of a user's controller spec (exosim.controllers).
+      name: "scenario/controller", as results are keyed.
+      safety, faults: the supervisor and the device faults.
+      controller_model: the controller's own nominal model (its gravity compensation, inertias);
+        None: the plant's. It must have the arm's motorized joints, by name.
+    """
 
     arm: Arm
     scenario: Scenario
-    controller: ControllerConfig
+    controller: Any = ControllerConfig()
     name: str = ""
     safety: SafetyConfig = SafetyConfig()
     faults: FaultConfig = FaultConfig()
+    controller_model: Arm | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,12 +79,14 @@ class BatchResult:
 
     Attributes:
       names: (nbatch,) episode names.
-      joint_names: (ndof,) joint names of the (first) arm.
+      joint_names: (ndof,) the controller's joints (of the first arm).
       dt: s.  nstep: ticks of the longest episode.
       metrics: name -> (nbatch, ndof) array (see exosim.metrics).
       diverged: (nbatch,) bool.  diverged_time_s: (nbatch,) s, NaN if not diverged.
       diverged_reason: (nbatch,) str, "" if not diverged.
-      traces: signal name -> (nbatch, nstep, ndof), or None if not recorded.
+      traces: signal name -> (nbatch, nstep, ndof), or None if not recorded; the platform's
+        signals (loop.PLATFORM_SIGNALS) and each controller's own (NaN for the episodes whose
+        controller has no such signal).
       time_s: (nstep,) tick times.
       safety_stop, safety_stop_time_s, safety_stop_reason: the supervisor's protective stops.
     """
@@ -91,269 +101,272 @@ class BatchResult:
     diverged_reason: tuple[str, ...]
     traces: dict | None
     time_s: np.ndarray
-    safety_stop: np.ndarray = None          # (nbatch,) bool: a protective stop latched
-    safety_stop_time_s: np.ndarray = None   # (nbatch,) s, NaN if none
-    safety_stop_reason: tuple = ()          # (nbatch,) str: which limit at which joint
+    safety_stop: np.ndarray
+    safety_stop_time_s: np.ndarray
+    safety_stop_reason: tuple
 
 
-def _check_compatible(models: Sequence[mujoco.MjModel]) -> None:
-    m0 = models[0]
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    for m in models[1:]:
-        if (mujoco.mj_stateSize(m, spec) != mujoco.mj_stateSize(m0, spec) or m.nu != m0.nu
-                or m.nv != m0.nv or m.nq != m0.nq):
-            raise ConfigError("all arms of one batch must have the same numbers of joints and actuators")
-
-
-def _initial_states(models, qpos, spec) -> np.ndarray:
-    """MuJoCo states (nbatch, nstate) for `spec`, at rest at the given joint angles, kinematics
-    computed. One mjData per distinct model serves every episode of it."""
-    scratch: dict[int, mujoco.MjData] = {}
-    out = np.empty((len(models), mujoco.mj_stateSize(models[0], spec)))
-    for i, (m, q) in enumerate(zip(models, qpos)):
-        d = scratch.get(id(m))
-        if d is None:
-            d = scratch[id(m)] = mujoco.MjData(m)
-        mujoco.mj_resetData(m, d)
-        d.qpos[:len(q)] = q
-        mujoco.mj_forward(m, d)
-        mujoco.mj_getState(m, d, out[i], spec)
+def _initial_state(arm: Arm, q0: np.ndarray, size: int) -> np.ndarray:
+    """A MuJoCo state (size,) at rest with the controller's joints at q0, the others at qpos0."""
+    m = arm.model
+    d = mujoco.MjData(m)
+    d.qpos[arm.joints.qpos] = q0
+    mujoco.mj_forward(m, d)
+    out = np.zeros(size)
+    mujoco.mj_getState(m, d, out, STATE_SPEC)
     return out
 
 
-ENGINES = ("compiled", "reference")
+@dataclasses.dataclass
+class _Prepared:
+    """One episode resolved: its models, plug-ins and packed arrays."""
+
+    episode: Episode
+    spec: controllers.ControllerSpec
+    controller_arm: Arm
+    controller_joints: JointMap
+    own_terms: bool
+    nstep: int
+    state: np.ndarray
+    packed: controllers.Packed
+    reference: Any
+    rparams: np.ndarray
+    rtable: np.ndarray | None
+    human: Any
+    hparams: np.ndarray
+    htable: np.ndarray | None
+    limits: np.ndarray
+    safety: tuple
+
+
+class _Memo(dict):
+    """Per-call memo: sweeps repeat the same arm, config and exercise across many episodes."""
+
+    def get_or(self, key, make):
+        try:
+            hash(key)
+        except TypeError:  # an unhashable user config: no sharing
+            return make()
+        if key not in self:
+            self[key] = make()
+        return self[key]
+
+
+def _prepare(episodes: Sequence[Episode], dt: float) -> list[_Prepared]:
+    scaled: dict = {}
+    tables: dict = {}
+    memo = _Memo()
+    out = []
+    for e in episodes:
+        arm = e.arm
+        memo.get_or(("valid", e.faults, e.safety, e.scenario, id(arm)), lambda: (
+            e.faults.validate(), e.safety.validate(), e.scenario.validate(arm.ndof, arm.joint_names)))
+        spec = controllers.spec_of(e.controller)
+        nstep = e.scenario.nstep(dt)
+        if nstep < 1:
+            raise ConfigError(f"episode '{e.name}': the exercise lasts less than one 1 ms tick")
+        nominal = e.controller_model or arm
+        if e.faults.mass_error_fraction != 0.0:  # the controller's model with every mass off
+            key = (id(nominal), e.faults.mass_error_fraction)
+            if key not in scaled:
+                scaled[key] = nominal.with_masses_scaled(1.0 + e.faults.mass_error_fraction)
+            nominal = scaled[key]
+        cjoints = arm.joints if nominal is arm else JointMap.by_name(nominal.model, arm.joint_names, nominal.path)
+        own = nominal is arm and e.faults.exact_measurement and arm.split_step
+        size = mujoco.mj_stateSize(arm.model, STATE_SPEC)
+        q0 = np.asarray(e.scenario.initial_angle_rad, dtype=float)
+        state = memo.get_or(("state", id(arm), q0.tobytes()), lambda: _initial_state(arm, q0, size))
+        limits = arm.torque_limits * e.faults.torque_limit_scale  # an actuator-saturation fault
+        rest = arm.rest_mass_matrix if nominal is arm else memo.get_or(
+            ("rest", id(nominal)), lambda: nominal.terms(nominal.model.qpos0[cjoints.qpos][None])[1][0])
+        ctx = PackContext(joint_names=arm.joint_names, rest_mass_matrix=rest, torque_limits=limits,
+                          theta0=q0.copy(), theta_dot0=np.zeros(arm.ndof), dt=dt)
+        try:
+            packed = memo.get_or(("pack", id(spec), e.controller, id(nominal), q0.tobytes(), limits.tobytes()),
+                                 lambda: spec.pack_checked(e.controller, ctx))
+        except ConfigError as exc:
+            raise ConfigError(f"episode '{e.name}': {exc}") from None
+        ref_plugin, human_plugin = references.plugin_for(e.scenario), humans.plugin_for(e.scenario)
+        # a table read from a file is packed once and shared by the episodes that read it
+        # over the same ticks (one copy in the batch's table pool)
+        rkey = (e.scenario.reference_csv, nstep, arm.joint_names)
+        if e.scenario.reference_csv is None:
+            rparams, rtable = memo.get_or(("ref", e.scenario, arm.joint_names),
+                                          lambda: ref_plugin.pack(e.scenario, arm.joint_names, nstep, dt))
+        else:
+            if rkey not in tables:
+                tables[rkey] = ref_plugin.pack(e.scenario, arm.joint_names, nstep, dt)
+            rparams, rtable = tables[rkey]
+        hkey = (e.scenario.human_torque_csv, e.scenario.human_torque_scale, nstep, arm.joint_names)
+        if e.scenario.human_torque_csv is None:
+            hparams, htable = memo.get_or(("human", e.scenario, arm.joint_names),
+                                          lambda: human_plugin.pack(e.scenario, arm.joint_names, nstep, dt))
+        else:
+            if hkey not in tables:
+                tables[hkey] = human_plugin.pack(e.scenario, arm.joint_names, nstep, dt)
+            hparams, htable = tables[hkey]
+        rom = memo.get_or(("rom", e.safety, id(arm)), lambda: e.safety.limits(arm.joint_ranges))
+        out.append(_Prepared(e, spec, nominal, cjoints, own, nstep, state, packed, ref_plugin.fn, rparams, rtable,
+                             human_plugin.fn, hparams, htable, limits,
+                             (rom, e.safety.speed_limit_rad_s, e.safety.interaction_limit_nm,
+                              int(safety.SafetyMode.parse(e.safety.mode)))))
+    return out
+
+
+def _padded(arrays: Sequence[np.ndarray]) -> np.ndarray:
+    """(n, ndof, max width) from arrays (ndof, width_i), zero-padded."""
+    width = max(1, max(a.shape[1] for a in arrays))
+    out = np.zeros((len(arrays), arrays[0].shape[0], width))
+    for i, a in enumerate(arrays):
+        out[i, :, :a.shape[1]] = a
+    return out
 
 
 def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int | None = None,
-             progress: Callable[[int], None] | None = None, engine: str = "compiled") -> BatchResult:
-    """Run a batch of episodes together, tick by tick.
+             progress: Callable[[int], None] | None = None) -> BatchResult:
+    """Run a batch of episodes together, tick by tick, in the compiled loop.
 
     Args:
-      episodes: the batch (all arms with the same number of joints).
-      record: keep per-tick traces of `TRACE_SIGNALS` (memory nbatch * nstep * ndof * 15 * 8 B).
-      nthread: MuJoCo stepping threads (default: all cores).
-      progress: called with the number of ticks done, every 100 ticks.
-      engine: "compiled" (exosim.kernel, numba) or "reference" (the numpy modules, one array
-        operation at a time; slower, kept to check the kernel against).
+      episodes: the batch (all arms with the same number of controlled joints).
+      record: keep per-tick traces (memory nbatch * nstep * ndof * nsignal * 8 B).
+      nthread: threads (default: all cores; at most one per episode).
+      progress: called with the number of ticks done, after every block.
     """
+    # BLAS on these 2x2 and 3x3 matrices gains nothing from threads, and OpenBLAS's idle threads
+    # spin on the cores the loop's threads need
+    with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
+        return _simulate(episodes, record, nthread, progress)
+
+
+def _simulate(episodes, record, nthread, progress) -> BatchResult:
     if not episodes:
         raise ConfigError("no episodes to simulate")
-    if engine not in ENGINES:
-        raise ConfigError(f"unknown engine '{engine}' (choose from {', '.join(ENGINES)})")
-    arms = [e.arm for e in episodes]
-    ndof = arms[0].ndof
-    if any(a.ndof != ndof for a in arms):
-        raise ConfigError("all arms of one batch must have the same number of joints")
+    ndof = episodes[0].arm.ndof
+    if any(e.arm.ndof != ndof for e in episodes):
+        raise ConfigError("all arms of one batch must have the same number of motorized joints")
     dt = CONTROL_TIMESTEP_S
-    nbatch = len(episodes)
-    scen = ScenarioBatch([e.scenario for e in episodes], ndof, dt)
-    nstep = int(scen.nstep.max())
-    nominal_m = np.stack([a.rest_mass_matrix for a in arms])
-    for e in episodes:
-        e.faults.validate()
-    # an actuator-saturation fault lowers the limits the controller's commands are clipped to
-    limits = np.stack([a.torque_limits * e.faults.torque_limit_scale for a, e in zip(arms, episodes)])
-    controller = HybridController([e.controller for e in episodes], nominal_m, limits, dt)
-    models = [a.model for a in arms]
-    _check_compatible(models)
-    run = _run_compiled if engine == "compiled" else _run_reference
-    metrics, traces, diverged, diverged_step, reasons, stop_step, stop_reason = run(
-        episodes, scen, controller, models, nstep, record, progress, nthread)
-    return BatchResult(
-        names=tuple(e.name for e in episodes), joint_names=arms[0].joint_names, dt=dt, nstep=nstep,
-        metrics=metrics, diverged=diverged,
-        diverged_time_s=np.where(diverged, diverged_step * dt, np.nan),
-        diverged_reason=tuple(reasons), traces=traces, time_s=np.arange(nstep) * dt,
-        safety_stop=stop_step >= 0, safety_stop_time_s=np.where(stop_step >= 0, stop_step * dt, np.nan),
-        safety_stop_reason=tuple(stop_reason))
+    prepared = _prepare(episodes, dt)
+    nbatch = len(prepared)
+    nstep = max(p.nstep for p in prepared)
 
+    # plug-ins: the addresses of their compiled functions, per episode
+    fn = np.array([[*addresses(p.spec.step, STEP_SIGNATURE), *addresses(p.spec.commit, COMMIT_SIGNATURE),
+                    *addresses(p.reference, references.SIGNATURE), *addresses(p.human, humans.SIGNATURE)]
+                   for p in prepared], dtype=np.int64)
+    rtables, rt_index = pool_tables([p.rtable for p in prepared], (ndof, 2))
+    htables, ht_index = pool_tables([p.htable for p in prepared], (ndof,))
 
-BLOCK_TICKS = 1000
-"""The compiled engine returns to Python every this many ticks (progress, Ctrl-C)."""
+    # trace columns: the platform's signals, then every controller's own, by name
+    signal_names = list(PLATFORM_SIGNALS)
+    for p in prepared:
+        signal_names += [s for s in p.spec.signals if s not in signal_names]
+    nsig_own = max(len(p.spec.signals) for p in prepared)
+    sig_map = np.full((nbatch, nsig_own), -1, dtype=np.int64)
+    for i, p in enumerate(prepared):
+        sig_map[i, :len(p.spec.signals)] = [signal_names.index(s) for s in p.spec.signals]
 
-
-def _run_compiled(episodes, scen, controller, models, nstep, record, progress, nthread):
-    import numba
-
-    from exosim import kernel
-
-    nbatch, ndof = controller.kp.shape
-    m0 = models[0]
-    qpos_at = mujoco.mj_stateSize(m0, mujoco.mjtState.mjSTATE_TIME)
-    qvel_at = qpos_at + m0.nq
-    state = _initial_states(models, scen.initial, kernel.STATE_SPEC)
-    nthread = max(1, min(nthread or os.cpu_count() or 1, nbatch, numba.config.NUMBA_NUM_THREADS))
-    numba.set_num_threads(nthread)
+    nthread = max(1, min(nthread or os.cpu_count() or 1, nbatch))
     chunk_start = np.linspace(0, nbatch, nthread + 1).round().astype(np.int64)
-    chunk_data = [mujoco.MjData(models[chunk_start[c]]) for c in range(nthread)]
-    arms = [e.arm for e in episodes]
-    safety_arrays = _safety_arrays(episodes, arms)
-    faults = [e.faults for e in episodes]
-    packed = kernel.PackedBatch(arms, controller, scen, safety_arrays, faults)
+    keep_alive = []  # mjData objects the addresses point into
+    ep = np.zeros((nbatch, len(EP)), dtype=np.int64)
+    ptr = np.zeros((nbatch, len(PTR)), dtype=np.int64)
+    plant_addr = np.zeros((nbatch, len(terms.ADDR)), dtype=np.int64)
+    controller_addr = np.zeros((nbatch, len(terms.ADDR)), dtype=np.int64)
+    ji = np.zeros((nbatch, ndof, len(JI)), dtype=np.int64)
+    jf = np.zeros((nbatch, ndof, len(JF)))
+    ef = np.zeros((nbatch, len(EF)))
+    nstate_max = max(len(p.state) for p in prepared)
+    state = np.zeros((nbatch, nstate_max))
+    for c in range(nthread):
+        datas: dict[tuple, mujoco.MjData] = {}
+
+        def data_of(role, arm):  # one mjData per role, model and chunk
+            if (role, id(arm)) not in datas:
+                d = datas[role, id(arm)] = mujoco.MjData(arm.model)
+                mujoco.mj_forward(arm.model, d)
+                keep_alive.append(d)
+            return datas[role, id(arm)]
+        for i in range(chunk_start[c], chunk_start[c + 1]):
+            p = prepared[i]
+            arm, carm = p.episode.arm, p.controller_arm
+            d = data_of("plant", arm)
+            # the controller's data is its own even when its model is the plant's: it is posed at
+            # the measured angles, the plant's at the true ones
+            cd = data_of("controller", carm)
+            ptr[i] = [arm.model._address, d._address, carm.model._address, cd._address,
+                      d.ctrl.ctypes.data, d.qfrc_applied.ctypes.data]
+            plant_addr[i] = terms.addresses(arm.model, d)
+            controller_addr[i] = terms.addresses(carm.model, cd)
+    for i, p in enumerate(prepared):
+        e, arm, f = p.episode, p.episode.arm, p.episode.faults
+        ep[i] = [rt_index[i], ht_index[i], p.nstep, p.own_terms,
+                 arm.split_step, p.safety[3], f.sensor_delay_ticks, f.actuator_delay_ticks,
+                 -1 if f.nan_control_at_s is None else round(f.nan_control_at_s / dt),
+                 -1 if f.nan_state_at_s is None else round(f.nan_state_at_s / dt),
+                 arm.model.nq, arm.model.nv, len(p.state), p.controller_arm.model.nv]
+        j, cj = arm.joints, p.controller_joints
+        ji[i] = np.stack([j.joint, j.body, j.qpos, j.dof, cj.joint, cj.body, cj.qpos, cj.dof,
+                          arm.actuator_of_joint, j.dof], axis=1)
+        rom, speed, interaction, _ = p.safety
+        jf[i] = np.stack([arm.gear, p.limits[:, 0], p.limits[:, 1], rom[:, 0], rom[:, 1],
+                          np.full(ndof, speed), np.full(ndof, interaction), np.full(ndof, f.encoder_noise_rad),
+                          np.full(ndof, f.velocity_noise_rad_s), np.full(ndof, f.encoder_resolution_rad),
+                          p.packed.hold_damping], axis=1)
+        ef[i] = [f.dropout_probability, *arm.model.opt.gravity, *p.controller_arm.model.opt.gravity]
+        state[i, :len(p.state)] = p.state
+    cparams = _padded([p.packed.params for p in prepared])
+    cstate = _padded([p.packed.state for p in prepared])
+    rparams = _padded([p.rparams for p in prepared])
+    hparams = _padded([p.hparams for p in prepared])
+    faults = [p.episode.faults for p in prepared]
     noise_source = FaultNoise(faults, ndof)
-    max_sensor = max(f.sensor_delay_ticks for f in faults)
-    max_act = max(f.actuator_delay_ticks for f in faults)
-    sensor_hist = np.empty((nbatch, max_sensor + 1, ndof, 2))
-    sensor_hist[..., 0] = state[:, None, qpos_at:qpos_at + ndof]  # before any measurement: the initial state
-    sensor_hist[..., 1] = state[:, None, qvel_at:qvel_at + ndof]
-    act_hist = np.zeros((nbatch, max_act + 1, ndof))
-    cstate = packed.initial_controller_state(state[:, qpos_at:qpos_at + ndof],
-                                             state[:, qvel_at:qvel_at + ndof], controller.rls_beta0)
-    acc = np.zeros((nbatch, ndof, kernel.NACC))
-    traces = np.full((nbatch, nstep, ndof, kernel.NSIG), np.nan) if record else np.zeros((1, 1, 1, kernel.NSIG))
-    diverged = np.zeros(nbatch, dtype=np.bool_)
-    diverged_step = np.full(nbatch, -1, dtype=np.int64)
-    reason = np.zeros(nbatch, dtype=np.int64)
-    stop_step = np.full(nbatch, -1, dtype=np.int64)
-    stop_code = np.zeros(nbatch, dtype=np.int64)
-    stop_joint = np.zeros(nbatch, dtype=np.int64)
-    nu = m0.nu
-    control = np.zeros((nbatch, nu + ndof))
-    t = packed.tree
-    model_ptr = np.array([m._address for m in models], dtype=np.int64)
-    data_ptr = np.array([d._address for d in chunk_data], dtype=np.int64)
-    args = (model_ptr, data_ptr, chunk_start, state, np.empty_like(state), qpos_at, qvel_at,
-            DIVERGENCE_SPEED, packed.params, packed.flags, cstate, acc, packed.win_start, packed.win_end,
-            packed.win_torque, packed.act_of_joint, nu, control, traces, record, diverged,
-            diverged_step, reason, stop_step, stop_code, stop_joint)
-    tree_args = (t["parent"], t["pos"], t["rot"], t["dof"], t["jpos"], t["jaxis"],
-            t["qpos0"], t["mass"], t["com"], t["inertia"], t["moved"], t["armature"], t["gravity"],
-            controller.dt)
-    for k0 in range(0, nstep, BLOCK_TICKS):
-        k1 = min(nstep, k0 + BLOCK_TICKS)
-        noise, uniform = noise_source.block(k1 - k0)
-        kernel.run_block(k0, k1, *args, noise, uniform, sensor_hist, act_hist, *tree_args)
-        if progress is not None:
-            progress(k1)
-    metrics = metrics_from_sums(
-        acc[..., kernel.A_COUNT], position_abs=acc[..., kernel.A_POS], torque_abs=acc[..., kernel.A_TORQUE],
-        control_abs=acc[..., kernel.A_CONTROL], saturated=acc[..., kernel.A_SAT], stable=acc[..., kernel.A_STABLE],
-        breach={"range": acc[..., kernel.A_RANGE], "speed": acc[..., kernel.A_SPEED],
-                "interaction": acc[..., kernel.A_INTERACTION]})
-    trace_dict = {name: traces[..., c] for c, name in enumerate(TRACE_SIGNALS)} if record else None
-    reasons = [DIVERGENCE_REASONS[r] for r in reason]
-    stop_reason = [f"{safety.BREACH_TEXT[safety.Breach(c)]} at {arms[i].joint_names[j]}" if st >= 0 else ""
-                   for i, (st, c, j) in enumerate(zip(stop_step, stop_code, stop_joint))]
-    return metrics, trace_dict, diverged, diverged_step, reasons, stop_step, stop_reason
+    theta0 = np.array([p.episode.scenario.initial_angle_rad for p in prepared], dtype=float)
+    sensor_hist = np.zeros((nbatch, max(f.sensor_delay_ticks for f in faults) + 1, ndof, 2))
+    sensor_hist[..., 0] = theta0[:, None]  # before any measurement: the initial (resting) state
+    sensor_last = np.zeros((nbatch, ndof, 2))
+    sensor_last[..., 0] = theta0
+    act_hist = np.zeros((nbatch, max(f.actuator_delay_ticks for f in faults) + 1, ndof))
+    acc = np.zeros((nbatch, ndof, len(ACC)))
+    traces = (np.full((nbatch, nstep, ndof, len(signal_names)), np.nan) if record
+              else np.zeros((1, 1, 1, len(signal_names))))
+    status = np.zeros((nbatch, len(STATUS)), dtype=np.int64)
+    status[:, STATUS.diverged_step] = -1
+    status[:, STATUS.stop_step] = -1
+    scratch = np.empty_like(state)
+    nv_max = max(max(p.episode.arm.model.nv, p.controller_arm.model.nv) for p in prepared)
+
+    def run(c, k0, k1, noise, uniform):
+        run_chunk(k0, k1, chunk_start[c], chunk_start[c + 1], fn, ep, ptr,
+                  plant_addr, controller_addr, ji, jf, ef, cparams, cstate, rparams, rtables, hparams,
+                  htables, state, scratch, noise, uniform, sensor_hist, sensor_last, act_hist, acc,
+                  traces, record, sig_map, status, dt, DIVERGENCE_SPEED, nv_max)
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=nthread) as pool:
+        for k0 in range(0, nstep, BLOCK_TICKS):
+            k1 = min(nstep, k0 + BLOCK_TICKS)
+            noise, uniform = noise_source.block(k1 - k0)
+            if nthread == 1:
+                run(0, k0, k1, noise, uniform)
+            else:
+                for f in [pool.submit(run, c, k0, k1, noise, uniform) for c in range(nthread)]:
+                    f.result()
+            if progress is not None:
+                progress(k1)
+    del keep_alive
+
+    diverged = status[:, STATUS.diverged] != 0
+    stop_step = status[:, STATUS.stop_step]
+    trace_dict = {name: traces[..., c] for c, name in enumerate(signal_names)} if record else None
+    stop_reason = tuple(
+        f"{safety.BREACH_TEXT[safety.Breach(code)]} at {p.episode.arm.joint_names[j]}" if st >= 0 else ""
+        for p, st, code, j in zip(prepared, stop_step, status[:, STATUS.stop_code], status[:, STATUS.stop_joint]))
+    return BatchResult(
+        names=tuple(p.episode.name for p in prepared), joint_names=prepared[0].episode.arm.joint_names, dt=dt,
+        nstep=nstep, metrics=metrics_from_acc(acc), diverged=diverged,
+        diverged_time_s=np.where(diverged, status[:, STATUS.diverged_step] * dt, np.nan),
+        diverged_reason=tuple(DIVERGENCE_REASONS[r] for r in status[:, STATUS.reason]), traces=trace_dict,
+        time_s=np.arange(nstep) * dt, safety_stop=stop_step >= 0,
+        safety_stop_time_s=np.where(stop_step >= 0, stop_step * dt, np.nan), safety_stop_reason=stop_reason)
 
 
-def _run_reference(episodes, scen, controller, models, nstep, record, progress, nthread):
-    arms = [e.arm for e in episodes]
-    nbatch, ndof = controller.kp.shape
-    full = mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART
-    datas = []
-    for m, st in zip(models, _initial_states(models, scen.initial, full)):
-        d = mujoco.MjData(m)
-        mujoco.mj_setState(m, d, st, full)
-        datas.append(d)
-    tree_groups = _group_by_tree(arms)
-    theta = np.array([d.qpos[:ndof] for d in datas])
-    theta_dot = np.array([d.qvel[:ndof] for d in datas])
-    controller.reset(theta, theta_dot)
-    from exosim.faults import Sensing
-    faults = [e.faults for e in episodes]
-    sensing = Sensing(faults, theta, theta_dot, controller.dt)
-    noise_source = FaultNoise(faults, ndof)
-    acc = MetricAccumulator(nbatch, ndof)
-    traces = {s: np.full((nbatch, nstep, ndof), np.nan) for s in TRACE_SIGNALS} if record else None
-    diverged = np.zeros(nbatch, dtype=bool)
-    diverged_step = np.full(nbatch, -1)
-    reasons = [""] * nbatch
-    episode_len = scen.nstep[:, None]
-    rom, speed_limit, interaction_limit, safety_mode = _safety_arrays(episodes, arms)
-    stop_step = np.full(nbatch, -1)
-    stop_reason = [""] * nbatch
-
-    with np.errstate(all="ignore"):
-        for k in range(nstep):
-            if k % BLOCK_TICKS == 0:
-                noise, uniform = noise_source.block(min(BLOCK_TICKS, nstep - k))
-            true_theta = np.array([d.qpos[:ndof] for d in datas])
-            true_theta_dot = np.array([d.qvel[:ndof] for d in datas])
-            theta, theta_dot = sensing.measure(k, true_theta, true_theta_dot, noise[:, k % BLOCK_TICKS],
-                                               uniform[:, k % BLOCK_TICKS])
-            gravity, mass_matrix = _model_terms(tree_groups, arms, theta, nbatch, ndof)
-            gravity, mass_matrix = gravity * sensing.mass_scale, mass_matrix * sensing.mass_scale[..., None]
-            theta_r, theta_r_dot = scen.reference(k)
-            tau_human = scen.human_torque(k)
-            tau_hat = controller.observe(theta, mass_matrix)
-            breach = safety.breaches(theta, theta_dot, tau_hat, rom[..., 0], rom[..., 1], speed_limit, interaction_limit)
-            breach = np.where(safety_mode[:, None] == safety.SafetyMode.OFF, 0, breach)
-            new_stop = (safety_mode == safety.SafetyMode.STOP) & (stop_step < 0) & np.any(breach > 0, axis=1) & ~diverged
-            for i in np.flatnonzero(new_stop):
-                j = int(np.flatnonzero(breach[i])[0])
-                stop_step[i], stop_reason[i] = k, f"{safety.BREACH_TEXT[safety.Breach(breach[i, j])]} at {arms[i].joint_names[j]}"
-            stopped = (stop_step >= 0)[:, None]
-            out = controller.step(k, theta, theta_dot, theta_r, theta_r_dot, gravity, mass_matrix, stopped)
-            applied = sensing.actuate(k, out.tau)
-            out = out._replace(tau=applied)
-
-            bad_torque = ~np.all(np.isfinite(out.tau), axis=1) & ~diverged
-            if bad_torque.any():
-                _mark(bad_torque, k, DIVERGENCE_REASONS[1], diverged, diverged_step, reasons)
-            valid = (~diverged[:, None]) & (k < episode_len)
-            acc.add(valid, true_theta, out.theta_d, out.tau_hat, tau_human, out.tau, gravity,
-                    out.saturated, out.stable, breach)
-            if record:
-                live = valid[:, 0]
-                for name, value in (("q", true_theta), ("qd", true_theta_dot), ("q_reference", theta_r),
-                                    ("q_reference_dot", theta_r_dot), ("q_desired", out.theta_d),
-                                    ("q_desired_dot", out.theta_d_dot), ("tau_human", tau_human),
-                                    ("tau_hat", out.tau_hat), ("tau", out.tau), ("tau_pd", out.tau_pd),
-                                    ("tau_impedance", out.tau_impedance), ("tau_gravity", gravity),
-                                    ("damping", out.damping), ("stiffness", out.stiffness),
-                                    ("switch_state", out.switch_state)):
-                    traces[name][live, k] = value[live]
-            for i in np.flatnonzero(valid[:, 0]):
-                arm, d = arms[i], datas[i]
-                d.ctrl[arm.actuator_of_joint] = out.tau[i] / arm.gear
-                d.qfrc_applied[:ndof] = tau_human[i]
-                mujoco.mj_step(arm.model, d)
-                if k + 1 == sensing.nan_state[i]:  # exosim.faults: the injected numerical fault
-                    d.qpos[0] = np.nan
-                if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-                    _mark(np.arange(nbatch) == i, k + 1, DIVERGENCE_REASONS[2], diverged, diverged_step, reasons)
-                elif np.any(np.abs(d.qvel) > DIVERGENCE_SPEED):
-                    _mark(np.arange(nbatch) == i, k + 1, DIVERGENCE_REASONS[3], diverged,
-                          diverged_step, reasons)
-            if progress is not None and (k + 1) % 100 == 0:
-                progress(k + 1)
-    return acc.result(), traces, diverged, diverged_step, reasons, stop_step, stop_reason
-
-
-def _safety_arrays(episodes, arms):
-    """Per-episode supervisor limits: rom (nbatch, ndof, 2) rad, speed and interaction limits
-    (nbatch, ndof), mode (nbatch,)."""
-    for e in episodes:
-        e.safety.validate()
-    rom = np.stack([e.safety.limits(a.joint_ranges) for e, a in zip(episodes, arms)])
-    ndof = rom.shape[1]
-    speed = np.array([[e.safety.speed_limit_rad_s] * ndof for e in episodes])
-    interaction = np.array([[e.safety.interaction_limit_nm] * ndof for e in episodes])
-    mode = np.array([int(safety.SafetyMode.parse(e.safety.mode)) for e in episodes])
-    return rom, speed, interaction, mode
-
-
-def _mark(which, k, reason, diverged, diverged_step, reasons) -> None:
-    for i in np.flatnonzero(which):
-        diverged[i] = True
-        diverged_step[i] = k
-        reasons[i] = reason
-
-
-def _group_by_tree(arms: Sequence[Arm]):
-    """Episodes that share one arm object share one batched model-term evaluation."""
-    groups: dict[int, list[int]] = {}
-    for i, a in enumerate(arms):
-        groups.setdefault(id(a), []).append(i)
-    return [(arms[idx[0]], np.array(idx)) for idx in groups.values()]
-
-
-def _model_terms(groups, arms, theta, nbatch, ndof):
-    if len(groups) == 1:
-        return groups[0][0].gravity_and_mass_matrix(theta)
-    gravity = np.empty((nbatch, ndof))
-    mass = np.empty((nbatch, ndof, ndof))
-    for arm, idx in groups:
-        gravity[idx], mass[idx] = arm.gravity_and_mass_matrix(theta[idx])
-    return gravity, mass
+__all__ = ["BatchResult", "DIVERGENCE_REASONS", "Episode", "simulate"]

@@ -6,16 +6,17 @@ The sweep file, key by key (every key optional unless said; unknown keys are err
     seed = 7                            # required when [random] is present
     batch_size = 256                    # episodes simulated together (memory ~ batch, not sweep)
     scenarios = ["isotonic"]            # default: both exercises
-    controllers = ["haipc", "hipc"]     # default: all three
+    controllers = ["haipc", "hipc"]     # default: all three; "FILE.py:NAME" for your own
+                                        # controller (relative to the sweep file)
     models = ["../exo_mjcf/shoulder_elbow.xml"]   # MJCF paths, relative to the sweep file;
                                         # default: the paper's model. Same number of joints each.
     recordings = [0, 17]                # episodes to also write as Rerun recordings
 
-    [controller]                        # fixed overrides for every episode (exosim.config keys)
-    rls_forgetting = 0.999
+    [controller]                        # fixed overrides for every episode (exosim.config keys);
+    rls_forgetting = 0.999              # a key applies to the controllers whose config has it
 
     [scenario]                          # fixed overrides of the exercise, without the prefix
-    duration_s = 10.0
+    duration_s = 10.0                   # (reference_csv, human_torque_csv: relative to the file)
 
     [faults]                            # device faults (exosim.faults), without the prefix
     encoder_noise_rad = 0.001           # in [grid] or [random] as "faults.encoder_noise_rad"
@@ -70,9 +71,10 @@ from typing import Any, Callable
 
 import numpy as np
 
+from exosim import controllers
 from exosim.arm import PAPER_MODEL, Arm, load_arm
-from exosim.config import PER_JOINT_CONTROLLER_KEYS, PER_JOINT_SCENARIO_KEYS, apply_overrides, check_key
-from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.config import SCENARIO_KEYS, FAULT_KEYS, apply_overrides, controller_keys, is_per_joint, key_annotation
+from exosim.controllers import ControllerConfig
 from exosim.errors import ConfigError, ExosimError
 from exosim.paper import write_atomic
 from exosim.safety import SafetyConfig
@@ -113,14 +115,33 @@ class SweepPlan:
     episodes: tuple       # EpisodeSpec
     recordings: tuple = ()  # episode indices to record
     safety: SafetyConfig = SafetyConfig()
+    specs: dict = dataclasses.field(default_factory=dict)  # controller name -> ControllerSpec
 
     @property
     def nbatch(self) -> int:
         return math.ceil(len(self.episodes) / self.batch_size)
 
 
-def _is_per_joint(key: str) -> bool:
-    return key in PER_JOINT_CONTROLLER_KEYS or key[len("scenario."):] in PER_JOINT_SCENARIO_KEYS
+def _is_per_joint(key: str, plan_specs=None) -> bool:
+    for spec in plan_specs or [controllers.BUILTIN["haipc"]]:
+        try:
+            return is_per_joint(key_annotation(key, spec.config_type))
+        except KeyError:
+            continue
+    return False
+
+
+def _check_key(key: str, where: str, specs) -> None:
+    """A key must belong to the scenario, the faults or at least one of the sweep's controllers."""
+    if key.startswith("scenario."):
+        known, kind = SCENARIO_KEYS, "scenario"
+    elif key.startswith("faults."):
+        known, kind = FAULT_KEYS, "fault"
+    else:
+        known = tuple(dict.fromkeys(k for sp in specs for k in controller_keys(sp.config_type)))
+        kind = "controller"
+    if key not in known:
+        raise ConfigError(f"{where}: unknown {kind} key '{key}' (known: {', '.join(known)})")
 
 
 def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPlan:
@@ -164,7 +185,14 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
     if "name" in raw and not isinstance(raw["name"], str):
         raise ConfigError(f"{where}: name must be a string")
     scenarios = str_list("scenarios", [s.value for s in ScenarioName], ScenarioName.parse)
-    controllers = str_list("controllers", [k.value for k in ControllerKind], ControllerKind.parse)
+
+    def controller_name(name):  # a user's file is relative to the sweep file
+        if ":" in name and name.split(":")[0].endswith(".py"):
+            file, attr = name.rsplit(":", 1)
+            return f"{(path.parent / file).resolve()}:{attr}"
+        return name
+    names = str_list("controllers", list(controllers.BUILTIN), lambda n: controllers.resolve(controller_name(n)))
+    specs = {n: controllers.resolve(controller_name(n)) for n in names}
     models = raw.get("models", None)
     if models is None:
         arms = {"paper": load_arm(PAPER_MODEL)}
@@ -181,25 +209,28 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
     if len(ndofs) != 1:
         raise ConfigError(f"{where}: models must all have the same number of joints, got {sorted(ndofs)}")
 
+    spec_list = list(specs.values())
     fixed = {}
     for key, value in table("controller").items():
-        check_key(key, f"{where} [controller]")
+        _check_key(key, f"{where} [controller]", spec_list)
         fixed[key] = value
     for key, value in table("scenario").items():
-        check_key("scenario." + key, f"{where} [scenario]")
+        _check_key("scenario." + key, f"{where} [scenario]", spec_list)
+        if key.endswith("_csv") and isinstance(value, str):  # files relative to the sweep file
+            value = str((path.parent / value).resolve())
         fixed["scenario." + key] = value
     for key, value in table("faults").items():
-        check_key("faults." + key, f"{where} [faults]")
+        _check_key("faults." + key, f"{where} [faults]", spec_list)
         fixed["faults." + key] = value
 
     if gains is not None:
-        from exosim.tune import read_gains
+        from exosim.gains import read_gains
         kp, kd = read_gains(gains, next(iter(arms.values())).ndof)
         fixed = {"kp": list(kp), "kd": list(kd), **fixed}
 
     grid = table("grid")
     for key, values in grid.items():
-        check_key(key, f"{where} [grid]")
+        _check_key(key, f"{where} [grid]", spec_list)
         if not isinstance(values, list) or not values:
             raise ConfigError(f"{where} [grid]: {key} must be a non-empty list of values")
     rnd = table("random")
@@ -212,10 +243,10 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
         if not isinstance(spec, dict):
             raise ConfigError(f"{where} [random.{dist}] must be a table")
         for key, bounds in spec.items():
-            check_key(key, f"{where} [random.{dist}]")
+            _check_key(key, f"{where} [random.{dist}]", spec_list)
             if key in grid:
                 raise ConfigError(f"{where}: {key} is both in [grid] and [random.{dist}]")
-            lo, hi = _bounds(bounds, key, f"{where} [random.{dist}]", dist)
+            lo, hi = _bounds(bounds, key, f"{where} [random.{dist}]", dist, _is_per_joint(key, spec_list))
             draws_spec.append((key, dist, lo, hi))
     samples = rnd.get("samples", 1 if draws_spec else 0) if rnd else 0
     if rnd and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 1):
@@ -237,7 +268,7 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
     points = [dict(zip(grid_keys, combo)) for combo in itertools.product(*(grid[k] for k in grid_keys))]
     ndof = ndofs.pop()
     episodes = []
-    for model, scenario, controller in itertools.product(arms, scenarios, controllers):
+    for model, scenario, controller in itertools.product(arms, scenarios, names):
         for point in points:
             for s, draw in enumerate(draws):
                 values = {**point, **draw}
@@ -259,22 +290,25 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
         raise ConfigError(f"{where}: recordings must be a list of episode numbers in [0, {len(episodes)})")
     plan = SweepPlan(path=path, recordings=tuple(sorted(set(recordings))), safety=safety, raw=raw, sha256=hashlib.sha256(text).hexdigest(), batch_size=batch_size,
                      seed=seed, arms=arms, fixed=fixed,
-                     swept_keys=tuple(grid_keys) + tuple(k for k, *_ in draws_spec), episodes=tuple(episodes))
-    # validate every distinct value once, before anything runs
-    for spec in episodes[: len(points) * len(draws)]:
-        _episode(plan, spec, ndof)
+                     swept_keys=tuple(grid_keys) + tuple(k for k, *_ in draws_spec), episodes=tuple(episodes),
+                     specs=specs)
+    # validate every distinct value once per controller, before anything runs
+    per_controller = len(points) * len(draws)
+    for c in range(len(names)):
+        for spec in episodes[c * per_controller:(c + 1) * per_controller]:
+            _episode(plan, spec, ndof)
     return plan
 
 
-def _bounds(bounds, key, where, dist):
+def _bounds(bounds, key, where, dist, per_joint):
     if not isinstance(bounds, list) or len(bounds) != 2:
         raise ConfigError(f"{where}: {key} must be [low, high]")
     try:
         lo, hi = (np.asarray(b, dtype=float) for b in bounds)
     except (TypeError, ValueError):
         raise ConfigError(f"{where}: {key} bounds must be numbers") from None
-    if lo.shape != hi.shape or (lo.ndim != (1 if _is_per_joint(key) else 0)):
-        raise ConfigError(f"{where}: {key} bounds must be {'[[lows], [highs]] per joint' if _is_per_joint(key) else '[low, high]'}")
+    if lo.shape != hi.shape or (lo.ndim != (1 if per_joint else 0)):
+        raise ConfigError(f"{where}: {key} bounds must be {'[[lows], [highs]] per joint' if per_joint else '[low, high]'}")
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
         raise ConfigError(f"{where}: {key} bounds must be finite with low <= high")
     if dist == "loguniform" and np.any(lo <= 0):
@@ -284,21 +318,26 @@ def _bounds(bounds, key, where, dist):
 
 def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
     arm = plan.arms[spec.model]
-    base = ControllerConfig(kind=ControllerKind.parse(spec.controller))
+    cspec = plan.specs[spec.controller]
+    base = controllers.default_config(cspec)
+    own = set(controller_keys(cspec.config_type))
+    values = {k: v for k, v in {**plan.fixed, **spec.values}.items()
+              if k.startswith(("scenario.", "faults.")) or k in own}
     scenario = paper_scenario(spec.scenario, arm.ndof)
-    controller, scenario, faults = apply_overrides(base, scenario, {**plan.fixed, **spec.values}, str(plan.path))
+    controller, scenario, faults = apply_overrides(base, scenario, values, str(plan.path))
     try:
-        controller.per_joint("kp", arm.rest_mass_matrix), controller.per_joint("kd", arm.rest_mass_matrix)
-        scenario.validate(ndof)
+        if isinstance(controller, ControllerConfig):
+            controller.per_joint("kp", arm.rest_mass_matrix), controller.per_joint("kd", arm.rest_mass_matrix)
+        scenario.validate(ndof, arm.joint_names)
     except ConfigError as exc:
         raise ConfigError(f"{plan.path}: {exc}") from None
-    return Episode(arm, scenario, controller, f"{spec.scenario}/{spec.controller}", plan.safety, faults)
+    return Episode(arm, scenario, controller, f"{spec.scenario}/{cspec.name}", plan.safety, faults)
 
 
 def _columns(plan: SweepPlan, joints) -> list[str]:
     cols = ["episode", "model", "scenario", "controller", "sample"]
     for key in plan.swept_keys:
-        cols += [f"{key}_{j}" for j in joints] if _is_per_joint(key) else [key]
+        cols += [f"{key}_{j}" for j in joints] if _is_per_joint(key, list(plan.specs.values())) else [key]
     cols += [f"{m}_{j}" for m in METRIC_COLUMNS for j in joints]
     return cols + ["diverged", "diverged_time_s", "diverged_reason", "safety_stop", "safety_stop_time_s",
                    "safety_stop_reason"]
@@ -310,7 +349,7 @@ def _rows(plan, specs, result) -> list[list]:
         row: list[Any] = [spec.index, spec.model, spec.scenario, spec.controller, spec.sample]
         for key in plan.swept_keys:
             v = spec.values[key]
-            if _is_per_joint(key):
+            if _is_per_joint(key, list(plan.specs.values())):
                 row += [repr(float(x)) for x in v]
             elif isinstance(v, (int, float)) and not isinstance(v, bool):
                 row.append(repr(float(v)))
@@ -349,7 +388,7 @@ def batch_csv(plan: SweepPlan, b: int, *, nthread: int | None = None,
     joints = next(iter(plan.arms.values())).joint_names
     specs = plan.episodes[b * plan.batch_size:(b + 1) * plan.batch_size]
     episodes = [_episode(plan, s, len(joints)) for s in specs]
-    nstep = max(round(e.scenario.duration_s * 1000) for e in episodes)
+    nstep = max(e.scenario.nstep(1e-3) for e in episodes)
     last = [0]
 
     def tick(k):
@@ -408,8 +447,9 @@ def run_sweep(plan: SweepPlan, out: pathlib.Path, *, progress: Callable[[float],
             progress(sum(min(plan.batch_size, len(plan.episodes) - b * plan.batch_size) for b in done))
         todo = [b for b in range(plan.nbatch) if b not in done]
         if backend == "ray":
-            from exosim.distributed import run_batches
-            for b, text in run_batches(plan, todo, address=address, num_cpus=num_cpus):
+            from exosim.distributed import as_completed_on_ray
+            for b, text in as_completed_on_ray(_batch_task, [(b, (b,)) for b in todo], address=address,
+                                               num_cpus=num_cpus, shared=plan):
                 write_atomic(parts / f"batch-{b:06d}.csv", text)
                 if progress:
                     progress(min(plan.batch_size, len(plan.episodes) - b * plan.batch_size))
@@ -438,6 +478,11 @@ def _write_recordings(plan: SweepPlan, folder: pathlib.Path, ndof: int, nthread)
     result = simulate(episodes, record=True, nthread=nthread)
     for n, (i, ep) in enumerate(zip(todo, episodes)):
         write_recording(result, n, ep, folder / f"episode-{i:06d}.rrd")
+
+
+def _batch_task(plan: SweepPlan, b: int) -> str:
+    """One Ray task: batch b of the plan, single-threaded (Ray provides the parallelism)."""
+    return batch_csv(plan, b, nthread=1)
 
 
 def _raise_interrupt(signum, frame):

@@ -28,12 +28,10 @@ from typing import Callable
 
 import numpy as np
 import scipy.optimize
-import tomli_w
 
 from exosim.arm import Arm
-from exosim.control.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers import ControllerConfig, ControllerKind
 from exosim.errors import ConfigError
-from exosim.paper import write_atomic
 from exosim.scenarios import ScenarioName, paper_scenario
 from exosim.simulate import Episode, simulate
 
@@ -110,6 +108,18 @@ def tune(arm: Arm, s: TuneSettings, *, start: ControllerConfig = ControllerConfi
     return _tune(arm, s, start, progress, backend)
 
 
+def _slices(rows: np.ndarray) -> list[np.ndarray]:
+    """A generation split into one slice per CPU of the Ray cluster."""
+    import ray
+    n = max(1, int(ray.cluster_resources().get("CPU", 1)))
+    return [p for p in np.array_split(rows, min(n, len(rows))) if len(p)]
+
+
+def _evaluate_slice(arm, s, gains, base):
+    """One Ray task: the costs of a slice of a generation, single-threaded."""
+    return evaluate(arm, s, gains, base, nthread=1)[0]
+
+
 def _tune(arm, s, start, progress, backend):
     ndof = arm.ndof
     x0 = np.concatenate([start.per_joint("kp", arm.rest_mass_matrix), start.per_joint("kd", arm.rest_mass_matrix)])
@@ -123,8 +133,10 @@ def _tune(arm, s, start, progress, backend):
 
     def batch_cost(x):  # x: (nparam, S) from scipy's vectorized mode
         if backend == "ray":
-            from exosim.distributed import evaluate_on_ray
-            cost = evaluate_on_ray(arm, s, np.ascontiguousarray(x.T), start)
+            from exosim.distributed import map_on_ray
+            rows = np.ascontiguousarray(x.T)
+            parts = map_on_ray(_evaluate_slice, [(arm, s, p, start) for p in _slices(rows)])
+            cost = np.concatenate(parts)
         else:
             cost, _ = evaluate(arm, s, x.T, start)
         evaluations.append(len(cost))
@@ -163,34 +175,3 @@ def _tune(arm, s, start, progress, backend):
         },
         "metrics": {"tuned": metrics_of(1), "start": metrics_of(0)},
     }
-
-
-def write_gains(path: pathlib.Path, summary: dict) -> None:
-    write_atomic(pathlib.Path(path), tomli_w.dumps(summary))
-
-
-def read_gains(path: pathlib.Path, ndof: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """The kp, kd of a gains file (`exosim tune --out`), checked against the arm's joint count."""
-    import tomllib
-
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise ConfigError(f"gains file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    gains = data.get("gains")
-    if not isinstance(gains, dict):
-        raise ConfigError(f"{path}: missing [gains] table")
-    unknown = set(gains) - {"joints", "kp", "kd"}
-    if unknown:
-        raise ConfigError(f"{path}: unknown key '{sorted(unknown)[0]}' in [gains] (known: joints, kp, kd)")
-    out = []
-    for key in ("kp", "kd"):
-        v = gains.get(key)
-        if (not isinstance(v, list) or len(v) != ndof
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0 for x in v)):
-            raise ConfigError(f"{path}: [gains] {key} must be {ndof} positive numbers (one per joint), got {v!r}")
-        out.append(tuple(float(x) for x in v))
-    return out[0], out[1]

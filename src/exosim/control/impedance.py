@@ -8,7 +8,7 @@ HAIPC adapts sigma = [D, K] by RLS (module rls) so that D e' + K e matches the E
 the interaction torque (Eq. 34: the paper writes phi = [e, e'] against sigma = [D, K]; the
 regressor here is ordered [e', e] to match). Tracking errors are a few mrad, so an unbounded
 K = tau / e reaches thousands of Nm/rad: the estimates are projected onto bounds and rate-limited
-(defaults in hybrid.ControllerConfig, reasons in docs/fidelity.md).
+(defaults in controllers.hybrid.ControllerConfig, reasons in docs/fidelity.md).
 
 Stability (Section 4.4, after Kronander & Billard, IEEE T-RO 2016): with constant inertia M, the
 varying impedance is stable if some alpha > 0 gives alpha M - D < 0 and K' + alpha D' - 2 alpha K < 0.
@@ -19,44 +19,41 @@ paper's own, stricter reading (Eq. 46) is "K non-increasing".
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import numba
 
-import numpy as np
-
-from exosim.control.rls import RLSParams, RLSState, rls_step
+from exosim.control.rls import rls_update
 
 
-def impedance_torque(error: np.ndarray, error_rate: np.ndarray, damping: np.ndarray,
-                     stiffness: np.ndarray) -> np.ndarray:
-    """Eq. 32: D e' + K e, all (nbatch, ndof); Nm."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def impedance_torque(error, error_rate, damping, stiffness):
+    """Eq. 32: D e' + K e, Nm."""
     return damping * error_rate + stiffness * error
 
 
-class AdaptiveImpedanceState(NamedTuple):
-    rls: RLSState
-    damping: np.ndarray    # (nbatch, ndof) D_hat, Nm s/rad
-    stiffness: np.ndarray  # (nbatch, ndof) K_hat, Nm/rad
+@numba.njit(cache=True, nogil=True, inline="always")
+def _clip(x, lo, hi):
+    return min(max(x, lo), hi)
 
 
-def adaptive_impedance_step(state: AdaptiveImpedanceState, error: np.ndarray, error_rate: np.ndarray,
-                            tau_hat: np.ndarray, params: RLSParams, damping_max: np.ndarray,
-                            stiffness_max: np.ndarray, damping_rate_max: np.ndarray,
-                            stiffness_rate_max: np.ndarray, dt: float) -> AdaptiveImpedanceState:
-    """RLS on tau_hat = D e' + K e (Eqs. 34-39), then projection onto [0, max] and a rate limit.
+@numba.njit(cache=True, nogil=True, inline="always")
+def adaptive_impedance_update(damping, stiffness, b11, b12, b22, error, error_rate, tau_hat, forgetting,
+                              regularization, damping_max, stiffness_max, damping_rate_max,
+                              stiffness_rate_max, dt):
+    """RLS on tau_hat = D e' + K e (Eqs. 34-39, prior 0), then a rate limit and projection onto
+    [0, max]. The projected estimate is what the RLS continues from (projected RLS).
 
-    The projected estimate is written back into the RLS state, so the estimator continues from
-    the value actually used (projected RLS).
+    Returns (damping, stiffness, b11, b12, b22): D_hat in Nm s/rad, K_hat in Nm/rad, beta.
     """
-    updated = rls_step(state.rls, error_rate, error, tau_hat, params)
-    raw = updated.sigma
-    d = state.damping + np.clip(raw[..., 0] - state.damping, -damping_rate_max * dt, damping_rate_max * dt)
-    k = state.stiffness + np.clip(raw[..., 1] - state.stiffness, -stiffness_rate_max * dt, stiffness_rate_max * dt)
-    d = np.clip(d, 0.0, damping_max)
-    k = np.clip(k, 0.0, stiffness_max)
-    return AdaptiveImpedanceState(updated._replace(sigma=np.stack([d, k], -1)), d, k)
+    raw_d, raw_k, b11, b12, b22 = rls_update(damping, stiffness, b11, b12, b22, error_rate, error, tau_hat,
+                                             forgetting, regularization, 0.0, 0.0)
+    step_d, step_k = damping_rate_max * dt, stiffness_rate_max * dt
+    d = _clip(damping + _clip(raw_d - damping, -step_d, step_d), 0.0, damping_max)
+    k = _clip(stiffness + _clip(raw_k - stiffness, -step_k, step_k), 0.0, stiffness_max)
+    return d, k, b11, b12, b22
 
 
-def stability_condition(stiffness, stiffness_rate, damping, damping_rate, inertia) -> np.ndarray:
-    """Kronander-Billard condition per joint (see module doc). Returns a bool (nbatch, ndof)."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def stability_condition(stiffness, stiffness_rate, damping, damping_rate, inertia):
+    """Kronander-Billard condition of one joint (see the module doc)."""
     at_upper = stiffness_rate + (damping / inertia) * (damping_rate - 2.0 * stiffness)
-    return (damping > 0.0) & ((stiffness_rate < 0.0) | (at_upper < 0.0))
+    return damping > 0.0 and (stiffness_rate < 0.0 or at_upper < 0.0)

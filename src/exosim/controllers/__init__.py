@@ -1,0 +1,97 @@
+"""Controller plug-ins: the paper's three and a user's own, all run by the one compiled loop.
+
+  spec     what a controller is (config, pack, compiled step and commit, signals)
+  hybrid   HAIPC, HIPC and HIPC_SW (the paper's), built from the blocks of exosim.control
+
+`resolve("haipc")` gives a built-in spec; `resolve("path/to/file.py:Name")` loads `Name` from a
+user's file (a `ControllerSpec`); `default_config(spec)` is the config an episode starts from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib.util
+import pathlib
+import sys
+
+from exosim.controllers.hybrid import SPECS, ControllerConfig, ControllerKind
+from exosim.controllers.spec import (COMMIT_SIGNATURE, MEAS, OUT, REF, STEP_SIGNATURE, ControllerSpec,
+                                     PackContext, Packed, compiled_commit, compiled_step, fields,
+                                     spec_for_config_type)
+from exosim.errors import ConfigError
+
+BUILTIN = {spec.name: spec for spec in SPECS.values()}
+_LOADED: dict[str, ControllerSpec] = {}
+
+__all__ = ["BUILTIN", "COMMIT_SIGNATURE", "ControllerConfig", "ControllerKind", "ControllerSpec", "MEAS", "OUT",
+           "PackContext", "Packed", "REF", "STEP_SIGNATURE", "compiled_commit", "compiled_step", "default_config",
+           "fields", "resolve", "spec_of"]
+
+
+def resolve(name: str) -> ControllerSpec:
+    """A controller by name: haipc, hipc, hipcsw, or FILE.py:NAME (relative to the working directory)."""
+    text = str(name)
+    if text.lower() in BUILTIN:
+        return BUILTIN[text.lower()]
+    if ":" not in text or not text.split(":")[0].endswith(".py"):
+        raise ConfigError(f"unknown controller '{text}' (choose from {', '.join(BUILTIN)}, or FILE.py:NAME for your own)")
+    return load_file(*text.rsplit(":", 1))
+
+
+def load_file(file: str, attr: str) -> ControllerSpec:
+    """Load the ControllerSpec `attr` from a Python file. Raises ConfigError naming the problem."""
+    path = pathlib.Path(file).resolve()
+    key = f"{path}:{attr}"
+    if key in _LOADED:
+        return _LOADED[key]
+    if not path.is_file():
+        raise ConfigError(f"controller file not found: {file}")
+    module_name = "exosim_user_" + hashlib.sha256(str(path).encode()).hexdigest()[:12]
+    module = sys.modules.get(module_name)
+    if module is None:
+        spec = importlib.util.spec_from_file_location(module_name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[module_name] = module  # numba's cache and dataclasses need the module registered
+        try:
+            spec.loader.exec_module(module)
+        except Exception as exc:  # a user's file: report what it raised, in one line
+            del sys.modules[module_name]
+            raise ConfigError(f"{file}: cannot load: {type(exc).__name__}: {exc}") from None
+    obj = getattr(module, attr, None)
+    if not isinstance(obj, ControllerSpec):
+        found = [n for n, v in vars(module).items() if isinstance(v, ControllerSpec)]
+        raise ConfigError(f"{file}: has no ControllerSpec named '{attr}'"
+                          + (f" (it has: {', '.join(found)})" if found else ""))
+    try:
+        obj.check()
+    except TypeError as exc:
+        raise ConfigError(f"{file}: {exc}") from None
+    if obj.name in BUILTIN:
+        raise ConfigError(f"{file}: controller name '{obj.name}' is taken by a built-in controller")
+    _LOADED[key] = obj
+    return obj
+
+
+def default_config(spec: ControllerSpec):
+    """The config an episode of `spec` starts from (the built-ins: their kind set)."""
+    if spec.config_type is ControllerConfig:
+        return ControllerConfig(kind=ControllerKind.parse(spec.name))
+    return spec.config_type()
+
+
+def spec_of(config) -> ControllerSpec:
+    """The spec an episode's controller config belongs to."""
+    if isinstance(config, ControllerConfig):
+        return SPECS[config.kind]
+    spec = getattr(config, "spec", None)
+    if isinstance(spec, ControllerSpec):
+        return spec
+    found = spec_for_config_type(type(config))
+    if found is not None:
+        return found
+    raise ConfigError(f"no controller spec for a config of type {type(config).__name__}")
+
+
+def is_config(obj) -> bool:
+    return dataclasses.is_dataclass(obj) and not isinstance(obj, type)

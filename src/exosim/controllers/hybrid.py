@@ -1,0 +1,315 @@
+"""The three compared controllers, composed from the compiled blocks (Eq. 10, Figures 2 and 4).
+
+All three share the admittance (Eq. 14), the GA-PD position controller with gravity compensation
+(Eq. 11) and the ESO (Section 4.2); they differ only in the impedance part (Section 4.3):
+
+  HAIPC    series, tau = tau_pd + tau_i - tau_hat, with D_hat, K_hat adapted by RLS   (Eq. 10)
+  HIPC     series, the same with fixed Ki = 200, Di = 2 * 0.7 * sqrt(Ki)             (ref. [35])
+  HIPC_SW  parallel, switched in time (ref. [15], Ott et al. ICRA 2010): with period delta and
+           duty n, the first n*delta of each period applies the impedance law about the reference,
+           tau = tau_G + Ki (theta_r - theta) + Di (theta_r' - theta') - tau_hat, and resets the
+           admittance's virtual state to the measured state; the rest applies the admittance law,
+           tau = tau_pd - tau_hat (PD tracking theta_d with gravity compensation).
+
+Each is a `ControllerSpec` (controllers.spec) sharing one config type, one `pack` and one
+`commit`; their steps are one inline body specialized by two compile-time flags.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import numba
+import numpy as np
+
+from exosim.control.admittance import admittance_update, zoh_transition
+from exosim.control.eso import eso_gains, eso_update
+from exosim.control.impedance import adaptive_impedance_update, impedance_torque, stability_condition
+from exosim.control.pd import pd_torque
+from exosim.controllers.spec import (MEAS, OUT, REF, ControllerSpec, PackContext, Packed, compiled_commit,
+                                     compiled_step, fields)
+from exosim.errors import ConfigError
+
+
+class ControllerKind(enum.Enum):
+    HAIPC = "haipc"
+    HIPC = "hipc"
+    HIPC_SW = "hipcsw"
+
+    @classmethod
+    def parse(cls, name: str) -> "ControllerKind":
+        for kind in cls:
+            if kind.value == str(name).lower():
+                return kind
+        raise ConfigError(f"unknown controller '{name}' (choose from {', '.join(k.value for k in cls)}, "
+                          "or FILE.py:NAME for your own)")
+
+
+OBSERVER_MODELS = ("joint", "coupled")
+PAPER_KP = (600.0, 570.0)   # Nm/rad, shoulder, elbow (Section 5.2, GA_PD)
+PAPER_KD = (100.0, 70.0)    # Nm s/rad
+
+
+def effective_inertia(mass_matrix: np.ndarray) -> np.ndarray:
+    """1 / (M^-1)_jj: the inertia joint j moves against when the other joints are free, (..., ndof)."""
+    return 1.0 / np.diagonal(np.linalg.inv(mass_matrix), axis1=-2, axis2=-1)
+
+
+def default_gains(field: str, rest_mass_matrix: np.ndarray) -> np.ndarray:
+    """The default Kp or Kd of an arm: the paper's, scaled by the joint's effective inertia.
+
+    Joint 0 takes the paper's shoulder gains, every other joint the elbow's, each multiplied by
+    m_j / m_j_paper, with m_j = 1 / (M^-1)_jj at the rest pose (`effective_inertia`). Kp
+    proportional to m keeps w = sqrt(Kp/m), and Kd proportional to m keeps Kd / (2 sqrt(Kp m)) and
+    the discrete stability margin Kd h / m of the 1 kHz loop: every joint gets the closed-loop
+    bandwidth and damping of its counterpart in the paper. (Scaling by M_jj instead fails on
+    realistic limbs: their strong inertial coupling makes m_j several times smaller than M_jj, and
+    Kd h / m passes 2.) The paper's own arm, a ratio of 1 up to rounding, gets its gains exactly.
+    """
+    base = np.array(PAPER_KP if field == "kp" else PAPER_KD)
+    idx = np.minimum(np.arange(len(rest_mass_matrix)), 1)
+    return base[idx] * inertia_ratio(rest_mass_matrix)
+
+
+def inertia_ratio(rest_mass_matrix: np.ndarray) -> np.ndarray:
+    """m_j / m_j_paper per joint (joint 0 against the paper's shoulder, the others against its
+    elbow), m = `effective_inertia` at the rest pose; exactly 1 for the paper's own arm."""
+    from exosim.analytic import TwoLinkParams, mass_matrix
+
+    paper = effective_inertia(mass_matrix(TwoLinkParams(), np.zeros((1, 2)))[0])
+    m = effective_inertia(np.asarray(rest_mass_matrix, dtype=float))
+    ratio = m / paper[np.minimum(np.arange(len(m)), 1)]
+    return np.where(np.abs(ratio - 1.0) < 1e-12, 1.0, ratio)
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerConfig:
+    """One episode's HAIPC, HIPC or HIPC_SW. Per-joint fields take one value per joint (or None
+    for the default).
+
+    Defaults are the paper's (Section 5.2) where it gives them, and exosim's documented choices
+    (docs/fidelity.md) where it does not.
+    """
+
+    kind: ControllerKind = ControllerKind.HAIPC
+    kp: tuple[float, ...] | None = None            # Nm/rad; None: `default_gains` (paper: 600, 570)
+    kd: tuple[float, ...] | None = None            # Nm s/rad; None: `default_gains` (paper: 100, 70)
+    admittance_mass: float = 1.0                   # Ma, kg m^2
+    admittance_stiffness: float = 10.0             # Ka, Nm/rad
+    admittance_damping: float | None = None        # Da, Nm s/rad; None: 2 sqrt(Ma Ka)
+    impedance_stiffness: float = 200.0             # Ki (HIPC, HIPC_SW), Nm/rad
+    impedance_damping_ratio: float = 0.7           # Di = 2 * ratio * sqrt(Ki), as the paper writes it
+    observer_bandwidth_factor: float = 6.0         # w_obs = factor * w_c, w_c = sqrt(Kp / M_ii(q0))
+    observer_model: str = "joint"                  # "joint": b0 = 1/M_ii, tau_hat = M_ii z3 (the paper's
+                                                   # per-joint Eqs. 20-22); "coupled": b0 = M(theta)^-1,
+                                                   # tau_hat = M(theta) z3 (module control.eso)
+    rls_forgetting: float = 0.999                  # p per 1 ms step (memory ~ 1 s)
+    rls_regularization: float = 1e-4               # q
+    rls_beta0: float | None = None                 # beta(0) = beta0 I; None: q (see docs/fidelity.md)
+    stiffness_max: float | None = None             # K_hat bound, Nm/rad; None: Ki
+    damping_max: float | None = None               # D_hat bound, Nm s/rad; None: Di
+    stiffness_rate_max: float = 2000.0             # |dK_hat/dt|, Nm/rad/s
+    damping_rate_max: float = 200.0                # |dD_hat/dt|, Nm s/rad/s
+    impedance_scaling: str = "inertia"             # "inertia": Ki, Di, the D_hat/K_hat bounds and rate
+                                                   # limits scale per joint like `default_gains` (the
+                                                   # paper's values on its own arm); "none": the same
+                                                   # values at every joint of any arm
+    switch_period_s: float = 0.010                 # HIPC_SW delta
+    switch_duty: float = 0.5                       # HIPC_SW n: impedance share of each period
+
+    @property
+    def impedance_damping(self) -> float:
+        return 2.0 * self.impedance_damping_ratio * math.sqrt(self.impedance_stiffness)
+
+    @property
+    def spec(self) -> ControllerSpec:
+        return SPECS[self.kind]
+
+    def per_joint(self, field: str, rest_mass_matrix: np.ndarray) -> np.ndarray:
+        """A per-joint gain (kp or kd) as a (ndof,) array, validated; None gives `default_gains`."""
+        ndof = len(rest_mass_matrix)
+        value = getattr(self, field)
+        if value is None:
+            return default_gains(field, rest_mass_matrix)
+        arr = np.atleast_1d(np.asarray(value, dtype=float))
+        if arr.shape != (ndof,):
+            raise ConfigError(f"{field} must have {ndof} values (one per joint), got {arr.size}")
+        if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+            raise ConfigError(f"{field} must be positive finite numbers, got {arr.tolist()}")
+        return arr
+
+    def validate(self) -> None:
+        """Raise ConfigError naming the first bad scalar field."""
+        positive = ["admittance_mass", "admittance_stiffness", "impedance_stiffness",
+                    "impedance_damping_ratio", "observer_bandwidth_factor", "rls_regularization",
+                    "stiffness_rate_max", "damping_rate_max", "switch_period_s"]
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be a positive number, got {v!r}")
+        for name in ["admittance_damping", "rls_beta0", "stiffness_max", "damping_max"]:
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be a positive number, got {v!r}")
+        if not 0 < self.rls_forgetting < 1:
+            raise ConfigError(f"rls_forgetting must be in (0, 1), got {self.rls_forgetting!r}")
+        if self.impedance_scaling not in ("inertia", "none"):
+            raise ConfigError(f"impedance_scaling must be inertia or none, got {self.impedance_scaling!r}")
+        if self.observer_model not in OBSERVER_MODELS:
+            raise ConfigError(f"observer_model must be one of {', '.join(OBSERVER_MODELS)}, got {self.observer_model!r}")
+        if not 0 <= self.switch_duty <= 1:
+            raise ConfigError(f"switch_duty must be in [0, 1], got {self.switch_duty!r}")
+
+
+P = fields("kp", "kd", "phi00", "phi01", "phi10", "phi11", "gamma0", "gamma1", "ka", "l1", "l2", "l3",
+           "d_fixed", "k_fixed", "rls_p", "rls_q", "d_max", "k_max", "d_rate", "k_rate",
+           "coupled", "period", "impedance_steps")
+"""Parameter columns, per joint (the last three are per episode, repeated at every joint)."""
+S = fields("z1", "z2", "z3", "xd", "vd", "d_hat", "k_hat", "b11", "b12", "b22", "accel_in", "prev_d", "prev_k")
+"""State columns: the ESO's z, the admittance's theta_d and theta_d', the projected RLS estimate
+(D_hat, K_hat, in use) and its information matrix, the ESO's next input, the last impedance."""
+SIGNALS = ("tau_pd", "tau_impedance", "damping", "stiffness", "switch_state")
+SIG = fields(*SIGNALS)
+
+
+def pack(c: ControllerConfig, ctx: PackContext) -> Packed:
+    """The parameter and state arrays of one episode (see `P`, `S`)."""
+    c.validate()
+    ndof, m0 = ctx.ndof, ctx.rest_mass_matrix
+    kp, kd = c.per_joint("kp", m0), c.per_joint("kd", m0)
+    da = c.admittance_damping if c.admittance_damping is not None else 2.0 * math.sqrt(c.admittance_mass * c.admittance_stiffness)
+    one = np.ones(ndof)
+    adm = zoh_transition(c.admittance_mass * one, da * one, c.admittance_stiffness * one, ctx.dt)
+    omega_c = np.sqrt(kp / np.diagonal(m0))
+    l1, l2, l3 = eso_gains(c.observer_bandwidth_factor * omega_c, ctx.dt)
+    scale = inertia_ratio(m0) if c.impedance_scaling == "inertia" else one
+    period = max(1, round(c.switch_period_s / ctx.dt))
+    p = np.zeros((ndof, len(P)))
+    columns = {
+        P.kp: kp, P.kd: kd, P.ka: c.admittance_stiffness, P.l1: l1, P.l2: l2, P.l3: l3,
+        P.d_fixed: c.impedance_damping * scale, P.k_fixed: c.impedance_stiffness * scale,
+        P.rls_p: c.rls_forgetting, P.rls_q: c.rls_regularization,
+        P.d_max: (c.damping_max if c.damping_max is not None else c.impedance_damping) * scale,
+        P.k_max: (c.stiffness_max if c.stiffness_max is not None else c.impedance_stiffness) * scale,
+        P.d_rate: c.damping_rate_max * scale, P.k_rate: c.stiffness_rate_max * scale,
+        P.coupled: float(c.observer_model == "coupled"), P.period: period,
+        P.impedance_steps: round(c.switch_duty * period),
+        **{getattr(P, name): value for name, value in adm.items()},
+    }
+    for col, value in columns.items():
+        p[:, col] = value
+    s = np.zeros((ndof, len(S)))
+    s[:, S.z1], s[:, S.z2] = ctx.theta0, ctx.theta_dot0
+    s[:, S.xd], s[:, S.vd] = ctx.theta0, ctx.theta_dot0
+    beta0 = c.rls_beta0 if c.rls_beta0 is not None else c.rls_regularization
+    s[:, S.b11], s[:, S.b22] = beta0, beta0
+    adaptive = c.kind is ControllerKind.HAIPC
+    s[:, S.prev_d] = 0.0 if adaptive else p[:, P.d_fixed]
+    s[:, S.prev_k] = 0.0 if adaptive else p[:, P.k_fixed]
+    return Packed(params=p, state=s, hold_damping=kd)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _hybrid_step(k, dt, meas, ref, gravity, mass, params, state, out, signals, adaptive, switched):
+    """One tick of the stack; `adaptive` (HAIPC) and `switched` (HIPC_SW) are compile-time flags."""
+    ndof = meas.shape[0]
+    # control.eso (Eqs. 23-29, current form) for every joint first: the coupled estimate needs all of z3
+    for j in range(ndof):
+        state[j, S.z1], state[j, S.z2], state[j, S.z3] = eso_update(
+            state[j, S.z1], state[j, S.z2], state[j, S.z3], meas[j, MEAS.theta], state[j, S.accel_in],
+            params[j, P.l1], params[j, P.l2], params[j, P.l3], dt)
+    coupled = params[0, P.coupled] != 0.0
+    impedance_phase = switched and (k % int(params[0, P.period])) < int(params[0, P.impedance_steps])
+    for j in range(ndof):
+        if coupled:  # tau_hat = M z3
+            tau_hat = 0.0
+            for x in range(ndof):
+                tau_hat += mass[j, x] * state[x, S.z3]
+        else:  # tau_hat = M_ii z3
+            tau_hat = mass[j, j] * state[j, S.z3]
+        theta, theta_dot = meas[j, MEAS.theta], meas[j, MEAS.theta_dot]
+        theta_r, theta_r_dot = ref[j, REF.theta], ref[j, REF.theta_dot]
+        if impedance_phase:  # HIPC_SW resets the admittance state in its impedance phase
+            theta_d, theta_d_dot = theta, theta_dot
+        else:
+            theta_d, theta_d_dot = state[j, S.xd], state[j, S.vd]
+        e, e_dot = theta_d - theta, theta_d_dot - theta_dot
+        if adaptive:  # control.impedance: RLS (Eqs. 34-39), rate limit, bounds
+            damping, stiffness, b11, b12, b22 = adaptive_impedance_update(
+                state[j, S.d_hat], state[j, S.k_hat], state[j, S.b11], state[j, S.b12], state[j, S.b22],
+                e, e_dot, tau_hat, params[j, P.rls_p], params[j, P.rls_q], params[j, P.d_max],
+                params[j, P.k_max], params[j, P.d_rate], params[j, P.k_rate], dt)
+            state[j, S.b11], state[j, S.b12], state[j, S.b22] = b11, b12, b22
+            state[j, S.d_hat], state[j, S.k_hat] = damping, stiffness
+        else:
+            damping, stiffness = params[j, P.d_fixed], params[j, P.k_fixed]
+        tau_pd = pd_torque(e, e_dot, params[j, P.kp], params[j, P.kd])  # Eq. 11
+        if switched:
+            if impedance_phase:  # the impedance law about the reference
+                tau_imp = impedance_torque(theta_r - theta, theta_r_dot - theta_dot, damping, stiffness)
+                tau_pd = 0.0
+            else:
+                tau_imp = 0.0
+        else:
+            tau_imp = impedance_torque(e, e_dot, damping, stiffness)  # Eq. 32
+        out[j, OUT.command] = tau_pd + tau_imp - tau_hat + gravity[j]  # Eq. 10 plus tau_G
+        out[j, OUT.tau_hat] = tau_hat
+        out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = theta_d, theta_d_dot
+        # control.impedance.stability_condition (Section 4.4), with M_ii
+        k_rate = (stiffness - state[j, S.prev_k]) / dt
+        d_rate = (damping - state[j, S.prev_d]) / dt
+        out[j, OUT.stable] = 1.0 if stability_condition(stiffness, k_rate, damping, d_rate, mass[j, j]) else 0.0
+        state[j, S.prev_d], state[j, S.prev_k] = damping, stiffness
+        # control.admittance (Eq. 14, zero-order hold)
+        state[j, S.xd], state[j, S.vd] = admittance_update(
+            theta_d, theta_d_dot, theta_r, tau_hat, params[j, P.phi00], params[j, P.phi01],
+            params[j, P.phi10], params[j, P.phi11], params[j, P.gamma0], params[j, P.gamma1], params[j, P.ka])
+        signals[j, SIG.tau_pd], signals[j, SIG.tau_impedance] = tau_pd, tau_imp
+        signals[j, SIG.damping], signals[j, SIG.stiffness] = damping, stiffness
+        signals[j, SIG.switch_state] = 1.0 if impedance_phase else 0.0
+
+
+@compiled_step
+def haipc_step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals):
+    """HAIPC: series hybrid with RLS-adapted impedance (Eq. 10, Eqs. 34-39)."""
+    _hybrid_step(k, dt, meas, ref, gravity, mass, params, state, out, signals, True, False)
+
+
+@compiled_step
+def hipc_step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals):
+    """HIPC: series hybrid with fixed impedance Ki, Di."""
+    _hybrid_step(k, dt, meas, ref, gravity, mass, params, state, out, signals, False, False)
+
+
+@compiled_step
+def hipcsw_step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals):
+    """HIPC_SW: impedance about the reference and admittance, switched in time."""
+    _hybrid_step(k, dt, meas, ref, gravity, mass, params, state, out, signals, False, True)
+
+
+@compiled_commit
+def hybrid_commit(tau, gravity, mass, mass_inv, params, state):
+    """The ESO's input for the next tick: b0 u with u = tau - tau_G the torque commanded without
+    gravity compensation; b0 u = u / M_ii (joint observer) or M^-1 u (coupled)."""
+    ndof = tau.shape[0]
+    coupled = params[0, P.coupled] != 0.0
+    for j in range(ndof):
+        if coupled:
+            a = 0.0
+            for x in range(ndof):
+                a += mass_inv[j, x] * (tau[x] - gravity[x])
+            state[j, S.accel_in] = a
+        else:
+            state[j, S.accel_in] = (tau[j] - gravity[j]) / mass[j, j]
+
+
+SPECS = {
+    kind: ControllerSpec(name=kind.value, config_type=ControllerConfig, pack=pack, step=step,
+                         commit=hybrid_commit, signals=SIGNALS, description=text)
+    for kind, step, text in (
+        (ControllerKind.HAIPC, haipc_step, "hybrid adaptive impedance + admittance (the paper's)"),
+        (ControllerKind.HIPC, hipc_step, "hybrid fixed impedance + admittance, series"),
+        (ControllerKind.HIPC_SW, hipcsw_step, "impedance and admittance switched in time, parallel"))
+}

@@ -1,0 +1,156 @@
+"""What a controller plug-in is: a typed config, a `pack`, one compiled `step` and `commit`.
+
+The compiled loop (exosim.loop) calls, at every 1 ms tick and for every episode, the `step` of the
+episode's controller, then (after the platform's safety supervisor and torque saturation) its
+`commit` with the torque the motors were told to apply. Both are numba functions compiled for the
+exact signatures below, so the loop holds the controllers of a batch as a tuple of first-class
+functions and one batch can mix them. Everything a controller needs crosses as arrays:
+
+  step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals)
+    k         int, the tick (time k * dt); dt: s
+    meas      (ndof, 2) measured [theta, theta'] (after the sensing faults), rad, rad/s: MEAS
+    ref       (ndof, 2) the exercise's [theta_r, theta_r'], rad, rad/s: REF
+    gravity   (ndof,) tau_G(theta) of the controller's model at the measured angles, Nm
+    mass      (ndof, ndof) M(theta), kg m^2; mass_inv: (ndof, ndof) M^-1 at those joints
+    params    (ndof, nparam) what `pack` made; state: (ndof, nstate), updated in place
+    out       (ndof, len(OUT)) write every column: the command (before saturation), the human
+              torque estimate, the desired trajectory the position error is measured against,
+              and whether a stability condition holds (1.0 / 0.0)
+    signals   (ndof, len(spec.signals)) the controller's own trace signals, in its order
+  commit(tau, gravity, mass, mass_inv, params, state)
+    tau       (ndof,) the saturated torque the motors are commanded (the protective stop's hold
+              torque during a stop), Nm: what an observer should take as its input
+
+Columns are named: `params[j, P.kp]` with `P = fields("kp", "kd")`, never bare integers.
+A controller reads joint states and model terms and never calls the simulator (style rule 4).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from typing import Any, Callable
+
+import numba
+import numpy as np
+from numba import types
+
+from exosim.layout import fields
+
+warnings.filterwarnings("ignore", category=numba.NumbaExperimentalFeatureWarning)
+
+_V = types.float64[::1]
+_M = types.float64[:, ::1]
+STEP_SIGNATURE = types.void(types.int64, types.float64, _M, _M, _V, _M, _M, _M, _M, _M, _M)
+COMMIT_SIGNATURE = types.void(_V, _V, _M, _M, _M, _M)
+
+
+MEAS = fields("theta", "theta_dot")
+REF = fields("theta", "theta_dot")
+OUT = fields("command", "tau_hat", "q_desired", "q_desired_dot", "stable")
+
+
+def compiled_step(fn):
+    """Compile a controller's step for the loop (numba, `STEP_SIGNATURE`, cached, no GIL)."""
+    return numba.njit(STEP_SIGNATURE, cache=True, nogil=True)(fn)
+
+
+def compiled_commit(fn):
+    """Compile a controller's commit for the loop (numba, `COMMIT_SIGNATURE`, cached, no GIL)."""
+    return numba.njit(COMMIT_SIGNATURE, cache=True, nogil=True)(fn)
+
+
+@dataclasses.dataclass(frozen=True)
+class PackContext:
+    """What `pack` may use about the arm and the episode.
+
+    Attributes:
+      joint_names: the controller's joints; ndof = len(joint_names).
+      rest_mass_matrix: (ndof, ndof) M of the controller's model at its rest pose, kg m^2.
+      torque_limits: (ndof, 2) the motors' limits (after faults), Nm.
+      theta0, theta_dot0: (ndof,) the first measurement, rad, rad/s.
+      dt: the control period, s.
+    """
+
+    joint_names: tuple[str, ...]
+    rest_mass_matrix: np.ndarray
+    torque_limits: np.ndarray
+    theta0: np.ndarray
+    theta_dot0: np.ndarray
+    dt: float
+
+    @property
+    def ndof(self) -> int:
+        return len(self.joint_names)
+
+
+@dataclasses.dataclass(frozen=True)
+class Packed:
+    """One episode's controller as arrays.
+
+    Attributes:
+      params: (ndof, nparam) float64, read-only for the step.
+      state: (ndof, nstate) float64, the initial state.
+      hold_damping: (ndof,) Nm s/rad, the damping of the protective stop's hold (exosim.safety).
+    """
+
+    params: np.ndarray
+    state: np.ndarray
+    hold_damping: np.ndarray
+
+
+_BY_CONFIG_TYPE: dict[type, "ControllerSpec"] = {}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ControllerSpec:
+    """A controller plug-in.
+
+    Attributes:
+      name: how results and the CLI name it (e.g. "haipc").
+      config_type: its frozen dataclass of parameters; every field is a `--set` / sweep key.
+      pack: (config, PackContext) -> Packed.
+      step, commit: compiled with `compiled_step` / `compiled_commit`.
+      signals: names of its own per-joint trace signals (the columns of `signals`).
+      description: one line for listings.
+    """
+
+    name: str
+    config_type: type
+    pack: Callable[[Any, PackContext], Packed]
+    step: Any
+    commit: Any
+    signals: tuple[str, ...] = ()
+    description: str = ""
+
+    def __post_init__(self):
+        # the config type names its spec, so an episode's config is enough to find its controller
+        _BY_CONFIG_TYPE.setdefault(self.config_type, self)
+
+    def check(self) -> None:
+        """Raise TypeError naming what does not fit the loop."""
+        for what, fn, sig in (("step", self.step, STEP_SIGNATURE), ("commit", self.commit, COMMIT_SIGNATURE)):
+            sigs = getattr(fn, "signatures", None)
+            if not sigs or tuple(sigs[0]) != tuple(sig.args) or len(sigs) != 1:
+                raise TypeError(f"controller '{self.name}': {what} must be compiled with "
+                                f"exosim.controllers.compiled_{what} (signature {sig})")
+        if not dataclasses.is_dataclass(self.config_type):
+            raise TypeError(f"controller '{self.name}': config_type must be a dataclass")
+
+    def pack_checked(self, config, ctx: PackContext) -> Packed:
+        """`pack`, with the shapes the loop relies on checked."""
+        p = self.pack(config, ctx)
+        params = np.ascontiguousarray(p.params, dtype=float)
+        state = np.ascontiguousarray(p.state, dtype=float)
+        hold = np.asarray(p.hold_damping, dtype=float)
+        for what, arr in (("params", params), ("state", state)):
+            if arr.ndim != 2 or arr.shape[0] != ctx.ndof:
+                raise ValueError(f"controller '{self.name}': pack's {what} must be (ndof={ctx.ndof}, n), got {arr.shape}")
+        if hold.shape != (ctx.ndof,) or not np.all(np.isfinite(hold)) or np.any(hold < 0):
+            raise ValueError(f"controller '{self.name}': pack's hold_damping must be {ctx.ndof} non-negative numbers")
+        return Packed(params, state, hold)
+
+
+def spec_for_config_type(config_type: type) -> "ControllerSpec | None":
+    """The spec created with this config type (the first one, if several share it)."""
+    return _BY_CONFIG_TYPE.get(config_type)

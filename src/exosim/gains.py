@@ -1,0 +1,41 @@
+"""Gains files: the PD gains `exosim tune --out` writes and `--gains` reads (TOML)."""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import tomllib
+
+import tomli_w
+
+from exosim.errors import ConfigError
+from exosim.paper import write_atomic
+
+
+def write_gains(path: pathlib.Path, summary: dict) -> None:
+    write_atomic(pathlib.Path(path), tomli_w.dumps(summary))
+
+
+def read_gains(path: pathlib.Path, ndof: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The kp, kd of a gains file (`exosim tune --out`), checked against the arm's joint count."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ConfigError(f"gains file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    gains = data.get("gains")
+    if not isinstance(gains, dict):
+        raise ConfigError(f"{path}: missing [gains] table")
+    unknown = set(gains) - {"joints", "kp", "kd"}
+    if unknown:
+        raise ConfigError(f"{path}: unknown key '{sorted(unknown)[0]}' in [gains] (known: joints, kp, kd)")
+    out = []
+    for key in ("kp", "kd"):
+        v = gains.get(key)
+        if (not isinstance(v, list) or len(v) != ndof
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0 for x in v)):
+            raise ConfigError(f"{path}: [gains] {key} must be {ndof} positive numbers (one per joint), got {v!r}")
+        out.append(tuple(float(x) for x in v))
+    return out[0], out[1]

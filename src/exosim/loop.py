@@ -1,0 +1,246 @@
+"""The one compiled closed loop: MuJoCo's split step with plug-in controllers, references, humans.
+
+`run_chunk` advances the episodes [e0, e1) of a batch through the ticks [k0, k1) without returning
+to Python. Per episode and 1 ms tick k:
+
+  1. restore the episode's MuJoCo state into the chunk's mjData and run `mj_step1` (kinematics,
+     mass matrix and its factorization at the true state);
+  2. sensing (exosim.faults.sense): the measured angles and speeds;
+  3. the controller's model terms (exosim.terms): from the plant's data when the controller's model
+     is the plant's and it measures the true state, else from a second mjData of its own model
+     posed at the measured angles;
+  4. the reference and the human torque (plug-ins, exosim.references, exosim.humans);
+  5. the controller's step (a plug-in, exosim.controllers);
+  6. the safety supervisor (exosim.safety): breaches, the latched protective stop and its hold
+     torque; saturation at the motors' limits; the controller's commit with the saturated torque;
+  7. actuation faults (exosim.faults.actuate); a non-finite torque ends the episode here;
+  8. metrics and traces; motor torque as `ctrl`, human torque as `qfrc_applied`; `mj_step2`
+     (RK4, which has no split step: `mj_step`, with the terms always from the controller's data);
+  9. divergence checks: a non-finite state or a speed above the limit ends the episode there,
+     before MuJoCo could warn or reset; otherwise the new state is saved.
+
+Everything per episode lives in named columns (EP, PTR, JI, JF, EF, STATUS). Plug-ins arrive as
+the addresses of compiled functions, per episode (exosim.plugins), so a batch mixes controllers,
+references and humans. The stored state includes MuJoCo's warm start, so restoring it
+is invisible: an episode's trajectory does not depend on its chunk, its batch or the thread count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from exosim import humans, references
+from exosim.controllers.spec import COMMIT_SIGNATURE, OUT, STEP_SIGNATURE
+from exosim.faults import actuate, sense
+from exosim.layout import fields
+from exosim.metrics import accumulate
+from exosim.mj import STATE_SPEC, f64, mj_getState, mj_setState, mj_step, mj_step1, mj_step2
+from exosim.plugins import as_function
+from exosim.safety import breach_of, protective_torque
+from exosim.terms import terms_at
+
+FN = fields("step", "step_jit", "commit", "commit_jit", "reference", "reference_jit", "human", "human_jit")
+"""Per-episode plug-in addresses (nbatch, len(FN)): each function's C wrapper and native entry
+(exosim.plugins.addresses)."""
+_step = as_function(STEP_SIGNATURE)
+_commit = as_function(COMMIT_SIGNATURE)
+_reference = as_function(references.SIGNATURE)
+_human = as_function(humans.SIGNATURE)
+
+EP = fields("reference_table", "human_table", "nstep", "own_terms",
+            "split", "safety", "sensor_delay", "actuator_delay", "nan_control", "nan_state", "nq", "nv",
+            "nstate", "controller_nv")
+"""Per-episode integers (nbatch, len(EP)): table indices (-1: none), the episode's
+length in ticks, flags, fault ticks (-1: none) and the model's sizes."""
+PTR = fields("model", "data", "controller_model", "controller_data", "ctrl", "qfrc_applied")
+"""Per-episode addresses (nbatch, len(PTR)): the plant's mjModel and its chunk's mjData, the
+controller's, and the data's ctrl and qfrc_applied arrays."""
+JI = fields("joint", "body", "qpos", "dof", "controller_joint", "controller_body", "controller_qpos",
+            "controller_dof", "actuator", "human_dof")
+"""Per-joint integers (nbatch, ndof, len(JI)): the controller's joints in the plant and in the
+controller's model, the motor driving each, the dof the human's torque enters at."""
+JF = fields("gear", "tau_lo", "tau_hi", "rom_lo", "rom_hi", "speed_max", "interaction_max",
+            "encoder_noise", "velocity_noise", "resolution", "hold_damping")
+"""Per-joint floats (nbatch, ndof, len(JF)): motor gear and torque limits (Nm), the supervisor's
+limits, the sensing faults, the protective stop's damping."""
+EF = fields("dropout", "gravity_x", "gravity_y", "gravity_z", "controller_gravity_x",
+            "controller_gravity_y", "controller_gravity_z")
+"""Per-episode floats (nbatch, len(EF))."""
+STATUS = fields("diverged", "diverged_step", "reason", "stop_step", "stop_code", "stop_joint")
+"""Per-episode outcome (nbatch, len(STATUS)) int64, updated in place."""
+
+PLATFORM_SIGNALS = ("q", "qd", "q_reference", "q_reference_dot", "q_desired", "q_desired_dot",
+                    "tau_human", "tau_hat", "tau", "tau_gravity")
+"""Trace signals every episode has; a controller's own signals follow them (see `sig_map`)."""
+T = fields(*PLATFORM_SIGNALS)
+
+R_NONE, R_TORQUE, R_STATE, R_SPEED = range(4)
+SAFETY_OFF, SAFETY_STOP = 0, 2  # exosim.safety.SafetyMode
+
+
+@numba.njit(cache=True, nogil=True)
+def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
+              ji, jf, ef, cparams, cstate, rparams, rtables, hparams, htables, state, scratch, noise,
+              uniform, sensor_hist, sensor_last, act_hist, acc, traces, record, sig_map, status, dt,
+              speed_limit, nv_max):
+    """Advance episodes [e0, e1) through ticks [k0, k1) (see the module doc).
+
+    Args:
+      fn: (nbatch, len(FN)) the plug-ins' addresses.
+      ep, ptr, ji, jf, ef: the episode layouts (EP, PTR, JI, JF, EF).
+      plant_addr, controller_addr: (nbatch, len(terms.ADDR)) field addresses for exosim.terms.
+      cparams, cstate: (nbatch, ndof, n) the controllers' packed parameters and state (in place).
+      rparams, hparams: (nbatch, ndof, n) the references' and humans' parameters;
+        rtables (ntab, rows, ndof, 2), htables (ntab, rows, ndof): their pooled tables.
+      state: (nbatch, nstate_max) MuJoCo states (mj.STATE_SPEC), in place; scratch: same shape.
+      noise: (nbatch, k1 - k0, ndof, 2), uniform: (nbatch, k1 - k0) this block's fault draws.
+      sensor_hist (nbatch, delay + 1, ndof, 2), sensor_last (nbatch, ndof, 2), act_hist
+        (nbatch, delay + 1, ndof): the fault delay lines, in place.
+      acc: (nbatch, ndof, len(metrics.ACC)) metric sums, in place.
+      traces: (nbatch, nstep, ndof, nsig) if `record`; sig_map (nbatch, nsig_controller_max):
+        the trace column of each of the controller's signals.
+      status: (nbatch, len(STATUS)), in place.
+    """
+    ndof = ji.shape[1]
+    meas = np.empty((ndof, 2))
+    ref = np.empty((ndof, 2))
+    gravity = np.empty(ndof)
+    mass = np.empty((ndof, ndof))
+    mass_inv = np.empty((ndof, ndof))
+    out = np.empty((ndof, len(OUT)))
+    sig = np.zeros((ndof, max(1, sig_map.shape[1])))
+    q, qd, q_measured = np.empty(ndof), np.empty(ndof), np.empty(ndof)
+    tau_human = np.empty(ndof)
+    tau = np.empty(ndof)
+    applied = np.empty(ndof)
+    saturated = np.zeros(ndof, dtype=np.bool_)
+    breach = np.zeros(ndof, dtype=np.int64)
+    full = np.empty(nv_max * nv_max)
+    unit = np.empty(ndof * nv_max)
+    solved = np.empty(ndof * nv_max)
+    for i in range(e0, e1):
+        m_ptr, d_ptr = ptr[i, PTR.model], ptr[i, PTR.data]
+        nq, nv, nstate = ep[i, EP.nq], ep[i, EP.nv], ep[i, EP.nstate]
+        split = ep[i, EP.split] != 0
+        own = ep[i, EP.own_terms] != 0
+        ctrl = f64(ptr[i, PTR.ctrl], 1 + int(ji[i, :, JI.actuator].max()))
+        qfrc = f64(ptr[i, PTR.qfrc_applied], nv)
+        g_plant = ef[i, EF.gravity_x:EF.gravity_z + 1].copy()
+        g_ctrl = ef[i, EF.controller_gravity_x:EF.controller_gravity_z + 1].copy()
+        pj, pb, pq, pdof = (ji[i, :, JI.joint].copy(), ji[i, :, JI.body].copy(), ji[i, :, JI.qpos].copy(),
+                            ji[i, :, JI.dof].copy())
+        cj, cb, cq, cdof = (ji[i, :, JI.controller_joint].copy(), ji[i, :, JI.controller_body].copy(),
+                            ji[i, :, JI.controller_qpos].copy(), ji[i, :, JI.controller_dof].copy())
+        rt = max(ep[i, EP.reference_table], 0)
+        ht = max(ep[i, EP.human_table], 0)
+        step, commit = _step(fn[i, FN.step], fn[i, FN.step_jit]), _commit(fn[i, FN.commit], fn[i, FN.commit_jit])
+        reference = _reference(fn[i, FN.reference], fn[i, FN.reference_jit])
+        human = _human(fn[i, FN.human], fn[i, FN.human_jit])
+        # every view an episode needs, made once per block: a view made per tick costs atomic
+        # reference counts, contended between the threads
+        row, new = state[i], scratch[i]
+        row_addr, new_addr = row.ctypes.data, new.ctypes.data
+        noise_i, uniform_i = noise[i], uniform[i]
+        enc, vel, res = (jf[i, :, JF.encoder_noise].copy(), jf[i, :, JF.velocity_noise].copy(),
+                         jf[i, :, JF.resolution].copy())
+        hist_i, last_i, act_i, acc_i = sensor_hist[i], sensor_last[i], act_hist[i], acc[i]
+        # what the non-inlined calls (terms, plug-ins) receive is this thread's own copy: views of the
+        # batch's arrays share one reference count, which the threads would fight over
+        paddr, caddr = plant_addr[i].copy(), controller_addr[i].copy()
+        cp, cs, rp, hp = cparams[i].copy(), cstate[i].copy(), rparams[i].copy(), hparams[i].copy()
+        rtab, htab = rtables[rt].copy(), htables[ht].copy()
+        jf_i, ji_i, sig_i = jf[i], ji[i], sig_map[i]
+        dropout = ef[i, EF.dropout]
+        sdelay, adelay, nan_control = ep[i, EP.sensor_delay], ep[i, EP.actuator_delay], ep[i, EP.nan_control]
+        mode, episode_nstep, nan_state = ep[i, EP.safety], ep[i, EP.nstep], ep[i, EP.nan_state]
+        cm_ptr, cd_ptr, cnv = ptr[i, PTR.controller_model], ptr[i, PTR.controller_data], ep[i, EP.controller_nv]
+        for k in range(k0, k1):
+            if status[i, STATUS.diverged] != 0 or k >= episode_nstep:
+                break
+            mj_setState(m_ptr, d_ptr, row_addr, STATE_SPEC)
+            if split:
+                mj_step1(m_ptr, d_ptr)
+            for j in range(ndof):
+                q[j] = row[1 + pq[j]]
+                qd[j] = row[1 + nq + pdof[j]]
+            sense(k, k - k0, q, qd, enc, vel, res, noise_i, uniform_i[k - k0] < dropout, sdelay, hist_i,
+                  last_i, meas)
+            for j in range(ndof):
+                q_measured[j] = meas[j, 0]
+            if own:
+                terms_at(m_ptr, d_ptr, nv, paddr, pj, pb, pq, pdof, g_plant, q_measured, False,
+                         full, unit, solved, gravity, mass, mass_inv)
+            else:
+                terms_at(cm_ptr, cd_ptr, cnv, caddr, cj, cb, cq, cdof, g_ctrl, q_measured, True,
+                         full, unit, solved, gravity, mass, mass_inv)
+            reference(k, dt, rp, rtab, ref)
+            human(k, dt, q, qd, hp, htab, tau_human)
+            step(k, dt, meas, ref, gravity, mass, mass_inv, cp, cs, out, sig)
+            # exosim.safety: breaches, then the latch of the protective stop
+            for j in range(ndof):
+                breach[j] = 0
+                if mode != SAFETY_OFF:
+                    breach[j] = breach_of(meas[j, 0], meas[j, 1], out[j, OUT.tau_hat], jf_i[j, JF.rom_lo],
+                                          jf_i[j, JF.rom_hi], jf_i[j, JF.speed_max], jf_i[j, JF.interaction_max])
+                if breach[j] != 0 and mode == SAFETY_STOP and status[i, STATUS.stop_step] < 0:
+                    status[i, STATUS.stop_step] = k
+                    status[i, STATUS.stop_code] = breach[j]
+                    status[i, STATUS.stop_joint] = j
+            stopped = status[i, STATUS.stop_step] >= 0
+            for j in range(ndof):
+                command = out[j, OUT.command]
+                if stopped:
+                    command = protective_torque(gravity[j], meas[j, 1], jf_i[j, JF.hold_damping])
+                tau[j] = min(max(command, jf_i[j, JF.tau_lo]), jf_i[j, JF.tau_hi])
+                saturated[j] = tau[j] != command
+            commit(tau, gravity, mass, mass_inv, cp, cs)
+            actuate(k, tau, adelay, act_i, nan_control, applied)
+            bad_torque = False
+            for j in range(ndof):
+                if not math.isfinite(applied[j]):
+                    bad_torque = True
+            if bad_torque:  # nothing of this tick is applied or counted
+                status[i, STATUS.diverged] = 1
+                status[i, STATUS.diverged_step] = k
+                status[i, STATUS.reason] = R_TORQUE
+                break
+            for j in range(ndof):
+                accumulate(acc_i, j, q[j] - out[j, OUT.q_desired], out[j, OUT.tau_hat] - tau_human[j],
+                           applied[j] - gravity[j], saturated[j], out[j, OUT.stable], breach[j])
+                if record:
+                    traces[i, k, j, T.q], traces[i, k, j, T.qd] = q[j], qd[j]
+                    traces[i, k, j, T.q_reference], traces[i, k, j, T.q_reference_dot] = ref[j, 0], ref[j, 1]
+                    traces[i, k, j, T.q_desired] = out[j, OUT.q_desired]
+                    traces[i, k, j, T.q_desired_dot] = out[j, OUT.q_desired_dot]
+                    traces[i, k, j, T.tau_human], traces[i, k, j, T.tau_hat] = tau_human[j], out[j, OUT.tau_hat]
+                    traces[i, k, j, T.tau], traces[i, k, j, T.tau_gravity] = applied[j], gravity[j]
+                    for s in range(sig_i.shape[0]):
+                        if sig_i[s] >= 0:
+                            traces[i, k, j, sig_i[s]] = sig[j, s]
+                ctrl[ji_i[j, JI.actuator]] = applied[j] / jf_i[j, JF.gear]
+                qfrc[ji_i[j, JI.human_dof]] = tau_human[j]
+            if split:
+                mj_step2(m_ptr, d_ptr)
+            else:
+                mj_step(m_ptr, d_ptr)
+            mj_getState(m_ptr, d_ptr, new_addr, STATE_SPEC)
+            if k + 1 == nan_state:  # exosim.faults: the injected numerical fault
+                new[1 + pq[0]] = np.nan
+            bad, fast = False, False
+            for x in range(nstate):
+                if not math.isfinite(new[x]):
+                    bad = True
+            for x in range(nv):
+                if abs(new[1 + nq + x]) > speed_limit:
+                    fast = True
+            if bad or fast:
+                status[i, STATUS.diverged] = 1
+                status[i, STATUS.diverged_step] = k + 1
+                status[i, STATUS.reason] = R_STATE if bad else R_SPEED
+                break
+            for x in range(nstate):
+                row[x] = new[x]
+        cstate[i] = cs

@@ -1,0 +1,87 @@
+"""Plug-ins as compiled functions the loop calls by address, and their packing.
+
+A plug-in (a controller's step and commit, a reference, a human) is a numba function compiled for
+one fixed signature. The loop receives, per episode, the two addresses numba keeps for it (its
+native entry and its C wrapper) and rebuilds a first-class function from them inside compiled
+code (`as_function`), so one batch mixes plug-ins freely, nothing is retyped or recompiled when a
+batch holds new ones, and the loop itself stays cached on disk. Passing the functions themselves
+would make numba resolve every one of them with the GIL held, at each call of the loop.
+
+A reference or human plug-in packs an episode into per-joint parameters (ndof, n) and, optionally,
+a table (rows, ndof[, 2]) sampled at the loop's 1 kHz; tables are pooled per batch, one copy per
+distinct table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import numpy as np
+from numba import types
+from numba.core import cgutils
+from numba.experimental.function_type import _get_jit_address, _get_wrapper_address
+from numba.extending import intrinsic
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Plugin:
+    """One kind of reference or human: its name, compiled function and `pack`."""
+
+    name: str
+    fn: Any
+    pack: Callable[..., tuple[np.ndarray, np.ndarray | None]]
+    description: str = ""
+
+
+_ADDRESSES: dict = {}
+
+
+def addresses(fn, signature) -> tuple[int, int]:
+    """(C wrapper address, native address) of a function compiled for `signature` (looked up
+    once per function: numba's lookup costs tens of microseconds)."""
+    key = (id(fn), id(signature))
+    found = _ADDRESSES.get(key)
+    if found is None or found[0] is not fn:
+        found = _ADDRESSES[key] = (fn, _get_wrapper_address(fn, signature), _get_jit_address(fn, signature))
+    return found[1], found[2]
+
+
+def as_function(signature):
+    """An intrinsic (c_address, jit_address) -> first-class function of `signature`."""
+    fntype = types.FunctionType(signature)
+
+    @intrinsic
+    def make(typingctx, c_address, jit_address):
+        def codegen(context, builder, sig, args):
+            voidptr = context.get_value_type(types.voidptr)
+            f = cgutils.create_struct_proxy(fntype)(context, builder)
+            f.c_addr = builder.inttoptr(args[0], voidptr)
+            f.py_addr = voidptr(None)
+            f.jit_addr = builder.inttoptr(args[1], voidptr)
+            return f._getvalue()
+        return fntype(types.intp, types.intp), codegen
+    return make
+
+
+def pool_tables(tables, shape_tail) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct tables (by identity) stacked and padded to the longest, and each episode's index
+    into them (-1: none). `shape_tail`: the shape of one row."""
+    distinct: list = []
+    index = np.full(len(tables), -1, dtype=np.int64)
+    for i, t in enumerate(tables):
+        if t is None:
+            continue
+        for n, d in enumerate(distinct):
+            if d is t:
+                index[i] = n
+                break
+        else:
+            index[i] = len(distinct)
+            distinct.append(t)
+    rows = max([len(t) for t in distinct], default=1)
+    pool = np.zeros((max(1, len(distinct)), rows) + tuple(shape_tail))
+    for n, t in enumerate(distinct):
+        pool[n, :len(t)] = t
+        pool[n, len(t):] = t[-1]
+    return pool, index

@@ -1,0 +1,107 @@
+"""The controller's model terms, computed by MuJoCo: gravity torque, mass matrix and M^-1.
+
+The controllers need, at every tick and over their own joints: the gravity torque tau_G(theta)
+(Eq. 4, Eqs. 12-13 for the paper's arm), the mass matrix M(theta) (Eq. 2; the ESO's input gain and
+torque scale, Section 4.2) and M^-1 (the coupled observer). MuJoCo computes all three:
+
+  gravity   for hinge j on body b: tau_G,j = -a_j . ((c_b - p_j) x m_b g), with a_j, p_j the
+            joint's world axis and anchor (`xaxis`, `xanchor`), c_b and m_b the centre of mass and
+            mass of the subtree of b (`subtree_com`, `body_subtreemass`): the torque that holds
+            the subtree still against gravity (equal to `mj_rne` at zero velocity)
+  mass      `mj_fullM`, the rows and columns of the controller's joints
+  mass_inv  `mj_solveM` on the unit vectors of the controller's joints: the rows and columns of
+            M^-1 of the whole model there (with passive joints free; for a model whose joints are
+            all motorized, the inverse of `mass`)
+
+They are read from the plant's own mjData right after `mj_step1` (which computed the kinematics
+and factorized M) when the controller's model is the plant's and it measures the true state;
+otherwise from a second mjData of the controller's model, posed at the measured angles by
+`mj_kinematics`, `mj_comPos`, `mj_crb`, `mj_factorM` (`terms_at` with `pose=True`).
+"""
+
+from __future__ import annotations
+
+import collections
+
+import mujoco
+import numba
+import numpy as np
+
+from exosim.mj import address, f64, mj_comPos, mj_crb, mj_factorM, mj_fullM, mj_kinematics, mj_solveM
+
+TermAddresses = collections.namedtuple("TermAddresses", "subtree_com xanchor xaxis subtreemass qpos")
+ADDR = TermAddresses(*range(5))
+"""Columns of the address vector `terms_at` reads: fields of one mjData and its mjModel."""
+
+
+def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """The address vector (len(ADDR),) int64 of `terms_at` for this model and data."""
+    out = np.zeros(len(ADDR), dtype=np.int64)
+    out[ADDR.subtree_com] = address(data.subtree_com)
+    out[ADDR.xanchor] = address(data.xanchor)
+    out[ADDR.xaxis] = address(data.xaxis)
+    out[ADDR.subtreemass] = address(model.body_subtreemass)
+    out[ADDR.qpos] = address(data.qpos)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pose, full, unit, solved,
+             gravity, mass, mass_inv):
+    """The model terms over the controller's joints (see the module doc).
+
+    Args:
+      m_ptr, d_ptr: the mjModel and mjData addresses; nv: the model's dof count.
+      addr: (len(ADDR),) int64 field addresses (`addresses`).
+      joint, body, qpos, dof: (ndof,) int64 the controller's joints in this model (arm.JointMap).
+      gravity_vec: (3,) the model's gravity, m/s^2.
+      q: (ndof,) angles to pose the model at, rad; used only if `pose`.
+      pose: write q into the data's qpos and run the position stages first (a second mjData);
+        False: the data already holds them (the plant's, after mj_step1).
+      full: (nv * nv,), unit, solved: (ndof * nv,) float64 workspace.
+      gravity: (ndof,) Nm; mass, mass_inv: (ndof, ndof): outputs.
+    """
+    ndof = joint.shape[0]
+    if pose:
+        qp = f64(addr[ADDR.qpos], qpos.max() + 1)
+        for j in range(ndof):
+            qp[qpos[j]] = q[j]
+        mj_kinematics(m_ptr, d_ptr)
+        mj_comPos(m_ptr, d_ptr)
+        mj_crb(m_ptr, d_ptr)
+        mj_factorM(m_ptr, d_ptr)
+    for j in range(ndof):
+        com = f64(addr[ADDR.subtree_com] + 24 * body[j], 3)
+        anchor = f64(addr[ADDR.xanchor] + 24 * joint[j], 3)
+        axis = f64(addr[ADDR.xaxis] + 24 * joint[j], 3)
+        m = f64(addr[ADDR.subtreemass] + 8 * body[j], 1)[0]
+        r0, r1, r2 = com[0] - anchor[0], com[1] - anchor[1], com[2] - anchor[2]
+        f0, f1, f2 = m * gravity_vec[0], m * gravity_vec[1], m * gravity_vec[2]
+        gravity[j] = -(axis[0] * (r1 * f2 - r2 * f1) + axis[1] * (r2 * f0 - r0 * f2) + axis[2] * (r0 * f1 - r1 * f0))
+    mj_fullM(m_ptr, d_ptr, full.ctypes.data)
+    for a in range(ndof):
+        for c in range(ndof):
+            mass[a, c] = full[dof[a] * nv + dof[c]]
+    for x in range(ndof * nv):
+        unit[x] = 0.0
+    for a in range(ndof):
+        unit[a * nv + dof[a]] = 1.0
+    mj_solveM(m_ptr, d_ptr, solved.ctypes.data, unit.ctypes.data, ndof)
+    for a in range(ndof):
+        for c in range(ndof):
+            mass_inv[a, c] = solved[a * nv + dof[c]]
+
+
+def evaluate(arm, q: np.ndarray):
+    """`terms_at` from Python for a batch of poses: see `Arm.terms`."""
+    m = arm.model
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    n, ndof = q.shape
+    gravity, mass, mass_inv = np.empty((n, ndof)), np.empty((n, ndof, ndof)), np.empty((n, ndof, ndof))
+    j = arm.joints
+    work = (np.empty(m.nv * m.nv), np.empty(ndof * m.nv), np.empty(ndof * m.nv))
+    for i in range(n):
+        terms_at(m._address, d._address, m.nv, addresses(m, d), j.joint, j.body, j.qpos, j.dof,
+                 m.opt.gravity.copy(), q[i].copy(), True, *work, gravity[i], mass[i], mass_inv[i])
+    return gravity, mass, mass_inv

@@ -1,0 +1,127 @@
+"""Plug-ins: references and human torques from CSV files, the spring human, user controllers."""
+
+import dataclasses
+import pathlib
+
+import numpy as np
+import pytest
+
+from exosim.controllers import ControllerConfig, default_config, resolve
+from exosim.errors import ConfigError
+from exosim.safety import SafetyConfig
+from exosim.scenarios import TorqueWindow, paper_scenario
+from exosim.simulate import Episode, simulate
+
+MONITOR = SafetyConfig(mode="monitor")
+EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "experiments" / "compliant_pd.py"
+
+
+def _csv(path, header, rows):
+    path.write_text(",".join(header) + "\n" + "".join(",".join(repr(float(v)) for v in r) + "\n" for r in rows))
+    return str(path)
+
+
+def test_reference_csv_is_interpolated_to_1khz_and_sets_the_duration(arm, tmp_path):
+    """A 50 Hz ramp: at the ticks theta_r is the linear interpolant, theta_r' its slope, and the
+    episode lasts as long as the file."""
+    t = np.arange(0, 2.0001, 0.02)
+    f = _csv(tmp_path / "ref.csv", ["time_s", "elbow", "shoulder"], [(x, 0.1 * x, 0.3 * x) for x in t])
+    scen = dataclasses.replace(paper_scenario("isotonic"), reference_csv=f, human_torque=())
+    r = simulate([Episode(arm, scen, ControllerConfig(), "x", MONITOR)])
+    assert r.nstep == 2000
+    ticks = np.arange(2000) * 1e-3
+    np.testing.assert_allclose(r.traces["q_reference"][0], np.stack([0.3 * ticks, 0.1 * ticks], 1), atol=1e-12)
+    np.testing.assert_allclose(r.traces["q_reference_dot"][0][1:-1], [[0.3, 0.1]] * 1998, atol=1e-9)
+    # the admittance follows a ramp v with the lag 2 zeta v / w of a critically damped filter
+    # (w = sqrt(Ka/Ma) = sqrt(10)), and the PD follows the admittance
+    assert r.traces["q_desired"][0][-1, 0] == pytest.approx(0.6 - 2 * 0.3 / np.sqrt(10), abs=0.02)
+    assert np.abs(r.traces["q"][0][300:] - r.traces["q_desired"][0][300:]).max() < np.radians(0.5)
+    # scenario.duration_s wins over the file; after the file the reference holds
+    longer = simulate([Episode(arm, dataclasses.replace(scen, duration_s=2.5), ControllerConfig(), "x", MONITOR)])
+    assert longer.nstep == 2500
+    np.testing.assert_allclose(longer.traces["q_reference"][0][-1], [0.6, 0.2], atol=1e-12)
+
+
+def test_human_torque_csv_reaches_the_joints(arm, tmp_path):
+    f = _csv(tmp_path / "tau.csv", ["time_s", "shoulder", "elbow"], [(0.0, 0.0, 0.0), (0.5, 2.0, -1.0), (1.0, 0.0, 0.0)])
+    scen = dataclasses.replace(paper_scenario("isotonic"), human_torque_csv=f, duration_s=1.0)
+    r = simulate([Episode(arm, scen, ControllerConfig(), "x", MONITOR)])
+    np.testing.assert_allclose(r.traces["tau_human"][0][500], [2.0, -1.0], atol=1e-12)
+    np.testing.assert_allclose(r.traces["tau_human"][0][250], [1.0, -0.5], atol=1e-12)
+    assert abs(r.traces["tau_hat"][0][600, 0] - r.traces["tau_human"][0][600, 0]) < 0.3  # the ESO sees it
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("shoulder,elbow\n0,1\n", "no 'time_s' column"),
+    ("time_s,shoulder\n0,1\n1,1\n", "no column for joint 'elbow'"),
+    ("time_s,shoulder,elbow,wrist\n0,1,1,1\n1,1,1,1\n", "column 'wrist': not a joint"),
+    ("time_s,shoulder,elbow\n0,1,1\n0.5,x,1\n", "row 3, column 'shoulder': not a number"),
+    ("time_s,shoulder,elbow\n0,1,1\n0.5,1\n", "row 3: 2 values for 3 columns"),
+    ("time_s,shoulder,elbow\n0,1,1\n0.5,1,nan\n", "row 3, column 'elbow': not finite"),
+    ("time_s,shoulder,elbow\n0,1,1\n0.5,1,1\n0.4,1,1\n", "row 4, column 'time_s': times must increase"),
+    ("time_s,shoulder,elbow\n", "needs a header row and at least one row"),
+])
+def test_bad_csv_files_name_file_row_and_column(arm, tmp_path, text, needle):
+    (tmp_path / "bad.csv").write_text(text)
+    scen = dataclasses.replace(paper_scenario("isotonic"), reference_csv=str(tmp_path / "bad.csv"))
+    with pytest.raises(ConfigError) as info:
+        simulate([Episode(arm, scen, ControllerConfig(), "x")])
+    assert needle in str(info.value) and "bad.csv" in str(info.value)
+
+
+def test_spring_human_depends_on_the_arms_state(arm):
+    """In its window the spring person pulls toward the intended pose, capped at the window's torque;
+    held away from it by a stiff controller the pull stays at the cap, followed it fades."""
+    base = dataclasses.replace(paper_scenario("isotonic"), duration_s=3.0, human_torque=(TorqueWindow(1.0, 3.0, 2.0),),
+                               human_model="spring", human_intent_rad=(1.2, 0.75),
+                               human_stiffness_nm_per_rad=20.0, human_damping_nm_s_per_rad=1.0)
+    r = simulate([Episode(arm, base, ControllerConfig(), "x", MONITOR)])
+    tau, q, qd = r.traces["tau_human"][0], r.traces["q"][0], r.traces["qd"][0]
+    assert np.all(tau[:1000] == 0.0)
+    want = np.clip(20.0 * (np.array([1.2, 0.75]) - q[1000:]) - 1.0 * qd[1000:], -2.0, 2.0)
+    np.testing.assert_allclose(tau[1000:], want, rtol=0, atol=1e-12)
+    assert tau[1001, 0] == pytest.approx(2.0)  # 0.65 rad away at 20 Nm/rad: capped at 2 Nm
+    assert q[-1, 0] > q[999, 0] + 0.1  # the admittance yields toward the person's intent
+
+
+def test_spring_needs_an_intent(arm):
+    scen = dataclasses.replace(paper_scenario("isotonic"), human_model="spring")
+    with pytest.raises(ConfigError, match="human_intent_rad"):
+        simulate([Episode(arm, scen, ControllerConfig(), "x")])
+
+
+def test_user_controller_from_a_file_runs_in_the_loop(arm):
+    spec = resolve(f"{EXAMPLE}:CompliantPD")
+    assert spec.name == "compliant_pd" and resolve(f"{EXAMPLE}:CompliantPD") is spec
+    scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=3.0, human_torque=(TorqueWindow(2.0, 2.5, 3.0),))
+    cfg = dataclasses.replace(default_config(spec), stiffness=(150.0, 80.0))
+    r = simulate([Episode(arm, scen, cfg, "isotonic/compliant_pd", MONITOR)])
+    assert not r.diverged.any()
+    # spring about the prefiltered reference plus gravity: tau - tau_G = its own signal
+    np.testing.assert_allclose(r.traces["tau"][0] - r.traces["tau_gravity"][0], r.traces["tau_spring"][0], atol=1e-9)
+    np.testing.assert_allclose(r.traces["q"][0][1900], r.traces["q_reference"][0][1900], atol=np.radians(2.0))
+    np.testing.assert_allclose(r.traces["tau_hat"][0][2400], [3.0, 3.0], atol=0.2)  # its ESO sees the push
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("nope.py:X", "controller file not found"),
+    ("pid", "unknown controller 'pid'"),
+    (f"{EXAMPLE}:Missing", "has no ControllerSpec named 'Missing' (it has: CompliantPD)"),
+])
+def test_bad_controller_names(text, needle):
+    with pytest.raises(ConfigError) as info:
+        resolve(text)
+    assert needle in str(info.value)
+
+
+def test_a_controller_file_that_raises_or_is_not_compiled(tmp_path):
+    (tmp_path / "broken.py").write_text("raise RuntimeError('boom')\n")
+    with pytest.raises(ConfigError, match="cannot load: RuntimeError: boom"):
+        resolve(f"{tmp_path / 'broken.py'}:X")
+    (tmp_path / "plain.py").write_text(
+        "import dataclasses\nfrom exosim.controllers import ControllerSpec\n"
+        "@dataclasses.dataclass(frozen=True)\nclass C:\n    pass\n"
+        "def step(*a):\n    pass\n"
+        "X = ControllerSpec('plain', C, lambda c, ctx: None, step, step)\n")
+    with pytest.raises(ConfigError, match="must be compiled with exosim.controllers.compiled_step"):
+        resolve(f"{tmp_path / 'plain.py'}:X")
