@@ -139,20 +139,19 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
         step, commit = _step(fn[i, FN.step], fn[i, FN.step_jit]), _commit(fn[i, FN.commit], fn[i, FN.commit_jit])
         reference = _reference(fn[i, FN.reference], fn[i, FN.reference_jit])
         human = _human(fn[i, FN.human], fn[i, FN.human_jit])
-        # every view an episode needs, made once per block: a view made per tick costs atomic
-        # reference counts, contended between the threads
-        row, new = state[i], scratch[i]
+        # Everything the tick loop passes around is this thread's own copy, made once per block and
+        # written back after it: a view of a batch array shares the array's reference count, and
+        # the counting on every use would have the threads fight over that one cache line.
+        row, new = state[i].copy(), scratch[i].copy()
         row_addr, new_addr = row.ctypes.data, new.ctypes.data
-        noise_i, uniform_i = noise[i], uniform[i]
+        noise_i, uniform_i = noise[i].copy(), uniform[i].copy()
         enc, vel, res = (jf[i, :, JF.encoder_noise].copy(), jf[i, :, JF.velocity_noise].copy(),
                          jf[i, :, JF.resolution].copy())
-        hist_i, last_i, act_i, acc_i = sensor_hist[i], sensor_last[i], act_hist[i], acc[i]
-        # what the non-inlined calls (terms, plug-ins) receive is this thread's own copy: views of the
-        # batch's arrays share one reference count, which the threads would fight over
+        hist_i, last_i, act_i, acc_i = sensor_hist[i].copy(), sensor_last[i].copy(), act_hist[i].copy(), acc[i].copy()
         paddr, caddr = plant_addr[i].copy(), controller_addr[i].copy()
         cp, cs, rp, hp = cparams[i].copy(), cstate[i].copy(), rparams[i].copy(), hparams[i].copy()
         rtab, htab = rtables[rt].copy(), htables[ht].copy()
-        jf_i, ji_i, sig_i = jf[i], ji[i], sig_map[i]
+        jf_i, ji_i, sig_i = jf[i].copy(), ji[i].copy(), sig_map[i].copy()
         dropout = ef[i, EF.dropout]
         sdelay, adelay, nan_control = ep[i, EP.sensor_delay], ep[i, EP.actuator_delay], ep[i, EP.nan_control]
         mode, episode_nstep, nan_state = ep[i, EP.safety], ep[i, EP.nstep], ep[i, EP.nan_state]
@@ -243,4 +242,6 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
                 break
             for x in range(nstate):
                 row[x] = new[x]
+        state[i] = row
         cstate[i] = cs
+        sensor_hist[i], sensor_last[i], act_hist[i], acc[i] = hist_i, last_i, act_i, acc_i
