@@ -66,3 +66,75 @@ def test_paper_rerun_writes_one_recording_per_episode(tmp_path):
 def test_run_rerun_needs_rrd_suffix(tmp_path):
     r = exosim("run", "--scenario", "isotonic", "--controller", "haipc", "--rerun", str(tmp_path / "x.txt"))
     assert r.returncode == 2 and "ending in .rrd" in r.stderr
+
+
+EXAMPLE = "experiments/compliant_pd.py:CompliantPD"
+
+
+def _root():
+    import pathlib
+    return pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_run_a_user_controller_from_a_file():
+    r = subprocess.run([sys.executable, "-m", "exosim.cli", "run", "--scenario", "isotonic", "--controller", EXAMPLE,
+                        "--json", "--set", "scenario.duration_s=0.5", "--set", "stiffness=[120, 60]"],
+                       capture_output=True, text=True, timeout=300, cwd=_root())
+    assert r.returncode == 0, r.stderr
+    entry = json.loads(r.stdout)["scenarios"]["isotonic"]["compliant_pd"]
+    assert entry["joints"] == ["shoulder", "elbow"] and entry["diverged"] is False
+
+
+def test_paper_runs_a_user_controller_beside_the_papers_three(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "exosim.cli", "paper", "--json", "--no-figures", "--out", str(tmp_path),
+                        "--controller", EXAMPLE, "--set", "scenario.duration_s=0.2"],
+                       capture_output=True, text=True, timeout=300, cwd=_root())
+    assert r.returncode == 0, r.stderr
+    for ctrls in json.loads(r.stdout)["scenarios"].values():
+        assert set(ctrls) == {"haipc", "hipc", "hipcsw", "compliant_pd"}
+
+
+def test_passive_model_with_a_controller_model_lists_only_motorized_joints():
+    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--json", "--set", "scenario.duration_s=0.3",
+               "--model", str(_root() / "exo_mjcf/shoulder_elbow_passive_arm.xml"),
+               "--controller-model", str(_root() / "exo_mjcf/shoulder_elbow.xml"))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["scenarios"]["isotonic"]["hipc"]["joints"] == ["shoulder", "elbow"]
+
+
+def test_rk4_model_runs_and_says_so(tmp_path):
+    text = (_root() / "exo_mjcf/shoulder_elbow.xml").read_text().replace('integrator="Euler"', 'integrator="RK4"')
+    (tmp_path / "common").mkdir()
+    (tmp_path / "common" / "visual.xml").write_text((_root() / "exo_mjcf/common/visual.xml").read_text())
+    (tmp_path / "rk4.xml").write_text(text)
+    r = exosim("run", "--scenario", "isotonic", "--controller", "haipc", "--json", "--set", "scenario.duration_s=0.3",
+               "--model", str(tmp_path / "rk4.xml"))
+    assert r.returncode == 0 and "RK4" in r.stderr
+    assert json.loads(r.stdout)["scenarios"]["isotonic"]["haipc"]["diverged"] is False
+
+
+def test_set_values_are_toml_and_the_short_forms_still_work(tmp_path):
+    ref = tmp_path / "ref.csv"
+    ref.write_text("time_s,shoulder,elbow\n0,0,0\n0.4,0.2,0.1\n")
+    a = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--json", "--set", "kp=[500, 450]",
+               "--set", 'observer_model="coupled"', "--set", f"scenario.reference_csv={ref}")
+    b = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--json", "--set", "kp=500,450",
+               "--set", "observer_model=coupled", "--set", f'scenario.reference_csv="{ref}"')
+    assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
+    assert a.stdout == b.stdout  # the same episode, 0.4 s long (the file's length)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--controller", "nope.py:X"], "controller file not found: nope.py"),
+    (["--controller", "hipc", "--set", "scenario.reference_csv=/no/such.csv"], "profile file not found"),
+    (["--controller", "hipc", "--set", "kp=[1, 2, 3]"], "kp must have 2 values"),
+    (["--controller", "hipc", "--set", "observer_model=7"], "observer_model must be a string"),
+    (["--controller", "hipc", "--controller-model", "/no/such.xml"], "model file not found"),
+    (["--controller", EXAMPLE, "--kp", "600,570"], "controller 'compliant_pd' has no kp"),
+])
+def test_bad_plug_in_input_is_one_line_and_exit_2(args, needle):
+    r = subprocess.run([sys.executable, "-m", "exosim.cli", "run", "--scenario", "isotonic", *args],
+                       capture_output=True, text=True, timeout=300, cwd=_root())
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr

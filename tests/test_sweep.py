@@ -159,3 +159,29 @@ def test_chosen_episodes_are_recorded(tmp_path):
     text = chunk.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
     value = rows[7][header.index("control_mav_nm_shoulder")]
     assert value in text  # the recording's metrics are the sweep's, to the last digit
+
+
+def test_a_sweep_runs_a_user_controller_and_csv_profiles(tmp_path):
+    import pathlib
+    example = pathlib.Path(__file__).resolve().parents[1] / "experiments" / "compliant_pd.py"
+    (tmp_path / "ctl.py").write_text(example.read_text())
+    (tmp_path / "push.csv").write_text("time_s,shoulder,elbow\n0,0,0\n0.2,1.5,1.0\n0.4,0,0\n")
+    text = f"""
+batch_size = 2
+scenarios = ["isotonic"]
+controllers = ["hipc", "ctl.py:CompliantPD"]
+[controller]
+rls_forgetting = 0.995          # HIPC's key: not CompliantPD's
+[scenario]
+human_torque_csv = "push.csv"   # relative to the sweep file
+[grid]
+"scenario.human_torque_scale" = [0.5, 1.0]
+"""
+    plan = load_plan(_write(tmp_path, text))
+    run_sweep(plan, tmp_path / "out")
+    rows = _rows(tmp_path / "out" / "results.csv")
+    assert [r[3] for r in rows[1:]] == ["hipc", "hipc", "ctl.py:CompliantPD", "ctl.py:CompliantPD"]
+    torque = rows[0].index("torque_mae_nm_shoulder")
+    assert all(float(r[torque]) >= 0 for r in rows[1:])
+    with pytest.raises(ConfigError, match="unknown controller key 'stiffnes'"):
+        load_plan(_write(tmp_path, text.replace("rls_forgetting = 0.995", "stiffnes = [1, 2]"), "bad.toml"))
