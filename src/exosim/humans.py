@@ -30,32 +30,35 @@ WINDOW = fields("start", "end", "torque")
 """After the columns of H, each window takes three columns: start and end tick, torque (Nm)."""
 
 
-@numba.njit(SIGNATURE, cache=True, nogil=True)
-def window_torque(k, dt, q, qd, params, table, out):
-    """The sum of the torques of the windows that contain tick k."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def _windows(k, q, qd, params, out, spring):
+    """Per joint, the sum over the windows that contain tick k of the window's torque (`spring`
+    False) or of the spring's pull capped at it (`spring` True, a compile-time flag)."""
     nwin = (params.shape[1] - len(H)) // len(WINDOW)
     for j in range(out.shape[0]):
         tau = 0.0
         for w in range(nwin):
             c = len(H) + w * len(WINDOW)
             if params[j, c + WINDOW.start] <= k and k < params[j, c + WINDOW.end]:
-                tau += params[j, c + WINDOW.torque]
+                if spring:
+                    cap = abs(params[j, c + WINDOW.torque])
+                    pull = params[j, H.stiffness] * (params[j, H.intent] - q[j]) - params[j, H.damping] * qd[j]
+                    tau += min(max(pull, -cap), cap)
+                else:
+                    tau += params[j, c + WINDOW.torque]
         out[j] = tau
+
+
+@numba.njit(SIGNATURE, cache=True, nogil=True)
+def window_torque(k, dt, q, qd, params, table, out):
+    """The sum of the torques of the windows that contain tick k."""
+    _windows(k, q, qd, params, out, False)
 
 
 @numba.njit(SIGNATURE, cache=True, nogil=True)
 def spring_torque(k, dt, q, qd, params, table, out):
     """In a window: K (theta_int - theta) - D theta', clipped to +-|window torque|; else 0."""
-    nwin = (params.shape[1] - len(H)) // len(WINDOW)
-    for j in range(out.shape[0]):
-        tau = 0.0
-        for w in range(nwin):
-            c = len(H) + w * len(WINDOW)
-            if params[j, c + WINDOW.start] <= k and k < params[j, c + WINDOW.end]:
-                cap = abs(params[j, c + WINDOW.torque])
-                pull = params[j, H.stiffness] * (params[j, H.intent] - q[j]) - params[j, H.damping] * qd[j]
-                tau += min(max(pull, -cap), cap)
-        out[j] = tau
+    _windows(k, q, qd, params, out, True)
 
 
 @numba.njit(SIGNATURE, cache=True, nogil=True)

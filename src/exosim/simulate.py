@@ -154,7 +154,6 @@ class _Memo(dict):
 
 def _prepare(episodes: Sequence[Episode], dt: float) -> list[_Prepared]:
     scaled: dict = {}
-    tables: dict = {}
     memo = _Memo()
     out = []
     for e in episodes:
@@ -187,24 +186,14 @@ def _prepare(episodes: Sequence[Episode], dt: float) -> list[_Prepared]:
         except ConfigError as exc:
             raise ConfigError(f"episode '{e.name}': {exc}") from None
         ref_plugin, human_plugin = references.plugin_for(e.scenario), humans.plugin_for(e.scenario)
-        # a table read from a file is packed once and shared by the episodes that read it
-        # over the same ticks (one copy in the batch's table pool)
-        rkey = (e.scenario.reference_csv, nstep, arm.joint_names)
-        if e.scenario.reference_csv is None:
-            rparams, rtable = memo.get_or(("ref", e.scenario, arm.joint_names),
-                                          lambda: ref_plugin.pack(e.scenario, arm.joint_names, nstep, dt))
-        else:
-            if rkey not in tables:
-                tables[rkey] = ref_plugin.pack(e.scenario, arm.joint_names, nstep, dt)
-            rparams, rtable = tables[rkey]
-        hkey = (e.scenario.human_torque_csv, e.scenario.human_torque_scale, nstep, arm.joint_names)
-        if e.scenario.human_torque_csv is None:
-            hparams, htable = memo.get_or(("human", e.scenario, arm.joint_names),
-                                          lambda: human_plugin.pack(e.scenario, arm.joint_names, nstep, dt))
-        else:
-            if hkey not in tables:
-                tables[hkey] = human_plugin.pack(e.scenario, arm.joint_names, nstep, dt)
-            hparams, htable = tables[hkey]
+        # a table read from a file is packed once and shared by the episodes that read it over
+        # the same ticks (one copy in the batch's table pool); other packs are shared per scenario
+        sc = e.scenario
+        rkey = ("ref", sc.reference_csv, nstep, arm.joint_names) if sc.reference_csv else ("ref", sc, arm.joint_names)
+        hkey = (("human", sc.human_torque_csv, sc.human_torque_scale, nstep, arm.joint_names)
+                if sc.human_torque_csv else ("human", sc, arm.joint_names))
+        rparams, rtable = memo.get_or(rkey, lambda: ref_plugin.pack(sc, arm.joint_names, nstep, dt))
+        hparams, htable = memo.get_or(hkey, lambda: human_plugin.pack(sc, arm.joint_names, nstep, dt))
         rom = memo.get_or(("rom", e.safety, id(arm)), lambda: e.safety.limits(arm.joint_ranges))
         out.append(_Prepared(e, spec, nominal, cjoints, own, nstep, state, packed, ref_plugin.fn, rparams, rtable,
                              human_plugin.fn, hparams, htable, limits,
