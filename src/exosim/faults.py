@@ -92,6 +92,10 @@ class FaultNoise:
         self.ndof = ndof
         self.generators = [np.random.default_rng(f.seed) if f.random else None for f in faults]
 
+    def reseed(self, i: int, faults: FaultConfig) -> None:
+        """Episode i starts afresh with these faults' generator (an environment's reset)."""
+        self.generators[i] = np.random.default_rng(faults.seed) if faults.random else None
+
     def block(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         noise = np.zeros((len(self.generators), n, self.ndof, 2))
         uniform = np.ones((len(self.generators), n))

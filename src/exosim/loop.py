@@ -52,9 +52,12 @@ _human = as_function(humans.SIGNATURE)
 
 EP = fields("reference_table", "human_table", "nstep", "own_terms",
             "split", "safety", "sensor_delay", "actuator_delay", "nan_control", "nan_state", "nq", "nv",
-            "nstate", "controller_nv")
+            "nstate", "controller_nv", "start")
 """Per-episode integers (nbatch, len(EP)): table indices (-1: none), the episode's
-length in ticks, flags, fault ticks (-1: none) and the model's sizes."""
+length in ticks, flags, fault ticks (-1: none), the model's sizes, and the batch tick at which the
+episode started (its own tick is the batch's minus `start`: an environment restarts episodes)."""
+LAST = fields("tau_hat", "q_reference", "q_reference_dot", "tau_human", "tau", "tau_gravity")
+"""Per-joint values of each episode's last tick (nbatch, ndof, len(LAST)): what an agent observes."""
 PTR = fields("model", "data", "controller_model", "controller_data", "ctrl", "qfrc_applied")
 """Per-episode addresses (nbatch, len(PTR)): the plant's mjModel and its chunk's mjData, the
 controller's, and the data's ctrl and qfrc_applied arrays."""
@@ -84,7 +87,7 @@ SAFETY_OFF, SAFETY_STOP = 0, 2  # exosim.safety.SafetyMode
 @numba.njit(cache=True, nogil=True)
 def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
               ji, jf, ef, cparams, cstate, rparams, rtables, hparams, htables, state, scratch, noise,
-              uniform, sensor_hist, sensor_last, act_hist, acc, traces, record, sig_map, status, dt,
+              uniform, sensor_hist, sensor_last, act_hist, acc, last, traces, record, sig_map, status, dt,
               speed_limit, nv_max):
     """Advance episodes [e0, e1) through ticks [k0, k1) (see the module doc).
 
@@ -100,6 +103,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
       sensor_hist (nbatch, delay + 1, ndof, 2), sensor_last (nbatch, ndof, 2), act_hist
         (nbatch, delay + 1, ndof): the fault delay lines, in place.
       acc: (nbatch, ndof, len(metrics.ACC)) metric sums, in place.
+      last: (nbatch, ndof, len(LAST)) the last tick's values, in place.
       traces: (nbatch, nstep, ndof, nsig) if `record`; sig_map (nbatch, nsig_controller_max):
         the trace column of each of the controller's signals.
       status: (nbatch, len(STATUS)), in place.
@@ -148,6 +152,8 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
         enc, vel, res = (jf[i, :, JF.encoder_noise].copy(), jf[i, :, JF.velocity_noise].copy(),
                          jf[i, :, JF.resolution].copy())
         hist_i, last_i, act_i, acc_i = sensor_hist[i].copy(), sensor_last[i].copy(), act_hist[i].copy(), acc[i].copy()
+        final = last[i].copy()
+        start = ep[i, EP.start]
         paddr, caddr = plant_addr[i].copy(), controller_addr[i].copy()
         cp, cs, rp, hp = cparams[i].copy(), cstate[i].copy(), rparams[i].copy(), hparams[i].copy()
         rtab, htab = rtables[rt].copy(), htables[ht].copy()
@@ -156,8 +162,9 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
         sdelay, adelay, nan_control = ep[i, EP.sensor_delay], ep[i, EP.actuator_delay], ep[i, EP.nan_control]
         mode, episode_nstep, nan_state = ep[i, EP.safety], ep[i, EP.nstep], ep[i, EP.nan_state]
         cm_ptr, cd_ptr, cnv = ptr[i, PTR.controller_model], ptr[i, PTR.controller_data], ep[i, EP.controller_nv]
-        for k in range(k0, k1):
-            if status[i, STATUS.diverged] != 0 or k >= episode_nstep:
+        for kb in range(k0, k1):
+            k = kb - start  # the episode's own tick
+            if status[i, STATUS.diverged] != 0 or k >= episode_nstep or k < 0:
                 break
             mj_setState(m_ptr, d_ptr, row_addr, STATE_SPEC)
             if split:
@@ -165,7 +172,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
             for j in range(ndof):
                 q[j] = row[1 + pq[j]]
                 qd[j] = row[1 + nq + pdof[j]]
-            sense(k, k - k0, q, qd, enc, vel, res, noise_i, uniform_i[k - k0] < dropout, sdelay, hist_i,
+            sense(k, kb - k0, q, qd, enc, vel, res, noise_i, uniform_i[kb - k0] < dropout, sdelay, hist_i,
                   last_i, meas)
             for j in range(ndof):
                 q_measured[j] = meas[j, 0]
@@ -219,6 +226,9 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
                     for s in range(sig_i.shape[0]):
                         if sig_i[s] >= 0:
                             traces[i, k, j, sig_i[s]] = sig[j, s]
+                final[j, LAST.tau_hat], final[j, LAST.q_reference] = out[j, OUT.tau_hat], ref[j, 0]
+                final[j, LAST.q_reference_dot], final[j, LAST.tau_human] = ref[j, 1], tau_human[j]
+                final[j, LAST.tau], final[j, LAST.tau_gravity] = applied[j], gravity[j]
                 ctrl[ji_i[j, JI.actuator]] = applied[j] / jf_i[j, JF.gear]
                 qfrc[ji_i[j, JI.human_dof]] = tau_human[j]
             if split:
@@ -245,3 +255,4 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
         state[i] = row
         cstate[i] = cs
         sensor_hist[i], sensor_last[i], act_hist[i], acc[i] = hist_i, last_i, act_i, acc_i
+        last[i] = final

@@ -31,7 +31,7 @@ from exosim.arm import CONTROL_TIMESTEP_S, Arm, JointMap
 from exosim.controllers import COMMIT_SIGNATURE, STEP_SIGNATURE, ControllerConfig, PackContext
 from exosim.errors import ConfigError
 from exosim.faults import FaultConfig, FaultNoise
-from exosim.loop import EF, EP, JF, JI, PLATFORM_SIGNALS, PTR, STATUS, run_chunk
+from exosim.loop import EF, EP, FN, JF, JI, LAST, PLATFORM_SIGNALS, PTR, STATUS, run_chunk
 from exosim.metrics import ACC, metrics_from_acc
 from exosim.mj import STATE_SPEC
 from exosim.plugins import addresses, pool_tables
@@ -221,141 +221,210 @@ def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int |
       nthread: threads (default: all cores; at most one per episode).
       progress: called with the number of ticks done, after every block.
     """
-    # BLAS on these 2x2 and 3x3 matrices gains nothing from threads, and OpenBLAS's idle threads
-    # spin on the cores the loop's threads need
-    with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
-        return _simulate(episodes, record, nthread, progress)
+    with Batch(episodes, record=record, nthread=nthread) as batch:
+        batch.advance(batch.nstep, progress)
+        return batch.result()
 
 
-def _simulate(episodes, record, nthread, progress) -> BatchResult:
-    if not episodes:
-        raise ConfigError("no episodes to simulate")
-    ndof = episodes[0].arm.ndof
-    if any(e.arm.ndof != ndof for e in episodes):
-        raise ConfigError("all arms of one batch must have the same number of motorized joints")
-    dt = CONTROL_TIMESTEP_S
-    prepared = _prepare(episodes, dt)
-    nbatch = len(prepared)
-    nstep = max(p.nstep for p in prepared)
+class Batch:
+    """A batch of episodes packed into the loop's arrays, advanced block by block.
 
-    # plug-ins: the addresses of their compiled functions, per episode
-    fn = np.array([[*addresses(p.spec.step, STEP_SIGNATURE), *addresses(p.spec.commit, COMMIT_SIGNATURE),
-                    *addresses(p.reference, references.SIGNATURE), *addresses(p.human, humans.SIGNATURE)]
-                   for p in prepared], dtype=np.int64)
-    rtables, rt_index = pool_tables([p.rtable for p in prepared], (ndof, 2))
-    htables, ht_index = pool_tables([p.htable for p in prepared], (ndof,))
+    `simulate` runs one to its end; exosim.env advances one between an agent's actions, writes the
+    controllers' parameters in between (`cparams`, columns of the controller's `P`), and re-starts
+    some of its episodes (`restart`). Use it as a context manager (it holds a thread pool and
+    mjData objects that the loop's addresses point into).
 
-    # trace columns: the platform's signals, then every controller's own, by name
-    signal_names = list(PLATFORM_SIGNALS)
-    for p in prepared:
-        signal_names += [s for s in p.spec.signals if s not in signal_names]
-    nsig_own = max(len(p.spec.signals) for p in prepared)
-    sig_map = np.full((nbatch, nsig_own), -1, dtype=np.int64)
-    for i, p in enumerate(prepared):
-        sig_map[i, :len(p.spec.signals)] = [signal_names.index(s) for s in p.spec.signals]
+    Attributes (beyond the loop's arrays): k, the batch's current tick; nstep, the longest
+    episode's length; signal_names, the trace columns.
+    """
 
-    nthread = max(1, min(nthread or os.cpu_count() or 1, nbatch))
-    chunk_start = np.linspace(0, nbatch, nthread + 1).round().astype(np.int64)
-    keep_alive = []  # mjData objects the addresses point into
-    ep = np.zeros((nbatch, len(EP)), dtype=np.int64)
-    ptr = np.zeros((nbatch, len(PTR)), dtype=np.int64)
-    plant_addr = np.zeros((nbatch, len(terms.ADDR)), dtype=np.int64)
-    controller_addr = np.zeros((nbatch, len(terms.ADDR)), dtype=np.int64)
-    ji = np.zeros((nbatch, ndof, len(JI)), dtype=np.int64)
-    jf = np.zeros((nbatch, ndof, len(JF)))
-    ef = np.zeros((nbatch, len(EF)))
-    nstate_max = max(len(p.state) for p in prepared)
-    state = np.zeros((nbatch, nstate_max))
-    for c in range(nthread):
-        datas: dict[tuple, mujoco.MjData] = {}
+    def __init__(self, episodes: Sequence[Episode], *, record: bool = False, nthread: int | None = None):
+        if not episodes:
+            raise ConfigError("no episodes to simulate")
+        ndof = episodes[0].arm.ndof
+        if any(e.arm.ndof != ndof for e in episodes):
+            raise ConfigError("all arms of one batch must have the same number of motorized joints")
+        self._limits = threadpoolctl.threadpool_limits(limits=1, user_api="blas")
+        # BLAS on these 2x2 and 3x3 matrices gains nothing from threads, and OpenBLAS's idle threads
+        # spin on the cores the loop's threads need
+        self.dt = dt = CONTROL_TIMESTEP_S
+        self.ndof = ndof
+        self.record = record
+        prepared = _prepare(episodes, dt)
+        self.prepared = prepared
+        nbatch = self.nbatch = len(prepared)
+        self.nstep = max(p.nstep for p in prepared)
+        self.k = 0
+        self.rtables, rt_index = pool_tables([p.rtable for p in prepared], (ndof, 2))
+        self.htables, ht_index = pool_tables([p.htable for p in prepared], (ndof,))
+        self._table_index = (rt_index, ht_index)
+        # trace columns: the platform's signals, then every controller's own, by name
+        names = list(PLATFORM_SIGNALS)
+        for p in prepared:
+            names += [x for x in p.spec.signals if x not in names]
+        self.signal_names = names
+        self.sig_map = np.full((nbatch, max(len(p.spec.signals) for p in prepared)), -1, dtype=np.int64)
+        nthread = self.nthread = max(1, min(nthread or os.cpu_count() or 1, nbatch))
+        self.chunk_start = np.linspace(0, nbatch, nthread + 1).round().astype(np.int64)
+        self._keep_alive = []  # mjData objects the addresses point into
+        self.ep = np.zeros((nbatch, len(EP)), dtype=np.int64)
+        self.ptr = np.zeros((nbatch, len(PTR)), dtype=np.int64)
+        self.plant_addr = np.zeros((nbatch, len(terms.ADDR)), dtype=np.int64)
+        self.controller_addr = np.zeros((nbatch, len(terms.ADDR)), dtype=np.int64)
+        self.fn = np.zeros((nbatch, len(FN)), dtype=np.int64)
+        self.ji = np.zeros((nbatch, ndof, len(JI)), dtype=np.int64)
+        self.jf = np.zeros((nbatch, ndof, len(JF)))
+        self.ef = np.zeros((nbatch, len(EF)))
+        self.state = np.zeros((nbatch, max(len(p.state) for p in prepared)))
+        self.cparams = _padded([p.packed.params for p in prepared])
+        self.cstate = _padded([p.packed.state for p in prepared])
+        self.rparams = _padded([p.rparams for p in prepared])
+        self.hparams = _padded([p.hparams for p in prepared])
+        faults = [p.episode.faults for p in prepared]
+        self.noise_source = FaultNoise(faults, ndof)
+        self.sensor_hist = np.zeros((nbatch, max(f.sensor_delay_ticks for f in faults) + 1, ndof, 2))
+        self.sensor_last = np.zeros((nbatch, ndof, 2))
+        self.act_hist = np.zeros((nbatch, max(f.actuator_delay_ticks for f in faults) + 1, ndof))
+        self.acc = np.zeros((nbatch, ndof, len(ACC)))
+        self.last = np.zeros((nbatch, ndof, len(LAST)))
+        self.status = np.zeros((nbatch, len(STATUS)), dtype=np.int64)
+        self.traces = (np.full((nbatch, self.nstep, ndof, len(names)), np.nan) if record
+                       else np.zeros((1, 1, 1, len(names))))
+        self._datas: list[dict] = []
+        for c in range(nthread):
+            self._datas.append({})
+        for i in range(nbatch):
+            self._pack_row(i, prepared[i], start=0)
+        self.scratch = np.empty_like(self.state)
+        self.nv_max = max(max(p.episode.arm.model.nv, p.controller_arm.model.nv) for p in prepared)
+        self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=nthread) if nthread > 1 else None
 
-        def data_of(role, arm):  # one mjData per role, model and chunk
-            if (role, id(arm)) not in datas:
-                d = datas[role, id(arm)] = mujoco.MjData(arm.model)
-                mujoco.mj_forward(arm.model, d)
-                keep_alive.append(d)
-            return datas[role, id(arm)]
-        for i in range(chunk_start[c], chunk_start[c + 1]):
-            p = prepared[i]
-            arm, carm = p.episode.arm, p.controller_arm
-            d = data_of("plant", arm)
-            # the controller's data is its own even when its model is the plant's: it is posed at
-            # the measured angles, the plant's at the true ones
-            cd = data_of("controller", carm)
-            ptr[i] = [arm.model._address, d._address, carm.model._address, cd._address,
-                      d.ctrl.ctypes.data, d.qfrc_applied.ctypes.data]
-            plant_addr[i] = terms.addresses(arm.model, d)
-            controller_addr[i] = terms.addresses(carm.model, cd)
-    for i, p in enumerate(prepared):
-        e, arm, f = p.episode, p.episode.arm, p.episode.faults
-        ep[i] = [rt_index[i], ht_index[i], p.nstep, p.own_terms,
-                 arm.split_step, p.safety[3], f.sensor_delay_ticks, f.actuator_delay_ticks,
-                 -1 if f.nan_control_at_s is None else round(f.nan_control_at_s / dt),
-                 -1 if f.nan_state_at_s is None else round(f.nan_state_at_s / dt),
-                 arm.model.nq, arm.model.nv, len(p.state), p.controller_arm.model.nv]
+    def _chunk_of(self, i: int) -> int:
+        return int(np.searchsorted(self.chunk_start, i, side="right") - 1)
+
+    def _data_of(self, c: int, role: str, arm: Arm) -> mujoco.MjData:
+        """One mjData per chunk, role (plant or controller) and model."""
+        datas = self._datas[c]
+        if (role, id(arm)) not in datas:
+            d = datas[role, id(arm)] = mujoco.MjData(arm.model)
+            mujoco.mj_forward(arm.model, d)
+            self._keep_alive.append((arm, d))
+        return datas[role, id(arm)]
+
+    def _pack_row(self, i: int, p: _Prepared, start: int) -> None:
+        """Write episode row i of every loop array for `p`, starting at tick `start`."""
+        e, arm, f, dt, ndof = p.episode, p.episode.arm, p.episode.faults, self.dt, self.ndof
+        c = self._chunk_of(i)
+        d, cd = self._data_of(c, "plant", arm), self._data_of(c, "controller", p.controller_arm)
+        # the controller's data is its own even when its model is the plant's: it is posed at the
+        # measured angles, the plant's at the true ones
+        carm = p.controller_arm
+        self.ptr[i] = [arm.model._address, d._address, carm.model._address, cd._address,
+                       d.ctrl.ctypes.data, d.qfrc_applied.ctypes.data]
+        self.plant_addr[i] = terms.addresses(arm.model, d)
+        self.controller_addr[i] = terms.addresses(carm.model, cd)
+        self.fn[i] = [*addresses(p.spec.step, STEP_SIGNATURE), *addresses(p.spec.commit, COMMIT_SIGNATURE),
+                      *addresses(p.reference, references.SIGNATURE), *addresses(p.human, humans.SIGNATURE)]
+        rt_index, ht_index = self._table_index
+        self.ep[i] = [rt_index[i], ht_index[i], p.nstep, p.own_terms, arm.split_step, p.safety[3],
+                      f.sensor_delay_ticks, f.actuator_delay_ticks,
+                      -1 if f.nan_control_at_s is None else round(f.nan_control_at_s / dt),
+                      -1 if f.nan_state_at_s is None else round(f.nan_state_at_s / dt),
+                      arm.model.nq, arm.model.nv, len(p.state), carm.model.nv, start]
         j, cj = arm.joints, p.controller_joints
-        ji[i] = np.stack([j.joint, j.body, j.qpos, j.dof, cj.joint, cj.body, cj.qpos, cj.dof,
-                          arm.actuator_of_joint, j.dof], axis=1)
+        self.ji[i] = np.stack([j.joint, j.body, j.qpos, j.dof, cj.joint, cj.body, cj.qpos, cj.dof,
+                               arm.actuator_of_joint, j.dof], axis=1)
         rom, speed, interaction, _ = p.safety
-        jf[i] = np.stack([arm.gear, p.limits[:, 0], p.limits[:, 1], rom[:, 0], rom[:, 1],
-                          np.full(ndof, speed), np.full(ndof, interaction), np.full(ndof, f.encoder_noise_rad),
-                          np.full(ndof, f.velocity_noise_rad_s), np.full(ndof, f.encoder_resolution_rad),
-                          p.packed.hold_damping], axis=1)
-        ef[i] = [f.dropout_probability, *arm.model.opt.gravity, *p.controller_arm.model.opt.gravity]
-        state[i, :len(p.state)] = p.state
-    cparams = _padded([p.packed.params for p in prepared])
-    cstate = _padded([p.packed.state for p in prepared])
-    rparams = _padded([p.rparams for p in prepared])
-    hparams = _padded([p.hparams for p in prepared])
-    faults = [p.episode.faults for p in prepared]
-    noise_source = FaultNoise(faults, ndof)
-    theta0 = np.array([p.episode.scenario.initial_angle_rad for p in prepared], dtype=float)
-    sensor_hist = np.zeros((nbatch, max(f.sensor_delay_ticks for f in faults) + 1, ndof, 2))
-    sensor_hist[..., 0] = theta0[:, None]  # before any measurement: the initial (resting) state
-    sensor_last = np.zeros((nbatch, ndof, 2))
-    sensor_last[..., 0] = theta0
-    act_hist = np.zeros((nbatch, max(f.actuator_delay_ticks for f in faults) + 1, ndof))
-    acc = np.zeros((nbatch, ndof, len(ACC)))
-    traces = (np.full((nbatch, nstep, ndof, len(signal_names)), np.nan) if record
-              else np.zeros((1, 1, 1, len(signal_names))))
-    status = np.zeros((nbatch, len(STATUS)), dtype=np.int64)
-    status[:, STATUS.diverged_step] = -1
-    status[:, STATUS.stop_step] = -1
-    scratch = np.empty_like(state)
-    nv_max = max(max(p.episode.arm.model.nv, p.controller_arm.model.nv) for p in prepared)
+        self.jf[i] = np.stack([arm.gear, p.limits[:, 0], p.limits[:, 1], rom[:, 0], rom[:, 1],
+                               np.full(ndof, speed), np.full(ndof, interaction), np.full(ndof, f.encoder_noise_rad),
+                               np.full(ndof, f.velocity_noise_rad_s), np.full(ndof, f.encoder_resolution_rad),
+                               p.packed.hold_damping], axis=1)
+        self.ef[i] = [f.dropout_probability, *arm.model.opt.gravity, *carm.model.opt.gravity]
+        self.state[i] = 0.0
+        self.state[i, :len(p.state)] = p.state
+        for arr, value in ((self.cparams, p.packed.params), (self.cstate, p.packed.state),
+                           (self.rparams, p.rparams), (self.hparams, p.hparams)):
+            if value.shape[1] > arr.shape[2]:
+                raise ConfigError("an episode restarted in a batch must pack into the batch's arrays "
+                                  "(same controller and exercise kinds)")
+            arr[i] = 0.0
+            arr[i, :, :value.shape[1]] = value
+        self.sig_map[i] = -1
+        self.sig_map[i, :len(p.spec.signals)] = [self.signal_names.index(x) for x in p.spec.signals]
+        theta0 = np.asarray(e.scenario.initial_angle_rad, dtype=float)
+        self.sensor_hist[i] = 0.0
+        self.sensor_hist[i, :, :, 0] = theta0  # before any measurement: the initial (resting) state
+        self.sensor_last[i] = 0.0
+        self.sensor_last[i, :, 0] = theta0
+        self.act_hist[i] = 0.0
+        self.acc[i] = 0.0
+        self.last[i] = 0.0
+        self.status[i] = 0
+        self.status[i, STATUS.diverged_step] = -1
+        self.status[i, STATUS.stop_step] = -1
 
-    def run(c, k0, k1, noise, uniform):
-        run_chunk(k0, k1, chunk_start[c], chunk_start[c + 1], fn, ep, ptr,
-                  plant_addr, controller_addr, ji, jf, ef, cparams, cstate, rparams, rtables, hparams,
-                  htables, state, scratch, noise, uniform, sensor_hist, sensor_last, act_hist, acc,
-                  traces, record, sig_map, status, dt, DIVERGENCE_SPEED, nv_max)
+    def restart(self, rows: Sequence[int], episodes: Sequence[Episode]) -> None:
+        """Start `episodes` afresh in `rows` at the current tick (their own time starts at 0).
+        They must be of the kinds the batch was made with (same controller and exercise kinds)."""
+        prepared = _prepare(episodes, self.dt)
+        for i, p in zip(rows, prepared):
+            if p.nstep + self.k > np.iinfo(np.int64).max // 2:
+                raise ConfigError("episode too long")
+            self.prepared[i] = p
+            self._pack_row(int(i), p, start=self.k)
+            self.noise_source.reseed(int(i), p.episode.faults)
 
-    with concurrent.futures.ThreadPoolExecutor(max_workers=nthread) as pool:
-        for k0 in range(0, nstep, BLOCK_TICKS):
-            k1 = min(nstep, k0 + BLOCK_TICKS)
-            noise, uniform = noise_source.block(k1 - k0)
-            if nthread == 1:
-                run(0, k0, k1, noise, uniform)
+    def advance(self, k1: int, progress: Callable[[int], None] | None = None) -> None:
+        """Run every episode from the batch's tick `k` to `k1` (blocks of BLOCK_TICKS)."""
+        while self.k < k1:
+            k0, kb = self.k, min(k1, self.k + BLOCK_TICKS)
+            noise, uniform = self.noise_source.block(kb - k0)
+            if self._pool is None:
+                self._run(0, k0, kb, noise, uniform)
             else:
-                for f in [pool.submit(run, c, k0, k1, noise, uniform) for c in range(nthread)]:
+                for f in [self._pool.submit(self._run, c, k0, kb, noise, uniform) for c in range(self.nthread)]:
                     f.result()
+            self.k = kb
             if progress is not None:
-                progress(k1)
-    del keep_alive
+                progress(kb)
 
-    diverged = status[:, STATUS.diverged] != 0
-    stop_step = status[:, STATUS.stop_step]
-    trace_dict = {name: traces[..., c] for c, name in enumerate(signal_names)} if record else None
-    stop_reason = tuple(
-        f"{safety.BREACH_TEXT[safety.Breach(code)]} at {p.episode.arm.joint_names[j]}" if st >= 0 else ""
-        for p, st, code, j in zip(prepared, stop_step, status[:, STATUS.stop_code], status[:, STATUS.stop_joint]))
-    return BatchResult(
-        names=tuple(p.episode.name for p in prepared), joint_names=prepared[0].episode.arm.joint_names, dt=dt,
-        nstep=nstep, metrics=metrics_from_acc(acc), diverged=diverged,
-        diverged_time_s=np.where(diverged, status[:, STATUS.diverged_step] * dt, np.nan),
-        diverged_reason=tuple(DIVERGENCE_REASONS[r] for r in status[:, STATUS.reason]), traces=trace_dict,
-        time_s=np.arange(nstep) * dt, safety_stop=stop_step >= 0,
-        safety_stop_time_s=np.where(stop_step >= 0, stop_step * dt, np.nan), safety_stop_reason=stop_reason)
+    def _run(self, c, k0, k1, noise, uniform):
+        run_chunk(k0, k1, self.chunk_start[c], self.chunk_start[c + 1], self.fn, self.ep, self.ptr,
+                  self.plant_addr, self.controller_addr, self.ji, self.jf, self.ef, self.cparams, self.cstate,
+                  self.rparams, self.rtables, self.hparams, self.htables, self.state, self.scratch, noise, uniform,
+                  self.sensor_hist, self.sensor_last, self.act_hist, self.acc, self.last, self.traces, self.record,
+                  self.sig_map, self.status, self.dt, DIVERGENCE_SPEED, self.nv_max)
+
+    def result(self) -> BatchResult:
+        """The batch's results so far (metrics over the ticks each episode ran)."""
+        status, dt, prepared = self.status, self.dt, self.prepared
+        diverged = status[:, STATUS.diverged] != 0
+        stop_step = status[:, STATUS.stop_step]
+        trace_dict = ({name: self.traces[..., c] for c, name in enumerate(self.signal_names)}
+                      if self.record else None)
+        stop_reason = tuple(
+            f"{safety.BREACH_TEXT[safety.Breach(code)]} at {p.episode.arm.joint_names[j]}" if st >= 0 else ""
+            for p, st, code, j in zip(prepared, stop_step, status[:, STATUS.stop_code], status[:, STATUS.stop_joint]))
+        return BatchResult(
+            names=tuple(p.episode.name for p in prepared), joint_names=prepared[0].episode.arm.joint_names,
+            dt=dt, nstep=self.nstep, metrics=metrics_from_acc(self.acc), diverged=diverged,
+            diverged_time_s=np.where(diverged, status[:, STATUS.diverged_step] * dt, np.nan),
+            diverged_reason=tuple(DIVERGENCE_REASONS[r] for r in status[:, STATUS.reason]), traces=trace_dict,
+            time_s=np.arange(self.nstep) * dt, safety_stop=stop_step >= 0,
+            safety_stop_time_s=np.where(stop_step >= 0, stop_step * dt, np.nan), safety_stop_reason=stop_reason)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+        self._limits.unregister()
+        self._keep_alive.clear()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
 
-__all__ = ["BatchResult", "DIVERGENCE_REASONS", "Episode", "simulate"]
+__all__ = ["Batch", "BatchResult", "DIVERGENCE_REASONS", "Episode", "simulate"]
