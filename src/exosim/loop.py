@@ -215,7 +215,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
                 break
             for j in range(ndof):
                 accumulate(acc_i, j, q[j] - out[j, OUT.q_desired], out[j, OUT.tau_hat] - tau_human[j],
-                           applied[j] - gravity[j], saturated[j], out[j, OUT.stable], breach[j])
+                           applied[j] - gravity[j], saturated[j], out[j, OUT.stable], breach[j], out[j, OUT.tau_hat])
                 if record:
                     traces[i, k, j, T.q], traces[i, k, j, T.qd] = q[j], qd[j]
                     traces[i, k, j, T.q_reference], traces[i, k, j, T.q_reference_dot] = ref[j, 0], ref[j, 1]

@@ -18,14 +18,17 @@ import numpy as np
 from exosim.layout import fields
 
 
-ACC = fields("position", "torque", "control", "saturated", "stable", "count", "range", "speed", "interaction")
+ACC = fields("position", "torque", "control", "saturated", "stable", "count", "range", "speed", "interaction",
+             "estimate")
 """Columns of the running sums (nbatch, ndof, len(ACC)) the loop accumulates."""
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def accumulate(acc, j, position_error, torque_error, control, saturated, stable, breach):
-    """Add one tick of joint j to its sums acc (ndof, len(ACC))."""
+def accumulate(acc, j, position_error, torque_error, control, saturated, stable, breach, estimate):
+    """Add one tick of joint j to its sums acc (ndof, len(ACC)); `estimate` is the controller's
+    human-torque estimate (its sum of magnitudes: the interaction the device feels)."""
     acc[j, ACC.position] += abs(position_error)
+    acc[j, ACC.estimate] += abs(estimate)
     acc[j, ACC.torque] += abs(torque_error)
     acc[j, ACC.control] += abs(control)
     acc[j, ACC.saturated] += 1.0 if saturated else 0.0

@@ -363,15 +363,17 @@ class Batch:
         self.status[i, STATUS.diverged_step] = -1
         self.status[i, STATUS.stop_step] = -1
 
-    def restart(self, rows: Sequence[int], episodes: Sequence[Episode]) -> None:
-        """Start `episodes` afresh in `rows` at the current tick (their own time starts at 0).
-        They must be of the kinds the batch was made with (same controller and exercise kinds)."""
+    def restart(self, rows: Sequence[int], episodes: Sequence[Episode], start: int | None = None) -> None:
+        """Start `episodes` afresh in `rows` at batch tick `start` (default: the current one; their
+        own time starts at 0 there, and they wait until then). They must be of the kinds the batch
+        was made with (same controller and exercise kinds)."""
+        start = self.k if start is None else int(start)
+        if start < self.k:
+            raise ConfigError(f"cannot restart episodes in the past (tick {start} < {self.k})")
         prepared = _prepare(episodes, self.dt)
         for i, p in zip(rows, prepared):
-            if p.nstep + self.k > np.iinfo(np.int64).max // 2:
-                raise ConfigError("episode too long")
             self.prepared[i] = p
-            self._pack_row(int(i), p, start=self.k)
+            self._pack_row(int(i), p, start=start)
             self.noise_source.reseed(int(i), p.episode.faults)
 
     def advance(self, k1: int, progress: Callable[[int], None] | None = None) -> None:

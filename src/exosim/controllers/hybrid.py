@@ -165,8 +165,9 @@ class ControllerConfig:
 
 P = fields("kp", "kd", "phi00", "phi01", "phi10", "phi11", "gamma0", "gamma1", "ka", "l1", "l2", "l3",
            "d_fixed", "k_fixed", "rls_p", "rls_q", "d_max", "k_max", "d_rate", "k_rate",
-           "coupled", "period", "impedance_steps")
-"""Parameter columns, per joint (the last three are per episode, repeated at every joint)."""
+           "coupled", "period", "impedance_steps", "tau_extra")
+"""Parameter columns, per joint (coupled, period, impedance_steps are per episode, repeated at every
+joint; tau_extra, Nm, is added to the command: 0 unless an agent sets it, exosim.env)."""
 S = fields("z1", "z2", "z3", "xd", "vd", "d_hat", "k_hat", "b11", "b12", "b22", "accel_in", "prev_d", "prev_k")
 """State columns: the ESO's z, the admittance's theta_d and theta_d', the projected RLS estimate
 (D_hat, K_hat, in use) and its information matrix, the ESO's next input, the last impedance."""
@@ -254,7 +255,7 @@ def _hybrid_step(k, dt, meas, ref, gravity, mass, params, state, out, signals, a
                 tau_imp = 0.0
         else:
             tau_imp = impedance_torque(e, e_dot, damping, stiffness)  # Eq. 32
-        out[j, OUT.command] = tau_pd + tau_imp - tau_hat + gravity[j]  # Eq. 10 plus tau_G
+        out[j, OUT.command] = tau_pd + tau_imp - tau_hat + gravity[j] + params[j, P.tau_extra]  # Eq. 10 + tau_G
         out[j, OUT.tau_hat] = tau_hat
         out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = theta_d, theta_d_dot
         # control.impedance.stability_condition (Section 4.4), with M_ii

@@ -1,0 +1,280 @@
+"""The batched environment behind exosim.env's Gymnasium and dm_env interfaces.
+
+`ExoBatch` holds N episodes in one `simulate.Batch` of the compiled loop. An agent acts every
+`1 / control_hz` s (default 100 Hz: 10 ticks of the 1 kHz loop, run inside the compiled loop
+between actions); its action is written into the controllers' parameter columns, so the loop
+never returns to Python within an agent step.
+
+Action modes (each action is in [-1, 1] per component, mapped linearly onto the bounds below; a
+value outside is clipped and counted in `info["clipped"]`):
+
+  impedance   [D_1..D_n, K_1..K_n]: the impedance damping (Nm s/rad) and stiffness (Nm/rad) per
+              joint, in [0, damping_max] and [0, stiffness_max] (HAIPC's own bounds: the paper's
+              Di, Ki scaled per joint). The agent replaces HAIPC's RLS: the episode runs the HIPC
+              stack (admittance, PD + G, ESO, series impedance) with D and K the agent's.
+  torque      [tau_1..tau_n]: an additive motor torque, Nm, in [-torque_max_nm, torque_max_nm],
+              on top of the configured controller (HAIPC by default: PD + G and the rest).
+  admittance  [Ma_1..Ma_n, Da_1..Da_n, Ka_1..Ka_n]: the admittance's virtual mass (kg m^2),
+              damping (Nm s/rad) and stiffness (Nm/rad) per joint (Eq. 14), in the ranges of
+              `ADMITTANCE_BOUNDS`; discretized exactly (ZOH) each time they change.
+
+Observations (float32, per joint then the phase): what the device measures (angles and speeds
+after the sensing faults), the ESO's interaction-torque estimate, the reference and its speed,
+then the exercise's phase t / duration in [0, 1]; with `privileged=True` also the true human
+torque per joint (what a real device cannot measure).
+
+Reward of an agent step, averaged over its ticks (terms in `info["reward_terms"]`):
+
+  - w_tracking    * sum_j |theta - theta_d|  in degrees  (the Tables' position error)
+  - w_effort      * sum_j |tau - tau_G|      in Nm       (the Tables' control torque)
+  - w_interaction * sum_j |tau_hat|          in Nm       (the interaction the device feels)
+  - w_safety      * (breaching joints)                   (the supervisor's breaches)
+
+An episode terminates when it diverges or the supervisor stops it (`info["termination"]` says
+which) and is truncated at the exercise's end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from exosim.arm import PAPER_MODEL, load_arm
+from exosim.config import apply_overrides
+from exosim.control.admittance import zoh_transition
+from exosim.controllers import ControllerConfig, ControllerKind
+from exosim.controllers.hybrid import P as HP
+from exosim.errors import ConfigError
+from exosim.faults import FaultConfig
+from exosim.loop import LAST, STATUS
+from exosim.metrics import ACC
+from exosim.safety import SafetyConfig, SafetyMode
+from exosim.scenarios import ScenarioName, paper_scenario
+from exosim.simulate import Batch, Episode
+
+ACTIONS = ("impedance", "torque", "admittance")
+ADMITTANCE_BOUNDS = {"mass": (0.2, 5.0), "damping": (0.5, 30.0), "stiffness": (1.0, 50.0)}
+"""Ranges of the admittance action: kg m^2, Nm s/rad, Nm/rad (the paper's 1, 6.3, 10 inside)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """An environment's configuration: the same vocabulary as `exosim run` and sweeps.
+
+    Attributes:
+      scenario: "isotonic" or "active-assistive".
+      controller: the stack the agent acts on: "haipc", "hipc" or "hipcsw" (action "impedance"
+        always runs the HIPC stack: the agent's D, K replace RLS or the fixed values).
+      action: one of ACTIONS.
+      model: an MJCF path (default: the paper's arm).
+      control_hz: the agent's rate; 1000 must be a multiple of it.
+      settings: `--set` keys and values (controller fields, scenario.*, faults.*).
+      safety: the supervisor's mode ("stop", "monitor", "off").
+      privileged: observe the true human torque too.
+      torque_max_nm: the torque action's bound.
+      w_tracking, w_effort, w_interaction, w_safety: the reward's weights.
+    """
+
+    scenario: str = "active-assistive"
+    controller: str = "haipc"
+    action: str = "impedance"
+    model: str | None = None
+    control_hz: float = 100.0
+    settings: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    safety: str = "stop"
+    privileged: bool = False
+    torque_max_nm: float = 5.0
+    w_tracking: float = 1.0
+    w_effort: float = 0.05
+    w_interaction: float = 0.05
+    w_safety: float = 10.0
+
+    def validate(self) -> None:
+        ScenarioName.parse(self.scenario)
+        ControllerKind.parse(self.controller)
+        SafetyMode.parse(self.safety)
+        if self.action not in ACTIONS:
+            raise ConfigError(f"action must be one of {', '.join(ACTIONS)}, got {self.action!r}")
+        ticks = 1000.0 / self.control_hz if self.control_hz > 0 else math.nan
+        if not (math.isfinite(ticks) and ticks >= 1 and abs(ticks - round(ticks)) < 1e-9):
+            raise ConfigError(f"control_hz must divide 1000 Hz (e.g. 100, 50, 1000), got {self.control_hz!r}")
+        for name in ("torque_max_nm", "w_tracking", "w_effort", "w_interaction", "w_safety"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ConfigError(f"{name} must be a non-negative number, got {v!r}")
+        if not isinstance(self.settings, Mapping):
+            raise ConfigError("settings must be a mapping of --set keys to values")
+
+    @property
+    def ticks_per_action(self) -> int:
+        return round(1000.0 / self.control_hz)
+
+
+def config_from_kwargs(kwargs: Mapping[str, Any]) -> EnvConfig:
+    """An EnvConfig from keyword arguments; unknown ones are an error naming them."""
+    known = {f.name for f in dataclasses.fields(EnvConfig)}
+    unknown = sorted(set(kwargs) - known)
+    if unknown:
+        raise ConfigError(f"unknown environment argument '{unknown[0]}' (known: {', '.join(sorted(known))})")
+    cfg = EnvConfig(**kwargs)
+    cfg.validate()
+    return cfg
+
+
+class ExoBatch:
+    """N environments as one batch of the compiled loop (see the module doc).
+
+    Arrays are (N, ...) throughout: `reset(seeds)` -> observations (N, nobs); `step(actions)`
+    -> observations, rewards (N,), terminated (N,), truncated (N,), infos.
+    """
+
+    def __init__(self, n: int, config: EnvConfig, nthread: int | None = None):
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ConfigError(f"the number of environments must be a positive integer, got {n!r}")
+        config.validate()
+        self.n, self.config, self.nthread = n, config, nthread
+        self.arm = load_arm(config.model or PAPER_MODEL, notify=lambda msg: None)
+        self.ndof = ndof = self.arm.ndof
+        kind = ControllerKind.HIPC if config.action == "impedance" else ControllerKind.parse(config.controller)
+        base = ControllerConfig(kind=kind)
+        controller, scenario, faults = apply_overrides(base, paper_scenario(config.scenario, ndof),
+                                                       dict(config.settings), "environment settings")
+        scenario.validate(ndof, self.arm.joint_names)
+        self.controller, self.scenario, self.faults = controller, scenario, faults
+        self.safety = SafetyConfig(mode=config.safety)
+        self.nstep = scenario.nstep(1e-3)
+        self.ticks = config.ticks_per_action
+        self.nobs = ndof * (6 if config.privileged else 5) + 1
+        self.naction = {"impedance": 2, "torque": 1, "admittance": 3}[config.action] * ndof
+        self.batch: Batch | None = None
+        self.done = np.ones(n, dtype=bool)
+
+    # -- the episodes ---------------------------------------------------------------------------
+
+    def episode(self, seed: int) -> Episode:
+        """The episode of an environment reset with `seed` (it seeds the random faults)."""
+        faults = dataclasses.replace(self.faults, seed=int(seed)) if self.faults.random else self.faults
+        return Episode(self.arm, self.scenario, self.controller, f"{self.scenario.name}/{self.config.action}",
+                       self.safety, faults)
+
+    def reset(self, seeds) -> np.ndarray:
+        """Start every environment afresh; seeds (N,) non-negative integers."""
+        seeds = self._seeds(seeds)
+        if self.batch is not None:
+            self.batch.close()
+        self.batch = Batch([self.episode(s) for s in seeds], record=False, nthread=self.nthread)
+        self._rows_started(np.arange(self.n), 0)
+        return self.observe()
+
+    def reset_rows(self, rows: np.ndarray, seeds, wait: bool = False) -> None:
+        """Start the environments `rows` afresh (the others go on); `wait`: they start after the
+        next agent step (which then leaves them at their first observation)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if rows.size:
+            start = self.batch.k + (self.ticks if wait else 0)
+            self.batch.restart(rows.tolist(), [self.episode(s) for s in self._seeds(seeds, rows.size)], start)
+            self._rows_started(rows, start)
+
+    def _seeds(self, seeds, n=None) -> list[int]:
+        n = self.n if n is None else n
+        seeds = np.atleast_1d(np.asarray(seeds))
+        if seeds.shape != (n,) or not np.issubdtype(seeds.dtype, np.integer) or np.any(seeds < 0):
+            raise ConfigError(f"seeds must be {n} non-negative integers, got {seeds.tolist()}")
+        return [int(s) for s in seeds]
+
+    def _rows_started(self, rows, start: int) -> None:
+        b = self.batch
+        self.done[rows] = False
+        self._start_tick = getattr(self, "_start_tick", np.zeros(self.n, dtype=np.int64))
+        self._start_tick[rows] = start
+        self._acc_before = getattr(self, "_acc_before", np.zeros_like(b.acc))
+        self._acc_before[rows] = b.acc[rows]
+        self._nominal = getattr(self, "_nominal", b.cparams.copy())
+        self._nominal[rows] = b.cparams[rows]
+
+    # -- one agent step -------------------------------------------------------------------------
+
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        if self.batch is None:
+            raise ConfigError("call reset() before step()")
+        if np.any(self.done):
+            raise ConfigError("an environment has terminated or been truncated: call reset() before stepping it again")
+        actions = np.asarray(actions, dtype=float)
+        if actions.shape != (self.n, self.naction):
+            raise ConfigError(f"actions must have shape ({self.n}, {self.naction}) for action "
+                              f"'{self.config.action}', got {actions.shape}")
+        if not np.all(np.isfinite(actions)):
+            raise ConfigError("actions must be finite (a NaN or infinite action was given)")
+        clipped = np.sum((actions < -1.0) | (actions > 1.0), axis=1)
+        self._apply(np.clip(actions, -1.0, 1.0))
+        b = self.batch
+        before = b.acc.copy()
+        b.advance(b.k + self.ticks)
+        delta = b.acc - before
+        ticks = np.maximum(delta[:, 0, ACC.count], 1.0)
+        terms = {
+            "tracking_deg": np.degrees(delta[..., ACC.position].sum(axis=1)) / ticks,
+            "effort_nm": delta[..., ACC.control].sum(axis=1) / ticks,
+            "interaction_nm": delta[..., ACC.estimate].sum(axis=1) / ticks,
+            "safety_breaches": (delta[..., ACC.range] + delta[..., ACC.speed] + delta[..., ACC.interaction]).sum(axis=1) / ticks,
+        }
+        c = self.config
+        reward = -(c.w_tracking * terms["tracking_deg"] + c.w_effort * terms["effort_nm"]
+                   + c.w_interaction * terms["interaction_nm"] + c.w_safety * terms["safety_breaches"])
+        diverged = b.status[:, STATUS.diverged] != 0
+        stopped = b.status[:, STATUS.stop_step] >= 0
+        terminated = diverged | stopped
+        truncated = ~terminated & (b.k - self._start_tick >= self.nstep)
+        self.done = terminated | truncated
+        termination = np.where(diverged, "diverged", np.where(stopped, "safety_stop", ""))
+        info = {"reward_terms": terms, "clipped": clipped, "termination": termination,
+                "time_s": (b.k - self._start_tick) * 1e-3}
+        return self.observe(), reward, terminated, truncated, info
+
+    def _apply(self, a: np.ndarray) -> None:
+        """Write the actions (N, naction) in [-1, 1] into the controllers' parameter columns."""
+        p, nominal, ndof = self.batch.cparams, self._nominal, self.ndof
+        u = 0.5 * (a + 1.0)  # [0, 1]
+        if self.config.action == "impedance":
+            p[:, :, HP.d_fixed] = u[:, :ndof] * nominal[:, :, HP.d_max]
+            p[:, :, HP.k_fixed] = u[:, ndof:] * nominal[:, :, HP.k_max]
+        elif self.config.action == "torque":
+            p[:, :, HP.tau_extra] = a * self.config.torque_max_nm
+        else:
+            (m_lo, m_hi), (d_lo, d_hi), (k_lo, k_hi) = (ADMITTANCE_BOUNDS[x] for x in ("mass", "damping", "stiffness"))
+            ma = m_lo + u[:, :ndof] * (m_hi - m_lo)
+            da = d_lo + u[:, ndof:2 * ndof] * (d_hi - d_lo)
+            ka = k_lo + u[:, 2 * ndof:] * (k_hi - k_lo)
+            for name, value in zoh_transition(ma, da, ka, 1e-3).items():
+                p[:, :, getattr(HP, name)] = value
+            p[:, :, HP.ka] = ka
+
+    def observe(self) -> np.ndarray:
+        b, ndof = self.batch, self.ndof
+        meas, last = b.sensor_last, b.last
+        parts = [meas[:, :, 0], meas[:, :, 1], last[:, :, LAST.tau_hat], last[:, :, LAST.q_reference],
+                 last[:, :, LAST.q_reference_dot]]
+        if self.config.privileged:
+            parts.append(last[:, :, LAST.tau_human])
+        phase = np.clip((b.k - self._start_tick) / self.nstep, 0.0, 1.0)[:, None]  # 0 while waiting
+        return np.concatenate([x.reshape(self.n, ndof) for x in parts] + [phase], axis=1).astype(np.float32)
+
+    def close(self) -> None:
+        if self.batch is not None:
+            self.batch.close()
+            self.batch = None
+
+
+def observation_names(ndof_names, privileged: bool) -> list[str]:
+    """What each observation component is, in order."""
+    groups = ["theta_rad", "theta_dot_rad_s", "tau_hat_nm", "theta_r_rad", "theta_r_dot_rad_s"]
+    if privileged:
+        groups.append("tau_human_nm")
+    return [f"{g}:{j}" for g in groups for j in ndof_names] + ["phase"]
+
+
+__all__ = ["ACTIONS", "ADMITTANCE_BOUNDS", "EnvConfig", "ExoBatch", "FaultConfig", "config_from_kwargs",
+           "observation_names"]

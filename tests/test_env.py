@@ -1,0 +1,143 @@
+"""The learning environment: Gymnasium's and dm_env's own checkers, batched == alone, seeds,
+bad actions, and each action mode changing what it says it changes."""
+
+import unittest
+
+import gymnasium
+import numpy as np
+import pytest
+from dm_env import test_utils as dm_test_utils
+from gymnasium.utils.env_checker import check_env
+
+import exosim.env
+from exosim.env.core import ExoBatch, config_from_kwargs
+from exosim.errors import ConfigError
+
+SHORT = {"settings": {"scenario.duration_s": 0.5}}
+
+
+@pytest.mark.filterwarnings("ignore:.*Box observation space:UserWarning")
+@pytest.mark.parametrize("action", exosim.env.ACTIONS)
+def test_gymnasium_checker_passes_for_every_action_mode(action):
+    env = gymnasium.make(exosim.env.ENV_ID, action=action, **SHORT)
+    check_env(env.unwrapped)
+    env.close()
+
+
+class DmEnvTest(dm_test_utils.EnvironmentTestMixin, unittest.TestCase):
+    """dm_env's own test-suite helper."""
+
+    def make_object_under_test(self):
+        return exosim.env.DmEnv(action="impedance", seed=0, settings={"scenario.duration_s": 0.2})
+
+
+def _rollout(env, seed, actions):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append(np.concatenate([obs, [r]]))
+        if np.any(term) or np.any(trunc):
+            break
+    return np.array(out, dtype=object)
+
+
+def test_a_copy_of_the_vector_env_equals_the_env_alone_bit_for_bit():
+    kw = dict(action="torque", settings={"scenario.duration_s": 0.3, "faults.encoder_noise_rad": 1e-4})
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (30, 3, 2))
+    vec = exosim.env.make_vector(3, **kw)
+    obs, _ = vec.reset(seed=10)
+    alone = [gymnasium.make(exosim.env.ENV_ID, **kw).unwrapped for _ in range(3)]
+    single_obs = [e.reset(seed=10 + i)[0] for i, e in enumerate(alone)]
+    np.testing.assert_array_equal(obs, np.stack(single_obs))
+    for a in actions:
+        obs, r, term, trunc, _ = vec.step(a)
+        for i, e in enumerate(alone):
+            o, ri, *_ = e.step(a[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert r[i] == ri
+
+
+def test_same_seed_same_episode_and_noise_follows_the_seed():
+    kw = dict(action="impedance", settings={"scenario.duration_s": 0.3, "faults.encoder_noise_rad": 1e-3})
+    env = gymnasium.make(exosim.env.ENV_ID, **kw).unwrapped
+    a = np.zeros((30, 4))
+    one, two, other = _rollout(env, 5, a), _rollout(env, 5, a), _rollout(env, 6, a)
+    assert all(np.array_equal(x, y) for x, y in zip(one, two))
+    assert not all(np.array_equal(x, y) for x, y in zip(one, other))
+
+
+def test_vector_env_autoresets_on_the_next_step():
+    vec = exosim.env.make_vector(2, action="torque", settings={"scenario.duration_s": 0.05})
+    vec.reset(seed=0)
+    done_at = None
+    for t in range(8):
+        obs, r, term, trunc, _ = vec.step(np.zeros((2, 2)))
+        if trunc.all() and done_at is None:
+            done_at = t
+        elif done_at is not None:
+            assert t == done_at + 1 and not trunc.any() and np.all(r == 0.0)
+            assert np.all(obs[:, -1] == 0.0)  # the phase of a fresh episode
+            break
+    assert done_at == 4  # 50 ms at 100 Hz: five agent steps
+
+
+def test_impedance_action_sets_d_and_k_and_torque_action_adds_torque():
+    core = ExoBatch(2, config_from_kwargs({"action": "impedance", **SHORT}), nthread=1)
+    core.reset([0, 1])
+    core.step(np.array([[-1.0, -1.0, -1.0, -1.0], [1.0, 1.0, 1.0, 1.0]]))
+    from exosim.controllers.hybrid import P
+    p = core.batch.cparams
+    assert p[0, :, P.k_fixed].tolist() == [0.0, 0.0]
+    np.testing.assert_array_equal(p[1, :, P.k_fixed], p[1, :, P.k_max])
+    torque = ExoBatch(1, config_from_kwargs({"action": "torque", "torque_max_nm": 4.0, **SHORT}), nthread=1)
+    torque.reset([0])
+    torque.step(np.array([[0.5, -0.25]]))
+    np.testing.assert_array_equal(torque.batch.cparams[0, :, P.tau_extra], [2.0, -1.0])
+
+
+def test_admittance_action_changes_the_discretization():
+    from exosim.control.admittance import zoh_transition
+    from exosim.controllers.hybrid import P
+    core = ExoBatch(1, config_from_kwargs({"action": "admittance", **SHORT}), nthread=1)
+    core.reset([0])
+    core.step(np.zeros((1, 6)))  # the middle of each range
+    want = zoh_transition(2.6, 15.25, 25.5, 1e-3)
+    np.testing.assert_allclose(core.batch.cparams[0, :, P.phi01], want["phi01"], rtol=1e-14)
+    assert core.batch.cparams[0, 0, P.ka] == 25.5
+
+
+def test_bad_actions_and_a_step_after_the_end():
+    env = gymnasium.make(exosim.env.ENV_ID, action="torque", settings={"scenario.duration_s": 0.02}).unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ConfigError, match=r"actions must have shape \(1, 2\)"):
+        env.step(np.zeros(3))
+    with pytest.raises(ConfigError, match="finite"):
+        env.step(np.array([np.nan, 0.0]))
+    _, _, _, _, info = env.step(np.array([3.0, 0.0]))
+    assert info["clipped"] == 1
+    _, _, _, trunc, _ = env.step(np.zeros(2))
+    assert trunc
+    with pytest.raises(ConfigError, match="call reset"):
+        env.step(np.zeros(2))
+
+
+def test_bad_environment_arguments():
+    with pytest.raises(ConfigError, match="unknown environment argument 'actoin'"):
+        gymnasium.make(exosim.env.ENV_ID, actoin="torque")
+    with pytest.raises(ConfigError, match="action must be one of"):
+        exosim.env.make_vector(2, action="fly")
+    with pytest.raises(ConfigError, match="control_hz must divide"):
+        exosim.env.DmEnv(control_hz=300)
+
+
+def test_a_divergence_terminates_and_says_so():
+    env = gymnasium.make(exosim.env.ENV_ID, action="torque",
+                         settings={"scenario.duration_s": 1.0, "faults.nan_state_at_s": 0.105}).unwrapped
+    env.reset(seed=0)
+    for t in range(100):
+        _, _, term, trunc, info = env.step(np.zeros(2))
+        if term or trunc:
+            break
+    assert term and not trunc and t == 10 and info["termination"] == "diverged"
