@@ -11,7 +11,11 @@ decide the figure:
                                     same batch size
   (c) single_episode_s              one 20 s HAIPC episode alone (a batch of one), whole call
   (d) bare_step_loop_s              a bare Python loop of 20 000 `mujoco.mj_step` calls
-  closed_over_open = b / a,  single_over_bare = c / d
+  (e) env_steps_per_s_n1             exosim.env's agent steps per second, one environment, 100 Hz
+  (f) env_steps_per_s_n{N}           the same for N environments (one batch), counting every copy
+  closed_over_open = b / a,  single_over_bare = c / d,
+  env_over_closed = the environment's time per env-tick at N over the plain closed loop's on the
+                    same episodes (zero actions on HAIPC: the cost of stepping at 100 Hz)
 
 Compilation is excluded: a warm-up run precedes the timed ones.
 """
@@ -76,6 +80,20 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
         for _ in range(nsingle):
             mujoco.mj_step(m, dd)
 
+    from exosim.env.core import EnvConfig, ExoBatch
+    env_cfg = EnvConfig(scenario="isotonic", controller="haipc", action="torque",
+                        settings={"scenario.duration_s": closed_loop_ticks * 1e-3})
+    env_batch = ExoBatch(batch_size, env_cfg, nthread=nthread)
+    env_single = ExoBatch(1, env_cfg, nthread=1)
+    env_episodes = [env_batch.episode(s) for s in range(batch_size)]
+    nsteps = closed_loop_ticks // env_cfg.ticks_per_action
+
+    def env_run(core, n):
+        core.reset(list(range(n)))
+        zero = np.zeros((n, core.naction))
+        for _ in range(nsteps):
+            core.step(zero)
+
     rows = []
     with mujoco.rollout.Rollout(nthread=nthread) as pool:
         def open_loop():
@@ -87,8 +105,13 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
             b = _time(lambda: simulate(batch, record=False, nthread=nthread))
             c = _time(lambda: simulate(single, record=False, nthread=nthread))
             dd = _time(bare)
-            rows.append((a, b, c, dd))
-    a, b, c, dd = (np.array(col) for col in zip(*rows))
+            e1 = _time(lambda: env_run(env_single, 1))
+            en = _time(lambda: env_run(env_batch, batch_size))
+            plain = _time(lambda: simulate(env_episodes, record=False, nthread=nthread))
+            rows.append((a, b, c, dd, e1, en, plain))
+    env_batch.close()
+    env_single.close()
+    a, b, c, dd, e1, en, plain = (np.array(col) for col in zip(*rows))
     per_step = batch_size * closed_loop_ticks
     return {
         "open_loop_us_per_env_step": float(np.median(a)) / per_step * 1e6,
@@ -100,6 +123,10 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
         "closed_over_open_range": [float((b / a).min()), float((b / a).max())],
         "single_over_bare": float(np.median(c / dd)),
         "single_over_bare_range": [float((c / dd).min()), float((c / dd).max())],
+        "env_steps_per_s_n1": float(nsteps / np.median(e1)),
+        f"env_steps_per_s_n{batch_size}": float(batch_size * nsteps / np.median(en)),
+        "env_over_closed": float(np.median(en / plain)),
+        "env_over_closed_range": [float((en / plain).min()), float((en / plain).max())],
         "threads": nthread,
         "closed_loop_ticks": closed_loop_ticks,
         "repeats": repeats,
@@ -110,6 +137,8 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
 def format_bench(r: dict) -> str:
     lo, hi = r["closed_over_open_range"]
     slo, shi = r["single_over_bare_range"]
+    elo, ehi = r["env_over_closed_range"]
+    n = r["batch_size"]
     return "\n".join([
         f"exosim bench on {os.path.basename(r['model'])}, {r['threads']} threads, {r['repeats']} interleaved rounds (medians)",
         f"  (a) open-loop mujoco.rollout      {r['open_loop_us_per_env_step']:8.3f} us/env-step  (N={r['batch_size']})",
@@ -118,4 +147,7 @@ def format_bench(r: dict) -> str:
         f"  (d) bare Python mj_step loop      {r['bare_step_loop_s']:8.3f} s  (20 000 steps)",
         f"  closed_over_open = b/a = {r['closed_over_open']:.3f}  [{lo:.3f}, {hi:.3f}]   (target <= 1.5)",
         f"  single_over_bare = c/d = {r['single_over_bare']:.3f}  [{slo:.3f}, {shi:.3f}]   (target <= 5)",
+        f"  (e) exosim.env, 1 environment     {r['env_steps_per_s_n1']:10.0f} steps/s  (100 Hz actions)",
+        f"  (f) exosim.env, N={r['batch_size']:<5d}         {r[f'env_steps_per_s_n{n}']:10.0f} steps/s  (all copies)",
+        f"  env_over_closed        = {r['env_over_closed']:.3f}  [{elo:.3f}, {ehi:.3f}]   (target <= 1.3)",
     ])

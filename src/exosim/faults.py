@@ -95,14 +95,21 @@ class FaultNoise:
     def reseed(self, i: int, faults: FaultConfig) -> None:
         """Episode i starts afresh with these faults' generator (an environment's reset)."""
         self.generators[i] = np.random.default_rng(faults.seed) if faults.random else None
+        self._quiet = None
 
     def block(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        random = [(i, g) for i, g in enumerate(self.generators) if g is not None]
+        if not random:  # nothing drawn: the same zeros every block (read-only in the loop)
+            cached = getattr(self, "_quiet", None)
+            if cached is None or cached[0].shape[1] != n:
+                cached = self._quiet = (np.zeros((len(self.generators), n, self.ndof, 2)),
+                                        np.ones((len(self.generators), n)))
+            return cached
         noise = np.zeros((len(self.generators), n, self.ndof, 2))
         uniform = np.ones((len(self.generators), n))
-        for i, g in enumerate(self.generators):
-            if g is not None:
-                noise[i] = g.standard_normal((n, self.ndof, 2))
-                uniform[i] = g.random(n)
+        for i, g in random:
+            noise[i] = g.standard_normal((n, self.ndof, 2))
+            uniform[i] = g.random(n)
         return noise, uniform
 
 

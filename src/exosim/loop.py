@@ -37,7 +37,7 @@ from exosim.controllers.spec import COMMIT_SIGNATURE, OUT, STEP_SIGNATURE
 from exosim.faults import actuate, sense
 from exosim.layout import fields
 from exosim.metrics import accumulate
-from exosim.mj import STATE_SPEC, f64, mj_getState, mj_setState, mj_step, mj_step1, mj_step2
+from exosim.mj import STATE_SPEC, f64, f64_view, i64_view, mj_getState, mj_setState, mj_step, mj_step1, mj_step2
 from exosim.plugins import as_function
 from exosim.safety import breach_of, protective_torque
 from exosim.terms import terms_at
@@ -122,6 +122,18 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
     applied = np.empty(ndof)
     saturated = np.zeros(ndof, dtype=np.bool_)
     breach = np.zeros(ndof, dtype=np.int64)
+    enc, vel, res = np.empty(ndof), np.empty(ndof), np.empty(ndof)
+    g_plant, g_ctrl = np.empty(3), np.empty(3)
+    pj, pb, pq, pdof = (np.empty(ndof, np.int64), np.empty(ndof, np.int64), np.empty(ndof, np.int64),
+                        np.empty(ndof, np.int64))
+    cj, cb, cq, cdof = (np.empty(ndof, np.int64), np.empty(ndof, np.int64), np.empty(ndof, np.int64),
+                        np.empty(ndof, np.int64))
+    a_state, a_scratch, a_noise, a_uniform = state.ctypes.data, scratch.ctypes.data, noise.ctypes.data, uniform.ctypes.data
+    a_hist, a_slast, a_act, a_acc = sensor_hist.ctypes.data, sensor_last.ctypes.data, act_hist.ctypes.data, acc.ctypes.data
+    a_last, a_paddr, a_caddr = last.ctypes.data, plant_addr.ctypes.data, controller_addr.ctypes.data
+    a_cp, a_cs, a_rp, a_hp = cparams.ctypes.data, cstate.ctypes.data, rparams.ctypes.data, hparams.ctypes.data
+    a_rt, a_ht, a_jf, a_ji, a_sig = (rtables.ctypes.data, htables.ctypes.data, jf.ctypes.data, ji.ctypes.data,
+                                     sig_map.ctypes.data)
     full = np.empty(nv_max * nv_max)
     unit = np.empty(ndof * nv_max)
     solved = np.empty(ndof * nv_max)
@@ -130,34 +142,51 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
         nq, nv, nstate = ep[i, EP.nq], ep[i, EP.nv], ep[i, EP.nstate]
         split = ep[i, EP.split] != 0
         own = ep[i, EP.own_terms] != 0
-        ctrl = f64(ptr[i, PTR.ctrl], 1 + int(ji[i, :, JI.actuator].max()))
+        nact = 0
+        for j in range(ndof):
+            nact = max(nact, ji[i, j, JI.actuator] + 1)
+        ctrl = f64(ptr[i, PTR.ctrl], nact)
         qfrc = f64(ptr[i, PTR.qfrc_applied], nv)
-        g_plant = ef[i, EF.gravity_x:EF.gravity_z + 1].copy()
-        g_ctrl = ef[i, EF.controller_gravity_x:EF.controller_gravity_z + 1].copy()
-        pj, pb, pq, pdof = (ji[i, :, JI.joint].copy(), ji[i, :, JI.body].copy(), ji[i, :, JI.qpos].copy(),
-                            ji[i, :, JI.dof].copy())
-        cj, cb, cq, cdof = (ji[i, :, JI.controller_joint].copy(), ji[i, :, JI.controller_body].copy(),
-                            ji[i, :, JI.controller_qpos].copy(), ji[i, :, JI.controller_dof].copy())
+        for x in range(3):
+            g_plant[x] = ef[i, EF.gravity_x + x]
+            g_ctrl[x] = ef[i, EF.controller_gravity_x + x]
+        for j in range(ndof):
+            pj[j], pb[j], pq[j], pdof[j] = ji[i, j, JI.joint], ji[i, j, JI.body], ji[i, j, JI.qpos], ji[i, j, JI.dof]
+            cj[j], cb[j] = ji[i, j, JI.controller_joint], ji[i, j, JI.controller_body]
+            cq[j], cdof[j] = ji[i, j, JI.controller_qpos], ji[i, j, JI.controller_dof]
         rt = max(ep[i, EP.reference_table], 0)
         ht = max(ep[i, EP.human_table], 0)
         step, commit = _step(fn[i, FN.step], fn[i, FN.step_jit]), _commit(fn[i, FN.commit], fn[i, FN.commit_jit])
         reference = _reference(fn[i, FN.reference], fn[i, FN.reference_jit])
         human = _human(fn[i, FN.human], fn[i, FN.human_jit])
-        # Everything the tick loop passes around is this thread's own copy, made once per block and
-        # written back after it: a view of a batch array shares the array's reference count, and
-        # the counting on every use would have the threads fight over that one cache line.
-        row, new = state[i].copy(), scratch[i].copy()
+        # Every per-episode array is a view made from its raw address (no reference count): a
+        # normal view of a batch array shares the array's count, and counting on every use would
+        # have the threads fight over that one cache line (measured: 2 threads ran as fast as 1),
+        # while copies cost an allocation per episode and call (measured: +40 % at 10 ticks a call).
+        row = f64_view(a_state + i * state.strides[0], (state.shape[1],))
+        new = f64_view(a_scratch + i * scratch.strides[0], (scratch.shape[1],))
         row_addr, new_addr = row.ctypes.data, new.ctypes.data
-        noise_i, uniform_i = noise[i].copy(), uniform[i].copy()
-        enc, vel, res = (jf[i, :, JF.encoder_noise].copy(), jf[i, :, JF.velocity_noise].copy(),
-                         jf[i, :, JF.resolution].copy())
-        hist_i, last_i, act_i, acc_i = sensor_hist[i].copy(), sensor_last[i].copy(), act_hist[i].copy(), acc[i].copy()
-        final = last[i].copy()
+        noise_i = f64_view(a_noise + i * noise.strides[0], (noise.shape[1], ndof, 2))
+        uniform_i = f64_view(a_uniform + i * uniform.strides[0], (uniform.shape[1],))
+        hist_i = f64_view(a_hist + i * sensor_hist.strides[0], (sensor_hist.shape[1], ndof, 2))
+        last_i = f64_view(a_slast + i * sensor_last.strides[0], (ndof, 2))
+        act_i = f64_view(a_act + i * act_hist.strides[0], (act_hist.shape[1], ndof))
+        acc_i = f64_view(a_acc + i * acc.strides[0], (ndof, acc.shape[2]))
+        final = f64_view(a_last + i * last.strides[0], (ndof, last.shape[2]))
+        paddr = i64_view(a_paddr + i * plant_addr.strides[0], (plant_addr.shape[1],))
+        caddr = i64_view(a_caddr + i * controller_addr.strides[0], (controller_addr.shape[1],))
+        cp = f64_view(a_cp + i * cparams.strides[0], (ndof, cparams.shape[2]))
+        cs = f64_view(a_cs + i * cstate.strides[0], (ndof, cstate.shape[2]))
+        rp = f64_view(a_rp + i * rparams.strides[0], (ndof, rparams.shape[2]))
+        hp = f64_view(a_hp + i * hparams.strides[0], (ndof, hparams.shape[2]))
+        rtab = f64_view(a_rt + rt * rtables.strides[0], (rtables.shape[1], ndof, 2))
+        htab = f64_view(a_ht + ht * htables.strides[0], (htables.shape[1], ndof))
+        jf_i = f64_view(a_jf + i * jf.strides[0], (ndof, jf.shape[2]))
+        ji_i = i64_view(a_ji + i * ji.strides[0], (ndof, ji.shape[2]))
+        sig_i = i64_view(a_sig + i * sig_map.strides[0], (sig_map.shape[1],))
+        for j in range(ndof):
+            enc[j], vel[j], res[j] = jf_i[j, JF.encoder_noise], jf_i[j, JF.velocity_noise], jf_i[j, JF.resolution]
         start = ep[i, EP.start]
-        paddr, caddr = plant_addr[i].copy(), controller_addr[i].copy()
-        cp, cs, rp, hp = cparams[i].copy(), cstate[i].copy(), rparams[i].copy(), hparams[i].copy()
-        rtab, htab = rtables[rt].copy(), htables[ht].copy()
-        jf_i, ji_i, sig_i = jf[i].copy(), ji[i].copy(), sig_map[i].copy()
         dropout = ef[i, EF.dropout]
         sdelay, adelay, nan_control = ep[i, EP.sensor_delay], ep[i, EP.actuator_delay], ep[i, EP.nan_control]
         mode, episode_nstep, nan_state = ep[i, EP.safety], ep[i, EP.nstep], ep[i, EP.nan_state]
@@ -252,7 +281,3 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
                 break
             for x in range(nstate):
                 row[x] = new[x]
-        state[i] = row
-        cstate[i] = cs
-        sensor_hist[i], sensor_last[i], act_hist[i], acc[i] = hist_i, last_i, act_i, acc_i
-        last[i] = final

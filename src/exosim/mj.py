@@ -56,10 +56,33 @@ def _f64_pointer(typingctx, address):
     return sig, codegen
 
 
+@intrinsic
+def _i64_pointer(typingctx, address):
+    """An integer address as an int64*."""
+    sig = types.CPointer(types.int64)(types.intp)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.int64)))
+    return sig, codegen
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def f64(address, n):
     """A float64 array of n values at `address` (a field of an mjData or mjModel)."""
     return numba.carray(_f64_pointer(address), n)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def f64_view(address, shape):
+    """A C-contiguous float64 array of `shape` at `address`, without a reference count (the
+    memory belongs to an array the caller keeps alive)."""
+    return numba.carray(_f64_pointer(address), shape)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def i64_view(address, shape):
+    """A C-contiguous int64 array of `shape` at `address`, without a reference count."""
+    return numba.carray(_i64_pointer(address), shape)
 
 
 def address(array: np.ndarray) -> int:

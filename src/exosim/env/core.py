@@ -211,15 +211,15 @@ class ExoBatch:
         clipped = np.sum((actions < -1.0) | (actions > 1.0), axis=1)
         self._apply(np.clip(actions, -1.0, 1.0))
         b = self.batch
-        before = b.acc.copy()
+        before = b.acc.sum(axis=1)  # (N, len(ACC)): summed over joints
         b.advance(b.k + self.ticks)
-        delta = b.acc - before
-        ticks = np.maximum(delta[:, 0, ACC.count], 1.0)
+        delta = b.acc.sum(axis=1) - before
+        ticks = np.maximum(delta[:, ACC.count] / self.ndof, 1.0)
         terms = {
-            "tracking_deg": np.degrees(delta[..., ACC.position].sum(axis=1)) / ticks,
-            "effort_nm": delta[..., ACC.control].sum(axis=1) / ticks,
-            "interaction_nm": delta[..., ACC.estimate].sum(axis=1) / ticks,
-            "safety_breaches": (delta[..., ACC.range] + delta[..., ACC.speed] + delta[..., ACC.interaction]).sum(axis=1) / ticks,
+            "tracking_deg": np.degrees(delta[:, ACC.position]) / ticks,
+            "effort_nm": delta[:, ACC.control] / ticks,
+            "interaction_nm": delta[:, ACC.estimate] / ticks,
+            "safety_breaches": (delta[:, ACC.range] + delta[:, ACC.speed] + delta[:, ACC.interaction]) / ticks,
         }
         c = self.config
         reward = -(c.w_tracking * terms["tracking_deg"] + c.w_effort * terms["effort_nm"]
