@@ -11,6 +11,7 @@ import pytest
 
 from exosim.arm import PAPER_MODEL, arm_from_model, load_arm
 from exosim.controllers import ControllerConfig, ControllerKind, default_config, resolve
+from exosim.humans import HumanConfig
 from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
 from exosim.simulate import Episode, simulate
@@ -49,10 +50,11 @@ def _mixed_batch(arm):
     return [
         Episode(arm, _scen(), ControllerConfig(kind=ControllerKind.HAIPC), "a", MONITOR),
         Episode(heavy, _scen("active-assistive"), ControllerConfig(kind=ControllerKind.HIPC, kp=(500.0, 450.0)), "b", MONITOR),
-        Episode(arm, _scen("active-assistive", human_model="spring", human_intent_rad=(0.2, 0.1)),
-                ControllerConfig(kind=ControllerKind.HIPC_SW, switch_period_s=0.02), "c", MONITOR),
+        Episode(arm, _scen("active-assistive"), ControllerConfig(kind=ControllerKind.HIPC_SW, switch_period_s=0.02),
+                "c", MONITOR, human=HumanConfig(model="spring", intent_rad=(0.2, 0.1))),
         Episode(heavy, _scen(), default_config(user), "d", MONITOR),
-        Episode(arm, _scen(duration=1.2), ControllerConfig(observer_model="coupled"), "short", MONITOR),
+        Episode(arm, _scen(duration=1.2), ControllerConfig(observer_model="coupled"), "short", MONITOR,
+                human=HumanConfig(model="volitional", tremor_amplitude_nm=0.5, spasticity_gain_nm_s_per_rad=2.0)),
     ]
 
 

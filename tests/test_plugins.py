@@ -8,6 +8,7 @@ import pytest
 
 from exosim.controllers import ControllerConfig, default_config, resolve
 from exosim.errors import ConfigError
+from exosim.humans import HumanConfig
 from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
 from exosim.simulate import Episode, simulate
@@ -72,10 +73,10 @@ def test_bad_csv_files_name_file_row_and_column(arm, tmp_path, text, needle):
 def test_spring_human_depends_on_the_arms_state(arm):
     """In its window the spring person pulls toward the intended pose, capped at the window's torque;
     held away from it by a stiff controller the pull stays at the cap, followed it fades."""
-    base = dataclasses.replace(paper_scenario("isotonic"), duration_s=3.0, human_torque=(TorqueWindow(1.0, 3.0, 2.0),),
-                               human_model="spring", human_intent_rad=(1.2, 0.75),
-                               human_stiffness_nm_per_rad=20.0, human_damping_nm_s_per_rad=1.0)
-    r = simulate([Episode(arm, base, ControllerConfig(), "x", MONITOR)])
+    base = dataclasses.replace(paper_scenario("isotonic"), duration_s=3.0, human_torque=(TorqueWindow(1.0, 3.0, 2.0),))
+    person = HumanConfig(model="spring", intent_rad=(1.2, 0.75), spring_stiffness_nm_per_rad=20.0,
+                         spring_damping_nm_s_per_rad=1.0)
+    r = simulate([Episode(arm, base, ControllerConfig(), "x", MONITOR, human=person)])
     tau, q, qd = r.traces["tau_human"][0], r.traces["q"][0], r.traces["qd"][0]
     assert np.all(tau[:1000] == 0.0)
     want = np.clip(20.0 * (np.array([1.2, 0.75]) - q[1000:]) - 1.0 * qd[1000:], -2.0, 2.0)
@@ -85,9 +86,8 @@ def test_spring_human_depends_on_the_arms_state(arm):
 
 
 def test_spring_needs_an_intent(arm):
-    scen = dataclasses.replace(paper_scenario("isotonic"), human_model="spring")
-    with pytest.raises(ConfigError, match="human_intent_rad"):
-        simulate([Episode(arm, scen, ControllerConfig(), "x")])
+    with pytest.raises(ConfigError, match="human.intent_rad"):
+        simulate([Episode(arm, paper_scenario("isotonic"), ControllerConfig(), "x", human=HumanConfig(model="spring"))])
 
 
 def test_user_controller_from_a_file_runs_in_the_loop(arm):

@@ -26,6 +26,7 @@ import math
 import pathlib
 
 import mujoco
+import numpy as np
 
 from exosim.errors import ConfigError
 
@@ -188,3 +189,109 @@ def link_table(links: list[Link]) -> str:
     rows = [f"{'link':10s} {'length m':>9s} {'mass kg':>8s} {'CoM m':>7s} {'I_flex kg m2':>13s}"]
     rows += [f"{l.name:10s} {l.length_m:9.4f} {l.mass_kg:8.4f} {l.com_m:7.4f} {l.inertia_flexion:13.6f}" for l in links]
     return "\n".join(rows)
+
+
+# -- the coupled model: an exoskeleton strapped to a human arm by cuffs ---------------------------
+
+@dataclasses.dataclass(frozen=True)
+class CuffConfig:
+    """The straps between exoskeleton and arm (docs/human.md says where each default comes from).
+
+    Each cuff is two zero-rest-length springs (MuJoCo spatial tendons) between a site on the
+    exoskeleton's link and a site on the human segment, `width_m` apart along the segment: a
+    translational stiffness of `stiffness_n_per_m` in every direction and a rotational one of
+    stiffness * width^2 / 4 about the axes across the segment.
+    """
+
+    stiffness_n_per_m: float = 4500.0        # Schiebl et al. 2025: 4.5 N/mm perpendicular to the arm
+    damping_n_s_per_m: float = 40.0          # exosim's choice: damping ratio ~0.3 of a 1.5 kg segment
+    width_m: float = 0.10                    # with 4500 N/m: 11.3 Nm/rad (Schiebl: ~0.2 Nm/deg)
+    positions: tuple[float, ...] = (0.5, 0.5)   # along the upper arm, the forearm (fraction of length)
+    misalignment_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)  # human shoulder centre - exo axis
+
+
+EXO_ARMATURE_KG_M2 = (0.10, 0.07, 0.01)
+"""The reflected inertia of each exoskeleton drive (rotor inertia x gear ratio^2), exosim's
+choice: e.g. a 1e-5 kg m^2 rotor behind a 100:1 gear reflects 0.1 kg m^2. Without it the light
+links alone sit behind the compliant cuffs at high frequency and the paper's Kd makes the 1 kHz
+loop unstable (Kd h / I_link = 17 at the elbow); docs/human.md."""
+
+
+def coupled_links(height_m, mass_kg, sex="male", dof=2, exo_link_mass_kg=DEFAULT_EXO_LINK_MASS_KG):
+    """(exoskeleton links, human segments) of a coupled model: the rods alone, the limb alone."""
+    human = arm_links(height_m, mass_kg, sex, dof, (0.0, 0.0, 0.0))
+    exo = []
+    for link, m in zip(human, exo_link_mass_kg):
+        length = link.length_m
+        exo.append(Link(link.name, length, m, length / 2, m * length**2 / 12, m * length**2 / 12, 1e-6 * max(m, 1e-3)))
+    return exo, human
+
+
+def _check_cuffs(cuffs: CuffConfig, human: list[Link]) -> None:
+    k, b, w = cuffs.stiffness_n_per_m, cuffs.damping_n_s_per_m, cuffs.width_m
+    for name, v in (("--cuff-stiffness", k), ("cuff damping", b), ("cuff width", w)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ConfigError(f"{name} must be a positive number, got {v!r}")
+    if len(cuffs.positions) != 2 or not all(0.1 <= p <= 0.9 for p in cuffs.positions):
+        raise ConfigError(f"cuff positions must be 2 fractions of the segment in [0.1, 0.9], got {cuffs.positions}")
+    mis = np.asarray(cuffs.misalignment_mm, dtype=float)
+    if mis.shape != (3,) or not np.all(np.isfinite(mis)):
+        raise ConfigError(f"--misalignment-mm must be 3 finite numbers X,Y,Z, got {cuffs.misalignment_mm}")
+    limit = 1000 * min(link.length_m for link in human[:2]) * 0.25
+    if np.linalg.norm(mis) > limit:
+        raise ConfigError(f"--misalignment-mm of {np.linalg.norm(mis):.0f} mm puts the cuffs outside the segments "
+                          f"(at most a quarter of the shortest segment, {limit:.0f} mm)")
+    for j, (p, link) in enumerate(zip(cuffs.positions, human)):
+        if w / 2 > min(p, 1 - p) * link.length_m:
+            raise ConfigError(f"cuff width {w:g} m does not fit on the {link.name} at {p:g} of its length")
+
+
+def build_coupled_spec(exo: list[Link], human: list[Link], cuffs: CuffConfig, armature=EXO_ARMATURE_KG_M2,
+                       name: str = "coupled_arm") -> mujoco.MjSpec:
+    """An MjSpec of the exoskeleton (motorized hinges) and the human arm (passive hinges
+    human_<joint>) as two kinematic trees anchored at the shoulder, joined only by the cuffs'
+    springs; force and torque sensors at each cuff (on a massless cuff body fixed to the segment)."""
+    _check_cuffs(cuffs, human)
+    spec = build_spec(exo, name=name)
+    mis = np.asarray(cuffs.misalignment_mm, dtype=float) / 1000.0
+    # the exoskeleton's drives: reflected rotor inertia
+    for j, jname in enumerate(JOINTS[:len(exo)]):
+        spec.joint(jname).armature = float(armature[j])
+    parent, pos = spec.worldbody, list(mis)
+    radius = {"upper_arm": 0.045, "forearm": 0.035, "hand": 0.025}
+    geom = dict(contype=0, conaffinity=0, density=0, group=1)
+    for j, link in enumerate(human):
+        body = parent.add_body(name=f"human_{link.name}", pos=pos)
+        lo, hi = (math.radians(v) for v in RANGES_DEG[j])
+        body.add_joint(name=f"human_{JOINTS[j]}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0], range=[lo, hi],
+                       limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+        body.explicitinertial = True
+        body.mass = link.mass_kg
+        body.ipos = [link.com_m, 0.0, 0.0]
+        body.inertia = [link.inertia_longitudinal, link.inertia_flexion, link.inertia_sagittal]
+        body.add_geom(name=f"human_{link.name}_limb", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                      fromto=[0.02, 0.03, 0, max(0.021, link.length_m - 0.02), 0.03, 0],
+                      size=[radius[link.name], 0, 0], material="limb", **geom)
+        if j < len(cuffs.positions):
+            c = cuffs.positions[j] * link.length_m
+            cuff_name = f"{link.name}_cuff"
+            cuff = body.add_body(name=cuff_name, pos=[c, 0.0, 0.0])
+            cuff.add_site(name=cuff_name, pos=[0, 0, 0])
+            cuff.add_geom(name=f"{cuff_name}_band", type=mujoco.mjtGeom.mjGEOM_BOX,
+                          size=[cuffs.width_m / 2, 0.05, radius[link.name] + 0.01], rgba=[0.2, 0.4, 0.8, 0.35], **geom)
+            exo_body = spec.body(link.name)
+            for side, dx in (("a", -cuffs.width_m / 2), ("b", cuffs.width_m / 2)):
+                cuff.add_site(name=f"{cuff_name}_{side}", pos=[dx, 0, 0])
+                # the exoskeleton's strap point sits where the human's is when aligned
+                exo_body.add_site(name=f"{link.name}_strap_{side}", pos=[c + dx, 0, 0])
+                t = spec.add_tendon(name=f"{cuff_name}_{side}", stiffness=cuffs.stiffness_n_per_m / 2,
+                                    damping=cuffs.damping_n_s_per_m / 2, springlength=[0.0, 0.0])
+                t.wrap_site(f"{link.name}_strap_{side}")
+                t.wrap_site(f"{cuff_name}_{side}")
+            spec.add_sensor(name=f"{cuff_name}_force", type=mujoco.mjtSensor.mjSENS_FORCE,
+                            objtype=mujoco.mjtObj.mjOBJ_SITE, objname=cuff_name)
+            spec.add_sensor(name=f"{cuff_name}_torque", type=mujoco.mjtSensor.mjSENS_TORQUE,
+                            objtype=mujoco.mjtObj.mjOBJ_SITE, objname=cuff_name)
+        parent, pos = body, [link.length_m, 0.0, 0.0]
+    return spec
+

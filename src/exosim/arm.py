@@ -67,6 +67,17 @@ class JointMap:
                    qpos=model.jnt_qposadr[ids].astype(np.int64), dof=model.jnt_dofadr[ids].astype(np.int64))
 
 
+@dataclasses.dataclass(frozen=True)
+class Cuff:
+    """A strap: its name, the sensordata addresses of its force and torque sensors (3 each, in the
+    cuff site's frame: x along the segment), its site id."""
+
+    name: str
+    force_adr: int
+    torque_adr: int
+    site: int
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Arm:
     """A validated arm model.
@@ -83,6 +94,12 @@ class Arm:
       joint_ranges: (ndof, 2) mechanical range of each joint, rad.
       rest_mass_matrix: (ndof, ndof) M at qpos0 over the controller's joints, kg m^2 (sets the
         ESO's w_c and the default gains).
+      human_joints: in a coupled model (exosim.anthropometry.build_coupled_spec), the human arm's
+        passive joints `human_<joint>`, one per controller joint (the human's torque acts there);
+        None: the human acts at the controller's joints (a lumped arm).
+      cuffs: (Cuff, ...) the straps with their force and torque sensors.
+      controller_model_path: the nominal model the file names for its controller
+        (`<custom><text name="exosim_controller_model">`), or None.
     """
 
     path: pathlib.Path
@@ -95,6 +112,9 @@ class Arm:
     torque_limits: np.ndarray
     joint_ranges: np.ndarray
     rest_mass_matrix: np.ndarray
+    human_joints: JointMap | None = None
+    cuffs: tuple = ()
+    controller_model_path: pathlib.Path | None = None
 
     @property
     def ndof(self) -> int:
@@ -249,6 +269,25 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
     arm = Arm(path=pathlib.Path(path), model=model, joint_names=names, joints=joints, passive_joints=passive,
               actuator_of_joint=actuator_of_joint, gear=gear, torque_limits=torque_limits,
               joint_ranges=ranges, rest_mass_matrix=np.zeros((len(names), len(names))))
+    human = None
+    if all(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"human_{n}") >= 0 for n in names):
+        human = JointMap.by_name(model, tuple(f"human_{n}" for n in names), path)
+    cuffs = []
+    for sid in range(model.nsensor):
+        sname = _name(model, mujoco.mjtObj.mjOBJ_SENSOR, sid)
+        if sname.endswith("_cuff_force") and model.sensor_type[sid] == mujoco.mjtSensor.mjSENS_FORCE:
+            cuff = sname[:-len("_force")]
+            tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, cuff + "_torque")
+            if tid < 0:
+                raise ModelError(f"{path}: cuff '{cuff}' has a force sensor but no '{cuff}_torque' sensor")
+            cuffs.append(Cuff(cuff, int(model.sensor_adr[sid]), int(model.sensor_adr[tid]), int(model.sensor_objid[sid])))
+    nominal_path = None
+    tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXT, "exosim_controller_model")
+    if tid >= 0:
+        adr = model.text_adr[tid]
+        text = bytes(model.text_data[adr:adr + model.text_size[tid] - 1]).decode()
+        nominal_path = (pathlib.Path(path).parent / text).resolve()
+    arm = dataclasses.replace(arm, human_joints=human, cuffs=tuple(cuffs), controller_model_path=nominal_path)
     rest = arm.terms(model.qpos0[joints.qpos][None])[1][0]
     cond = np.linalg.cond(rest) if np.all(np.isfinite(rest)) else np.inf
     if not cond < 1e10:

@@ -58,12 +58,14 @@ def _apply_settings(settings: list[str], controller, scenario, *, ignore_control
     a key given for another one of the same command)."""
     from exosim.config import apply_overrides, check_key
 
+    from exosim.humans import HumanConfig
+
     values = _settings(settings)
     if ignore_controller_keys:
-        values = {k: v for k, v in values.items() if k.startswith(("scenario.", "faults."))}
+        values = {k: v for k, v in values.items() if k.startswith(("scenario.", "faults.", "human."))}
     for key in values:
         check_key(key, "--set", type(controller))
-    return apply_overrides(controller, scenario, values, "--set")
+    return apply_overrides(controller, scenario, values, "--set", human=HumanConfig())
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -77,8 +79,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                    help="PD gains from `exosim tune --out` (--kp/--kd override it)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a controller parameter (e.g. rls_forgetting=0.995), a scenario one "
-                        "(e.g. scenario.sine_period_s=10) or inject a fault (e.g. faults.sensor_delay_ticks=5); "
-                        "keys: src/exosim/config.py")
+                        "(e.g. scenario.sine_period_s=10), the person (e.g. human.model=volitional) or inject a "
+                        "fault (e.g. faults.sensor_delay_ticks=5); values are TOML; keys: README, --set keys")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout only")
     p.add_argument("--safety", default=None, metavar="MODE",
                    help="safety supervisor: stop (run's default), monitor (paper's default) or off")
@@ -206,10 +208,12 @@ def cmd_run(args) -> int:
     arm, nominal = _load_models(args)
     _check_rk4(arm)
     cfg = _base_config(args, arm.ndof, spec)
-    cfg, scenario, faults = _apply_settings(args.set, cfg, paper_scenario(scenario_name, arm.ndof))
+    cfg, scenario, faults, human = _apply_settings(args.set, cfg, paper_scenario(scenario_name, arm.ndof))
     from exosim.safety import SafetyConfig, SafetyMode
     mode = SafetyMode.parse(args.safety).name.lower() if args.safety else "stop"
-    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{spec.name}", SafetyConfig(mode=mode), faults, nominal)
+    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{spec.name}", SafetyConfig(mode=mode), faults, nominal,
+                 human)
+    human.validate(arm.ndof)
     if args.rerun is not None and args.rerun.suffix != ".rrd":
         raise ConfigError(f"--rerun takes a file name ending in .rrd, got '{args.rerun}'")
     scenario.validate(arm.ndof, arm.joint_names)
@@ -253,18 +257,18 @@ def cmd_paper(args) -> int:
     user_specs = [resolve(text) for text in args.controller]
     scenarios = []
     for name in ScenarioName:  # --set overrides apply to both exercises
-        cfg, scenario, faults = _apply_settings(args.set, base, paper_scenario(name, arm.ndof))
+        cfg, scenario, faults, human = _apply_settings(args.set, base, paper_scenario(name, arm.ndof))
         scenarios.append(scenario)
     from exosim.safety import SafetyConfig, SafetyMode
     mode = SafetyMode.parse(args.safety).name.lower() if args.safety else "monitor"
-    episodes = [dataclasses.replace(e, faults=faults, controller_model=nominal)
+    episodes = [dataclasses.replace(e, faults=faults, controller_model=nominal, human=human)
                 for e in comparison_episodes(arm, scenarios, cfg, SafetyConfig(mode=mode))]
     for spec in user_specs:  # your own controllers, on the same exercises
         ucfg = _user_config(args, arm.ndof, spec)
         for scenario in scenarios:
-            ucfg_s, _, _ = _apply_settings(args.set, ucfg, scenario, ignore_controller_keys=True)
+            ucfg_s, _, _, _ = _apply_settings(args.set, ucfg, scenario, ignore_controller_keys=True)
             episodes.append(Episode(arm, scenario, ucfg_s, f"{scenario.name}/{spec.name}", SafetyConfig(mode=mode),
-                                    faults, nominal))
+                                    faults, nominal, human))
     want_figures = not args.no_figures
     nstep = max(e.scenario.nstep(1e-3) for e in episodes)
     bar, update = _progress(nstep, f"{len(episodes)} episodes")

@@ -4,7 +4,8 @@ Keys are the fields of the episode's controller config (for the paper's controll
 `controllers.hybrid.ControllerConfig`: `kp`, `rls_forgetting`, ...; for a user's controller the
 fields of its own config dataclass), prefixed with `scenario.` the fields of `scenarios.Scenario`
 (e.g. `scenario.human_torque_scale`, `scenario.reference_csv`), and prefixed with `faults.` the
-fields of `faults.FaultConfig` (e.g. `faults.encoder_noise_rad`). Every value is checked against
+fields of `faults.FaultConfig` (e.g. `faults.encoder_noise_rad`), and prefixed with `human.` the
+fields of `humans.HumanConfig` (e.g. `human.model`, `human.weakness`). Every value is checked against
 the field's type annotation: numbers, integers, strings, per-joint lists (`tuple[float, ...]`, one
 number per joint), `None` where the field allows it; `scenario.human_torque` takes a list of
 [start_s, end_s, torque_nm] windows. Unknown keys and values of the wrong kind are errors naming the
@@ -27,10 +28,12 @@ from typing import Any, Mapping
 
 from exosim.errors import ConfigError
 from exosim.faults import FaultConfig
+from exosim.humans import HumanConfig
 from exosim.scenarios import Scenario, TorqueWindow
 
 SCENARIO_KEYS = tuple("scenario." + f.name for f in dataclasses.fields(Scenario) if f.name != "name")
 FAULT_KEYS = tuple("faults." + f.name for f in dataclasses.fields(FaultConfig))
+HUMAN_KEYS = tuple("human." + f.name for f in dataclasses.fields(HumanConfig))
 
 
 def controller_keys(config_type) -> tuple[str, ...]:
@@ -41,7 +44,7 @@ def controller_keys(config_type) -> tuple[str, ...]:
 def all_keys() -> tuple[str, ...]:
     """Every key of the paper's controllers, the scenario and the faults."""
     from exosim.controllers import ControllerConfig
-    return controller_keys(ControllerConfig) + SCENARIO_KEYS + FAULT_KEYS
+    return controller_keys(ControllerConfig) + SCENARIO_KEYS + FAULT_KEYS + HUMAN_KEYS
 
 
 def _hints(cls) -> dict:
@@ -129,6 +132,8 @@ def check_key(key: str, where: str, controller_type=None) -> None:
         known, kind = SCENARIO_KEYS, "scenario"
     elif key.startswith("faults."):
         known, kind = FAULT_KEYS, "fault"
+    elif key.startswith("human."):
+        known, kind = HUMAN_KEYS, "human"
     else:
         known, kind = controller_keys(controller_type), "controller"
     if key not in known:
@@ -143,12 +148,15 @@ def key_annotation(key: str, controller_type=None):
         return _hints(Scenario)[key[len("scenario."):]]
     if key.startswith("faults."):
         return _hints(FaultConfig)[key[len("faults."):]]
+    if key.startswith("human."):
+        return _hints(HumanConfig)[key[len("human."):]]
     return _hints(controller_type or ControllerConfig)[key]
 
 
 def apply_overrides(controller, scenario: Scenario, values: Mapping[str, Any], where: str,
-                    faults: FaultConfig = FaultConfig()):
-    """Return the controller config, the scenario and the faults with `values` applied.
+                    faults: FaultConfig = FaultConfig(), human: HumanConfig | None = None):
+    """Return the controller config, the scenario and the faults with `values` applied (and the
+    human config as a fourth value when `human` is given; `human.*` keys need it).
 
     Args:
       controller: a controller config (a frozen dataclass); its fields are the controller keys.
@@ -156,11 +164,13 @@ def apply_overrides(controller, scenario: Scenario, values: Mapping[str, Any], w
       where: named in errors (a file, "--set").
     """
     ctype = type(controller)
-    over: dict[str, dict] = {"controller": {}, "scenario": {}, "faults": {}}
+    over: dict[str, dict] = {"controller": {}, "scenario": {}, "faults": {}, "human": {}}
     for key, value in values.items():
         check_key(key, where, ctype)
+        if key.startswith("human.") and human is None:
+            raise ConfigError(f"{where}: {key}: human keys are not taken here")
         typed = coerce(value, key_annotation(key, ctype), key, where)
-        if key.startswith(("scenario.", "faults.")):
+        if key.startswith(("scenario.", "faults.", "human.")):
             group, name = key.split(".", 1)
             over[group][name] = typed
         else:
@@ -174,7 +184,9 @@ def apply_overrides(controller, scenario: Scenario, values: Mapping[str, Any], w
         faults.validate()
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
-    return controller, scenario, faults
+    if human is None:
+        return controller, scenario, faults
+    return controller, scenario, faults, dataclasses.replace(human, **over["human"])
 
 
 def parse_cli_value(key: str, text: str) -> Any:

@@ -58,13 +58,21 @@ length in ticks, flags, fault ticks (-1: none), the model's sizes, and the batch
 episode started (its own tick is the batch's minus `start`: an environment restarts episodes)."""
 LAST = fields("tau_hat", "q_reference", "q_reference_dot", "tau_human", "tau", "tau_gravity")
 """Per-joint values of each episode's last tick (nbatch, ndof, len(LAST)): what an agent observes."""
-PTR = fields("model", "data", "controller_model", "controller_data", "ctrl", "qfrc_applied")
+PTR = fields("model", "data", "controller_model", "controller_data", "ctrl", "qfrc_applied", "qfrc_passive",
+             "sensordata")
 """Per-episode addresses (nbatch, len(PTR)): the plant's mjModel and its chunk's mjData, the
 controller's, and the data's ctrl and qfrc_applied arrays."""
 JI = fields("joint", "body", "qpos", "dof", "controller_joint", "controller_body", "controller_qpos",
-            "controller_dof", "actuator", "human_dof")
+            "controller_dof", "actuator", "human_qpos", "human_dof")
 """Per-joint integers (nbatch, ndof, len(JI)): the controller's joints in the plant and in the
-controller's model, the motor driving each, the dof the human's torque enters at."""
+controller's model, the motor driving each, the human's joint (qpos and dof: where the human's
+torque enters; the controller's own joint in a lumped arm)."""
+MAX_CUFFS = 3
+CUFF = fields("force_adr", "torque_adr")
+"""Per-cuff sensordata addresses (nbatch, MAX_CUFFS, len(CUFF)); -1: no such cuff."""
+CACC = fields("force_sq", "force_peak", "parasitic_sq", "torque_sq")
+"""Per-cuff sums (nbatch, MAX_CUFFS, len(CACC)): |F|^2, max |F|, F_x^2 (along the segment: the part
+that pushes the segment along itself, which misalignment causes), |T|^2; N, N m."""
 JF = fields("gear", "tau_lo", "tau_hi", "rom_lo", "rom_hi", "speed_max", "interaction_max",
             "encoder_noise", "velocity_noise", "resolution", "hold_damping")
 """Per-joint floats (nbatch, ndof, len(JF)): motor gear and torque limits (Nm), the supervisor's
@@ -76,7 +84,7 @@ STATUS = fields("diverged", "diverged_step", "reason", "stop_step", "stop_code",
 """Per-episode outcome (nbatch, len(STATUS)) int64, updated in place."""
 
 PLATFORM_SIGNALS = ("q", "qd", "q_reference", "q_reference_dot", "q_desired", "q_desired_dot",
-                    "tau_human", "tau_hat", "tau", "tau_gravity")
+                    "tau_human", "tau_hat", "tau", "tau_gravity", "tau_strap", "q_human")
 """Trace signals every episode has; a controller's own signals follow them (see `sig_map`)."""
 T = fields(*PLATFORM_SIGNALS)
 
@@ -85,7 +93,8 @@ SAFETY_OFF, SAFETY_STOP = 0, 2  # exosim.safety.SafetyMode
 
 
 @numba.njit(cache=True, nogil=True)
-def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
+def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, cacc, hstate, cuff_traces,
+              qpos_traces,
               ji, jf, ef, cparams, cstate, rparams, rtables, hparams, htables, state, scratch, noise,
               uniform, sensor_hist, sensor_last, act_hist, acc, last, traces, record, sig_map, status, dt,
               speed_limit, nv_max):
@@ -107,6 +116,10 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
       traces: (nbatch, nstep, ndof, nsig) if `record`; sig_map (nbatch, nsig_controller_max):
         the trace column of each of the controller's signals.
       status: (nbatch, len(STATUS)), in place.
+      cuffs: (nbatch, MAX_CUFFS, len(CUFF)); cacc: (nbatch, MAX_CUFFS, len(CACC)) in place.
+      hstate: (nbatch, ndof, n) the human plug-ins' state, in place.
+      cuff_traces (nbatch, nstep, MAX_CUFFS, 6), qpos_traces (nbatch, nstep, nq): recorded if
+        `record` (the cuffs' force and torque in their frames; every joint's angle).
     """
     ndof = ji.shape[1]
     meas = np.empty((ndof, 2))
@@ -117,6 +130,8 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
     out = np.empty((ndof, len(OUT)))
     sig = np.zeros((ndof, max(1, sig_map.shape[1])))
     q, qd, q_measured = np.empty(ndof), np.empty(ndof), np.empty(ndof)
+    qh, qdh, tau_strap = np.empty(ndof), np.empty(ndof), np.empty(ndof)
+    a_hs = hstate.ctypes.data
     tau_human = np.empty(ndof)
     tau = np.empty(ndof)
     applied = np.empty(ndof)
@@ -182,6 +197,9 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
         rtab = f64_view(a_rt + rt * rtables.strides[0], (rtables.shape[1], ndof, 2))
         htab = f64_view(a_ht + ht * htables.strides[0], (htables.shape[1], ndof))
         jf_i = f64_view(a_jf + i * jf.strides[0], (ndof, jf.shape[2]))
+        hs = f64_view(a_hs + i * hstate.strides[0], (ndof, hstate.shape[2]))
+        passive = f64(ptr[i, PTR.qfrc_passive], nv)
+        sensordata = f64(ptr[i, PTR.sensordata], 1 + max(0, cuffs[i].max()) + 3)
         ji_i = i64_view(a_ji + i * ji.strides[0], (ndof, ji.shape[2]))
         sig_i = i64_view(a_sig + i * sig_map.strides[0], (sig_map.shape[1],))
         for j in range(ndof):
@@ -201,6 +219,10 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
             for j in range(ndof):
                 q[j] = row[1 + pq[j]]
                 qd[j] = row[1 + nq + pdof[j]]
+                qh[j] = row[1 + ji_i[j, JI.human_qpos]]
+                qdh[j] = row[1 + nq + ji_i[j, JI.human_dof]]
+                # the passive force at the exoskeleton's joints after mj_step1: the straps' torque
+                tau_strap[j] = passive[pdof[j]] if split else 0.0
             sense(k, kb - k0, q, qd, enc, vel, res, noise_i, uniform_i[kb - k0] < dropout, sdelay, hist_i,
                   last_i, meas)
             for j in range(ndof):
@@ -212,7 +234,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
                 terms_at(cm_ptr, cd_ptr, cnv, caddr, cj, cb, cq, cdof, g_ctrl, q_measured, True,
                          full, unit, solved, gravity, mass, mass_inv)
             reference(k, dt, rp, rtab, ref)
-            human(k, dt, q, qd, hp, htab, tau_human)
+            human(k, dt, qh, qdh, ref, hp, htab, hs, tau_human)
             step(k, dt, meas, ref, gravity, mass, mass_inv, cp, cs, out, sig)
             # exosim.safety: breaches, then the latch of the protective stop
             for j in range(ndof):
@@ -244,7 +266,8 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
                 break
             for j in range(ndof):
                 accumulate(acc_i, j, q[j] - out[j, OUT.q_desired], out[j, OUT.tau_hat] - tau_human[j],
-                           applied[j] - gravity[j], saturated[j], out[j, OUT.stable], breach[j], out[j, OUT.tau_hat])
+                           applied[j] - gravity[j], saturated[j], out[j, OUT.stable], breach[j], out[j, OUT.tau_hat],
+                           out[j, OUT.tau_hat] - tau_strap[j], tau_human[j])
                 if record:
                     traces[i, k, j, T.q], traces[i, k, j, T.qd] = q[j], qd[j]
                     traces[i, k, j, T.q_reference], traces[i, k, j, T.q_reference_dot] = ref[j, 0], ref[j, 1]
@@ -252,6 +275,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
                     traces[i, k, j, T.q_desired_dot] = out[j, OUT.q_desired_dot]
                     traces[i, k, j, T.tau_human], traces[i, k, j, T.tau_hat] = tau_human[j], out[j, OUT.tau_hat]
                     traces[i, k, j, T.tau], traces[i, k, j, T.tau_gravity] = applied[j], gravity[j]
+                    traces[i, k, j, T.tau_strap], traces[i, k, j, T.q_human] = tau_strap[j], qh[j]
                     for s in range(sig_i.shape[0]):
                         if sig_i[s] >= 0:
                             traces[i, k, j, sig_i[s]] = sig[j, s]
@@ -265,6 +289,23 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr,
             else:
                 mj_step(m_ptr, d_ptr)
             mj_getState(m_ptr, d_ptr, new_addr, STATE_SPEC)
+            for c in range(MAX_CUFFS):  # the straps' force sensors (computed inside this step)
+                fa, ta = cuffs[i, c, CUFF.force_adr], cuffs[i, c, CUFF.torque_adr]
+                if fa < 0:
+                    continue
+                fx, fy, fz = sensordata[fa], sensordata[fa + 1], sensordata[fa + 2]
+                tx, ty, tz = sensordata[ta], sensordata[ta + 1], sensordata[ta + 2]
+                f2 = fx * fx + fy * fy + fz * fz
+                cacc[i, c, CACC.force_sq] += f2
+                cacc[i, c, CACC.force_peak] = max(cacc[i, c, CACC.force_peak], math.sqrt(f2))
+                cacc[i, c, CACC.parasitic_sq] += fx * fx
+                cacc[i, c, CACC.torque_sq] += tx * tx + ty * ty + tz * tz
+                if record:
+                    cuff_traces[i, k, c, 0], cuff_traces[i, k, c, 1], cuff_traces[i, k, c, 2] = fx, fy, fz
+                    cuff_traces[i, k, c, 3], cuff_traces[i, k, c, 4], cuff_traces[i, k, c, 5] = tx, ty, tz
+            if record:
+                for x in range(min(nq, qpos_traces.shape[2])):
+                    qpos_traces[i, k, x] = row[1 + x]
             if k + 1 == nan_state:  # exosim.faults: the injected numerical fault
                 new[1 + pq[0]] = np.nan
             bad, fast = False, False

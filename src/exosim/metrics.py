@@ -5,6 +5,9 @@ Per episode and joint, over every 1 ms tick of the episode (accumulated by the c
                      controller reports: the admittance output for the paper's controllers)
   torque_mae_nm      mean |tau_hat - tau_ext|, Nm (ESO estimate against the applied human torque)
   control_mav_nm     mean |tau - tau_G|, Nm (motor torque without the gravity compensator)
+  strap_torque_mae_nm  mean |tau_hat - tau_strap|, Nm (the estimate against the torque the cuffs
+                     really deliver at the joint; in a lumped arm tau_strap is 0)
+  human_effort_rms_nm  RMS of the torque the person applies at their own joint, Nm
 and, beyond the tables: the share of ticks at a torque limit, the share of ticks at which the
 Section 4.4 stability condition holds, and the share of ticks at which the safety supervisor saw
 each kind of breach (range of motion, joint speed, interaction torque; exosim.safety).
@@ -19,16 +22,21 @@ from exosim.layout import fields
 
 
 ACC = fields("position", "torque", "control", "saturated", "stable", "count", "range", "speed", "interaction",
-             "estimate")
+             "estimate", "strap", "effort_sq")
 """Columns of the running sums (nbatch, ndof, len(ACC)) the loop accumulates."""
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def accumulate(acc, j, position_error, torque_error, control, saturated, stable, breach, estimate):
+def accumulate(acc, j, position_error, torque_error, control, saturated, stable, breach, estimate, strap_error,
+               human_torque):
     """Add one tick of joint j to its sums acc (ndof, len(ACC)); `estimate` is the controller's
-    human-torque estimate (its sum of magnitudes: the interaction the device feels)."""
+    human-torque estimate (its sum of magnitudes: the interaction the device feels), `strap_error`
+    the estimate against the torque the straps deliver at the joint, `human_torque` what the
+    person applies at their own joint."""
     acc[j, ACC.position] += abs(position_error)
     acc[j, ACC.estimate] += abs(estimate)
+    acc[j, ACC.strap] += abs(strap_error)
+    acc[j, ACC.effort_sq] += human_torque * human_torque
     acc[j, ACC.torque] += abs(torque_error)
     acc[j, ACC.control] += abs(control)
     acc[j, ACC.saturated] += 1.0 if saturated else 0.0
@@ -44,10 +52,14 @@ def accumulate(acc, j, position_error, torque_error, control, saturated, stable,
 
 def metrics_from_acc(acc: np.ndarray) -> dict:
     """The metrics from the loop's sums (nbatch, ndof, len(ACC))."""
-    return metrics_from_sums(acc[..., ACC.count], acc[..., ACC.position], acc[..., ACC.torque],
-                             acc[..., ACC.control], acc[..., ACC.saturated], acc[..., ACC.stable],
-                             {"range": acc[..., ACC.range], "speed": acc[..., ACC.speed],
-                              "interaction": acc[..., ACC.interaction]})
+    out = metrics_from_sums(acc[..., ACC.count], acc[..., ACC.position], acc[..., ACC.torque],
+                            acc[..., ACC.control], acc[..., ACC.saturated], acc[..., ACC.stable],
+                            {"range": acc[..., ACC.range], "speed": acc[..., ACC.speed],
+                             "interaction": acc[..., ACC.interaction]})
+    n = np.maximum(acc[..., ACC.count], 1.0)
+    out["strap_torque_mae_nm"] = acc[..., ACC.strap] / n
+    out["human_effort_rms_nm"] = np.sqrt(acc[..., ACC.effort_sq] / n)
+    return out
 
 
 def metrics_from_sums(count, position_abs, torque_abs, control_abs, saturated, stable, breach) -> dict:

@@ -12,8 +12,8 @@ Case I, so that the arm swings up from rest and back within the paper's 0-60 deg
 and torque windows [6, 8) s and [14, 16) s as the figures shade them. All are overridable.
 
 Beyond the paper, an exercise may take its reference or its human torque from a CSV file
-(`reference_csv`, `human_torque_csv`; `read_profile_csv` says the format), and the human may be a
-spring toward an intended pose instead of a scripted torque (`human_model = "spring"`). What the
+(`reference_csv`, `human_torque_csv`; `read_profile_csv` says the format); what the person does in
+the windows is the human model's (exosim.humans: scripted, spring, volitional, impairments). What the
 loop evaluates at each tick are the plug-ins of exosim.references and exosim.humans.
 """
 
@@ -30,8 +30,6 @@ import numpy as np
 
 from exosim.errors import ConfigError
 
-
-HUMAN_MODELS = ("windows", "spring")
 
 DEFAULT_DURATION_S = 20.0
 """The paper's exercises last 20 s; an exercise from a CSV file lasts as long as the file."""
@@ -69,10 +67,9 @@ class Scenario:
     """An exercise: the reference theta_r(t) and the human's torque.
 
     theta_r(t) = step + sine_amplitude (1 - cos(2 pi t / T)) / 2, or the table of `reference_csv`.
-    The human: the torque windows (`human_model = "windows"`), or in each window a spring toward
-    `human_intent_rad` whose torque is capped at the window's torque (`"spring"`), or the table of
-    `human_torque_csv`. Per-joint fields take one value per joint. Angles are from the horizontal
-    (Eq. 4).
+    The human's windows (when the person acts; what they do then is the human model's,
+    exosim.humans.HumanConfig), or the torque table of `human_torque_csv`. Per-joint fields take one
+    value per joint. Angles are from the horizontal (Eq. 4).
     """
 
     name: str
@@ -85,10 +82,6 @@ class Scenario:
     human_torque_scale: float = 1.0                     # multiplies every window's torque
     reference_csv: str | None = None                    # theta_r from a file (read_profile_csv), rad
     human_torque_csv: str | None = None                 # the human torque from a file, Nm
-    human_model: str = "windows"                        # "windows" or "spring"
-    human_intent_rad: tuple[float, ...] | None = None   # spring: the pose the person pulls toward
-    human_stiffness_nm_per_rad: float = 20.0            # spring stiffness
-    human_damping_nm_s_per_rad: float = 1.0             # spring damping
 
     @property
     def ndof(self) -> int:
@@ -108,10 +101,7 @@ class Scenario:
         return round(self.duration() / dt)
 
     def validate(self, ndof: int, joint_names: tuple[str, ...] | None = None) -> None:
-        per_joint = ["step_rad", "sine_amplitude_rad", "initial_angle_rad"]
-        if self.human_intent_rad is not None:
-            per_joint.append("human_intent_rad")
-        for field in per_joint:
+        for field in ("step_rad", "sine_amplitude_rad", "initial_angle_rad"):
             v = np.asarray(getattr(self, field), dtype=float)
             if v.shape != (ndof,):
                 raise ConfigError(f"scenario.{field} must have {ndof} values (one per joint), got {v.size}")
@@ -129,17 +119,6 @@ class Scenario:
                 raise ConfigError(f"scenario.human_torque: torque must be 1 or {ndof} finite values, got {tq.tolist()}")
             if not (math.isfinite(w.start_s) and math.isfinite(w.end_s) and w.start_s < w.end_s):
                 raise ConfigError(f"scenario.human_torque: window [{w.start_s}, {w.end_s}) is empty or not finite")
-        if self.human_model not in HUMAN_MODELS:
-            raise ConfigError(f"scenario.human_model must be one of {', '.join(HUMAN_MODELS)}, got {self.human_model!r}")
-        if self.human_model == "spring":
-            if self.human_intent_rad is None:
-                raise ConfigError("scenario.human_intent_rad (one angle per joint) is needed for human_model spring")
-            if self.human_torque_csv is not None:
-                raise ConfigError("scenario.human_torque_csv and human_model spring exclude each other")
-        for name in ("human_stiffness_nm_per_rad", "human_damping_nm_s_per_rad"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ConfigError(f"scenario.{name} must be a non-negative number, got {v!r}")
         d = self.duration()
         if not 0 < d <= MAX_DURATION_S:
             raise ConfigError(f"the exercise must last (0, {MAX_DURATION_S:g}] s, got {d:g} s")

@@ -31,7 +31,8 @@ from exosim.arm import CONTROL_TIMESTEP_S, Arm, JointMap
 from exosim.controllers import COMMIT_SIGNATURE, STEP_SIGNATURE, ControllerConfig, PackContext
 from exosim.errors import ConfigError
 from exosim.faults import FaultConfig, FaultNoise
-from exosim.loop import EF, EP, FN, JF, JI, LAST, PLATFORM_SIGNALS, PTR, STATUS, run_chunk
+from exosim.humans import HumanConfig
+from exosim.loop import CACC, CUFF, EF, EP, FN, JF, JI, LAST, MAX_CUFFS, PLATFORM_SIGNALS, PTR, STATUS, run_chunk
 from exosim.metrics import ACC, metrics_from_acc
 from exosim.mj import STATE_SPEC
 from exosim.plugins import addresses, pool_tables
@@ -61,7 +62,9 @@ class Episode:
       name: "scenario/controller", as results are keyed.
       safety, faults: the supervisor and the device faults.
       controller_model: the controller's own nominal model (its gravity compensation, inertias);
-        None: the plant's. It must have the arm's motorized joints, by name.
+        None: the one the arm's file names (a coupled model's exoskeleton + nominal arm), else the
+        plant's. It must have the arm's motorized joints, by name.
+      human: the person (exosim.humans.HumanConfig).
     """
 
     arm: Arm
@@ -71,6 +74,7 @@ class Episode:
     safety: SafetyConfig = SafetyConfig()
     faults: FaultConfig = FaultConfig()
     controller_model: Arm | None = None
+    human: HumanConfig = HumanConfig()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,6 +139,7 @@ class _Prepared:
     human: Any
     hparams: np.ndarray
     htable: np.ndarray | None
+    hstate: np.ndarray
     limits: np.ndarray
     safety: tuple
 
@@ -152,19 +157,29 @@ class _Memo(dict):
         return self[key]
 
 
+def _named_controller_model(arm: Arm, memo) -> Arm | None:
+    """The nominal model a (generated, coupled) model file names for its controller, if any."""
+    if arm.controller_model_path is None:
+        return None
+    from exosim.arm import load_arm
+    return memo.get_or(("nominal", str(arm.controller_model_path)),
+                       lambda: load_arm(arm.controller_model_path, notify=lambda msg: None))
+
+
 def _prepare(episodes: Sequence[Episode], dt: float) -> list[_Prepared]:
     scaled: dict = {}
     memo = _Memo()
     out = []
     for e in episodes:
         arm = e.arm
-        memo.get_or(("valid", e.faults, e.safety, e.scenario, id(arm)), lambda: (
-            e.faults.validate(), e.safety.validate(), e.scenario.validate(arm.ndof, arm.joint_names)))
+        memo.get_or(("valid", e.faults, e.safety, e.scenario, e.human, id(arm)), lambda: (
+            e.faults.validate(), e.safety.validate(), e.scenario.validate(arm.ndof, arm.joint_names),
+            e.human.validate(arm.ndof)))
         spec = controllers.spec_of(e.controller)
         nstep = e.scenario.nstep(dt)
         if nstep < 1:
             raise ConfigError(f"episode '{e.name}': the exercise lasts less than one 1 ms tick")
-        nominal = e.controller_model or arm
+        nominal = e.controller_model or _named_controller_model(arm, memo) or arm
         if e.faults.mass_error_fraction != 0.0:  # the controller's model with every mass off
             key = (id(nominal), e.faults.mass_error_fraction)
             if key not in scaled:
@@ -185,18 +200,18 @@ def _prepare(episodes: Sequence[Episode], dt: float) -> list[_Prepared]:
                                  lambda: spec.pack_checked(e.controller, ctx))
         except ConfigError as exc:
             raise ConfigError(f"episode '{e.name}': {exc}") from None
-        ref_plugin, human_plugin = references.plugin_for(e.scenario), humans.plugin_for(e.scenario)
+        ref_plugin, human_plugin = references.plugin_for(e.scenario), humans.plugin_for(e.human, e.scenario)
         # a table read from a file is packed once and shared by the episodes that read it over
         # the same ticks (one copy in the batch's table pool); other packs are shared per scenario
         sc = e.scenario
         rkey = ("ref", sc.reference_csv, nstep, arm.joint_names) if sc.reference_csv else ("ref", sc, arm.joint_names)
-        hkey = (("human", sc.human_torque_csv, sc.human_torque_scale, nstep, arm.joint_names)
-                if sc.human_torque_csv else ("human", sc, arm.joint_names))
+        hkey = (("human", e.human, sc.human_torque_csv, sc.human_torque_scale, nstep, arm.joint_names)
+                if sc.human_torque_csv else ("human", e.human, sc, arm.joint_names))
         rparams, rtable = memo.get_or(rkey, lambda: ref_plugin.pack(sc, arm.joint_names, nstep, dt))
-        hparams, htable = memo.get_or(hkey, lambda: human_plugin.pack(sc, arm.joint_names, nstep, dt))
+        hparams, htable, hstate = memo.get_or(hkey, lambda: humans.pack(e.human, sc, arm.joint_names, nstep, dt))
         rom = memo.get_or(("rom", e.safety, id(arm)), lambda: e.safety.limits(arm.joint_ranges))
         out.append(_Prepared(e, spec, nominal, cjoints, own, nstep, state, packed, ref_plugin.fn, rparams, rtable,
-                             human_plugin.fn, hparams, htable, limits,
+                             human_plugin.fn, hparams, htable, hstate, limits,
                              (rom, e.safety.speed_limit_rad_s, e.safety.interaction_limit_nm,
                               int(safety.SafetyMode.parse(e.safety.mode)))))
     return out
@@ -290,6 +305,13 @@ class Batch:
         self.status = np.zeros((nbatch, len(STATUS)), dtype=np.int64)
         self.traces = (np.full((nbatch, self.nstep, ndof, len(names)), np.nan) if record
                        else np.zeros((1, 1, 1, len(names))))
+        self.cuffs = np.full((nbatch, MAX_CUFFS, len(CUFF)), -1, dtype=np.int64)
+        self.cacc = np.zeros((nbatch, MAX_CUFFS, len(CACC)))
+        self.hstate = _padded([p.hstate for p in prepared])
+        nq_max = max(p.episode.arm.model.nq for p in prepared)
+        self.cuff_traces = (np.full((nbatch, self.nstep, MAX_CUFFS, 6), np.nan) if record
+                            else np.zeros((1, 1, MAX_CUFFS, 6)))
+        self.qpos_traces = np.full((nbatch, self.nstep, nq_max), np.nan) if record else np.zeros((1, 1, 1))
         self._datas: list[dict] = []
         for c in range(nthread):
             self._datas.append({})
@@ -320,7 +342,8 @@ class Batch:
         # measured angles, the plant's at the true ones
         carm = p.controller_arm
         self.ptr[i] = [arm.model._address, d._address, carm.model._address, cd._address,
-                       d.ctrl.ctypes.data, d.qfrc_applied.ctypes.data]
+                       d.ctrl.ctypes.data, d.qfrc_applied.ctypes.data, d.qfrc_passive.ctypes.data,
+                       d.sensordata.ctypes.data if arm.model.nsensordata else d.qfrc_passive.ctypes.data]
         self.plant_addr[i] = terms.addresses(arm.model, d)
         self.controller_addr[i] = terms.addresses(carm.model, cd)
         self.fn[i] = [*addresses(p.spec.step, STEP_SIGNATURE), *addresses(p.spec.commit, COMMIT_SIGNATURE),
@@ -332,8 +355,15 @@ class Batch:
                       -1 if f.nan_state_at_s is None else round(f.nan_state_at_s / dt),
                       arm.model.nq, arm.model.nv, len(p.state), carm.model.nv, start]
         j, cj = arm.joints, p.controller_joints
+        h = arm.human_joints or arm.joints  # a lumped arm: the human acts at the controller's joints
         self.ji[i] = np.stack([j.joint, j.body, j.qpos, j.dof, cj.joint, cj.body, cj.qpos, cj.dof,
-                               arm.actuator_of_joint, j.dof], axis=1)
+                               arm.actuator_of_joint, h.qpos, h.dof], axis=1)
+        self.cuffs[i] = -1
+        for c, cuff in enumerate(arm.cuffs[:MAX_CUFFS]):
+            self.cuffs[i, c] = [cuff.force_adr, cuff.torque_adr]
+        self.cacc[i] = 0.0
+        self.hstate[i] = 0.0
+        self.hstate[i, :, :p.hstate.shape[1]] = p.hstate
         rom, speed, interaction, _ = p.safety
         self.jf[i] = np.stack([arm.gear, p.limits[:, 0], p.limits[:, 1], rom[:, 0], rom[:, 1],
                                np.full(ndof, speed), np.full(ndof, interaction), np.full(ndof, f.encoder_noise_rad),
@@ -392,7 +422,8 @@ class Batch:
 
     def _run(self, c, k0, k1, noise, uniform):
         run_chunk(k0, k1, self.chunk_start[c], self.chunk_start[c + 1], self.fn, self.ep, self.ptr,
-                  self.plant_addr, self.controller_addr, self.ji, self.jf, self.ef, self.cparams, self.cstate,
+                  self.plant_addr, self.controller_addr, self.cuffs, self.cacc, self.hstate, self.cuff_traces,
+                  self.qpos_traces, self.ji, self.jf, self.ef, self.cparams, self.cstate,
                   self.rparams, self.rtables, self.hparams, self.htables, self.state, self.scratch, noise, uniform,
                   self.sensor_hist, self.sensor_last, self.act_hist, self.acc, self.last, self.traces, self.record,
                   self.sig_map, self.status, self.dt, DIVERGENCE_SPEED, self.nv_max)

@@ -22,6 +22,9 @@ The sweep file, key by key (every key optional unless said; unknown keys are err
     encoder_noise_rad = 0.001           # in [grid] or [random] as "faults.encoder_noise_rad"
     seed = 3
 
+    [human]                             # the person (exosim.humans), without the prefix
+    model = "volitional"                # in [grid] or [random] as "human.weakness"
+
     [safety]                            # the supervisor (exosim.safety); default: mode "stop"
     mode = "monitor"                    # stop, monitor or off
     speed_limit_rad_s = 3.14
@@ -73,16 +76,17 @@ import numpy as np
 
 from exosim import controllers
 from exosim.arm import PAPER_MODEL, Arm, load_arm
-from exosim.config import SCENARIO_KEYS, FAULT_KEYS, apply_overrides, controller_keys, is_per_joint, key_annotation
+from exosim.config import FAULT_KEYS, HUMAN_KEYS, SCENARIO_KEYS, apply_overrides, controller_keys, is_per_joint, key_annotation
 from exosim.controllers import ControllerConfig
 from exosim.errors import ConfigError, ExosimError
+from exosim.humans import HumanConfig
 from exosim.paper import write_atomic
 from exosim.safety import SafetyConfig
 from exosim.scenarios import ScenarioName, paper_scenario
 from exosim.simulate import Episode, simulate
 
 TOP_KEYS = {"name", "seed", "batch_size", "scenarios", "controllers", "models", "controller",
-            "scenario", "grid", "random", "recordings", "safety", "faults"}
+            "scenario", "grid", "random", "recordings", "safety", "faults", "human"}
 SAFETY_KEYS = {"mode", "range_deg", "speed_limit_rad_s", "interaction_limit_nm"}
 RANDOM_KEYS = {"samples", "uniform", "loguniform"}
 METRIC_COLUMNS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
@@ -137,6 +141,8 @@ def _check_key(key: str, where: str, specs) -> None:
         known, kind = SCENARIO_KEYS, "scenario"
     elif key.startswith("faults."):
         known, kind = FAULT_KEYS, "fault"
+    elif key.startswith("human."):
+        known, kind = HUMAN_KEYS, "human"
     else:
         known = tuple(dict.fromkeys(k for sp in specs for k in controller_keys(sp.config_type)))
         kind = "controller"
@@ -222,6 +228,9 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
     for key, value in table("faults").items():
         _check_key("faults." + key, f"{where} [faults]", spec_list)
         fixed["faults." + key] = value
+    for key, value in table("human").items():
+        _check_key("human." + key, f"{where} [human]", spec_list)
+        fixed["human." + key] = value
 
     if gains is not None:
         from exosim.gains import read_gains
@@ -322,16 +331,17 @@ def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
     base = controllers.default_config(cspec)
     own = set(controller_keys(cspec.config_type))
     values = {k: v for k, v in {**plan.fixed, **spec.values}.items()
-              if k.startswith(("scenario.", "faults.")) or k in own}
+              if k.startswith(("scenario.", "faults.", "human.")) or k in own}
     scenario = paper_scenario(spec.scenario, arm.ndof)
-    controller, scenario, faults = apply_overrides(base, scenario, values, str(plan.path))
+    controller, scenario, faults, human = apply_overrides(base, scenario, values, str(plan.path), human=HumanConfig())
     try:
         if isinstance(controller, ControllerConfig):
             controller.per_joint("kp", arm.rest_mass_matrix), controller.per_joint("kd", arm.rest_mass_matrix)
         scenario.validate(ndof, arm.joint_names)
+        human.validate(ndof)
     except ConfigError as exc:
         raise ConfigError(f"{plan.path}: {exc}") from None
-    return Episode(arm, scenario, controller, f"{spec.scenario}/{cspec.name}", plan.safety, faults)
+    return Episode(arm, scenario, controller, f"{spec.scenario}/{cspec.name}", plan.safety, faults, human=human)
 
 
 def _columns(plan: SweepPlan, joints) -> list[str]:

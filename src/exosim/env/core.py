@@ -49,6 +49,7 @@ from exosim.controllers import ControllerConfig, ControllerKind
 from exosim.controllers.hybrid import P as HP
 from exosim.errors import ConfigError
 from exosim.faults import FaultConfig
+from exosim.humans import HumanConfig
 from exosim.loop import LAST, STATUS
 from exosim.metrics import ACC
 from exosim.safety import SafetyConfig, SafetyMode
@@ -140,10 +141,12 @@ class ExoBatch:
         self.ndof = ndof = self.arm.ndof
         kind = ControllerKind.HIPC if config.action == "impedance" else ControllerKind.parse(config.controller)
         base = ControllerConfig(kind=kind)
-        controller, scenario, faults = apply_overrides(base, paper_scenario(config.scenario, ndof),
-                                                       dict(config.settings), "environment settings")
+        controller, scenario, faults, human = apply_overrides(base, paper_scenario(config.scenario, ndof),
+                                                              dict(config.settings), "environment settings",
+                                                              human=HumanConfig())
         scenario.validate(ndof, self.arm.joint_names)
-        self.controller, self.scenario, self.faults = controller, scenario, faults
+        human.validate(ndof)
+        self.controller, self.scenario, self.faults, self.human = controller, scenario, faults, human
         self.safety = SafetyConfig(mode=config.safety)
         self.nstep = scenario.nstep(1e-3)
         self.ticks = config.ticks_per_action
@@ -158,7 +161,7 @@ class ExoBatch:
         """The episode of an environment reset with `seed` (it seeds the random faults)."""
         faults = dataclasses.replace(self.faults, seed=int(seed)) if self.faults.random else self.faults
         return Episode(self.arm, self.scenario, self.controller, f"{self.scenario.name}/{self.config.action}",
-                       self.safety, faults)
+                       self.safety, faults, human=self.human)
 
     def reset(self, seeds) -> np.ndarray:
         """Start every environment afresh; seeds (N,) non-negative integers."""
