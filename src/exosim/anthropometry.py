@@ -218,12 +218,19 @@ loop unstable (Kd h / I_link = 17 at the elbow); docs/human.md."""
 
 
 def coupled_links(height_m, mass_kg, sex="male", dof=2, exo_link_mass_kg=DEFAULT_EXO_LINK_MASS_KG):
-    """(exoskeleton links, human segments) of a coupled model: the rods alone, the limb alone."""
+    """(exoskeleton links, human segments) of a coupled model: the lumped arm's links (`arm_links`)
+    split into the limb alone and the rest (the rods, and in the 2-DOF arm the hand's rod on the
+    forearm), by the inverse of the parallel-axis combination: link + segment = the lumped link."""
+    lumped = arm_links(height_m, mass_kg, sex, dof, exo_link_mass_kg)
     human = arm_links(height_m, mass_kg, sex, dof, (0.0, 0.0, 0.0))
     exo = []
-    for link, m in zip(human, exo_link_mass_kg):
-        length = link.length_m
-        exo.append(Link(link.name, length, m, length / 2, m * length**2 / 12, m * length**2 / 12, 1e-6 * max(m, 1e-3)))
+    for lu, hu in zip(lumped, human):
+        m = lu.mass_kg - hu.mass_kg
+        com = (lu.mass_kg * lu.com_m - hu.mass_kg * hu.com_m) / m
+        inertia = [getattr(lu, f) + lu.mass_kg * (lu.com_m - com) ** 2 - getattr(hu, f) - hu.mass_kg * (hu.com_m - com) ** 2
+                   for f in ("inertia_flexion", "inertia_sagittal")]
+        longitudinal = max(lu.inertia_longitudinal - hu.inertia_longitudinal, 1e-6 * m)
+        exo.append(Link(lu.name, lu.length_m, m, com, inertia[0], inertia[1], longitudinal))
     return exo, human
 
 
@@ -295,3 +302,65 @@ def build_coupled_spec(exo: list[Link], human: list[Link], cuffs: CuffConfig, ar
         parent, pos = body, [link.length_m, 0.0, 0.0]
     return spec
 
+
+
+def highest_frequency_rad_s(model: mujoco.MjModel) -> float:
+    """The highest natural frequency of a model's springs against its inertia at the rest pose,
+    sqrt(max eig(M^-1 K)), K the stiffness of the passive forces (finite differences of
+    qfrc_spring). Euler integrates springs explicitly: omega h must stay well below 2."""
+    d = mujoco.MjData(model)
+    mujoco.mj_forward(model, d)
+    nv = model.nv
+    mass = np.zeros((nv, nv))
+    mujoco.mj_fullM(model, d, mass)
+    stiffness = np.zeros((nv, nv))
+    eps = 1e-6
+    for i in range(nv):
+        for sign in (1.0, -1.0):
+            d2 = mujoco.MjData(model)
+            d2.qpos[:] = model.qpos0
+            dq = np.zeros(nv)
+            dq[i] = sign * eps
+            mujoco.mj_integratePos(model, d2.qpos, dq, 1.0)
+            mujoco.mj_forward(model, d2)
+            stiffness[:, i] -= sign * d2.qfrc_spring / (2 * eps)
+    eig = np.linalg.eigvals(np.linalg.solve(mass, stiffness))
+    return float(np.sqrt(np.max(np.abs(eig.real))))
+
+
+MAX_OMEGA_H = 0.5
+"""The stiffest coupling exosim accepts at 1 ms: omega h <= 0.5 (Euler's explicit springs go
+unstable at 2; the margin covers damping and the controller's own dynamics)."""
+
+
+def write_coupled_model(path: pathlib.Path, height_m: float, mass_kg: float, sex: str = "male", dof: int = 2,
+                        exo_link_mass_kg=DEFAULT_EXO_LINK_MASS_KG, cuffs: CuffConfig = CuffConfig(),
+                        armature=EXO_ARMATURE_KG_M2) -> tuple[list[Link], list[Link], float]:
+    """Write the coupled model FILE.xml and the controller's nominal model FILE.controller.xml
+    (the exoskeleton and a nominal arm lumped: what the controller knows), which FILE.xml names.
+    Returns (exoskeleton links, human segments, highest frequency in rad/s)."""
+    exo, human = coupled_links(height_m, mass_kg, sex, dof, exo_link_mass_kg)
+    if len(armature) < dof or not all(math.isfinite(a) and a >= 0 for a in armature[:dof]):
+        raise ConfigError(f"--exo-armature must be {dof} non-negative numbers, got {armature!r}")
+    tag = f"{sex}_{height_m:.2f}m_{mass_kg:.0f}kg_{dof}dof"
+    spec = build_coupled_spec(exo, human, cuffs, armature, name=f"coupled_{tag}")
+    path = pathlib.Path(path)
+    nominal_path = path.with_name(path.stem + ".controller.xml")
+    spec.add_text(name="exosim_controller_model", data=nominal_path.name)
+    model = spec.compile()
+    omega = highest_frequency_rad_s(model)
+    if omega * model.opt.timestep > MAX_OMEGA_H:
+        k_max = cuffs.stiffness_n_per_m * (MAX_OMEGA_H / (omega * model.opt.timestep)) ** 2
+        raise ConfigError(f"--cuff-stiffness {cuffs.stiffness_n_per_m:g} N/m cannot be simulated stably at 1 ms "
+                          f"(highest frequency {omega:.0f} rad/s, omega h = {omega * model.opt.timestep:.2f} > "
+                          f"{MAX_OMEGA_H}); at most about {k_max:.0f} N/m on this arm")
+    nominal = build_spec(arm_links(height_m, mass_kg, sex, dof, exo_link_mass_kg), name=f"nominal_{tag}")
+    for j in range(dof):
+        nominal.joint(JOINTS[j]).armature = float(armature[j])
+    nominal.compile()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for target, text in ((nominal_path, nominal.to_xml()), (path, spec.to_xml())):
+        tmp = target.with_name(target.name + ".partial")
+        tmp.write_text(text)
+        tmp.replace(target)
+    return exo, human, omega

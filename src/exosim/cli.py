@@ -112,6 +112,17 @@ def build_parser() -> argparse.ArgumentParser:
     model.add_argument("--exo-mass", default="0.25,0.20,0.10",
                        help="exoskeleton link masses, upper arm, forearm, hand, kg")
     model.add_argument("-o", "--output", type=pathlib.Path, required=True, help="the MJCF file to write")
+    model.add_argument("--human", action="store_true",
+                       help="write the coupled model: the exoskeleton's links strapped by two cuffs to a human "
+                            "arm of its own (and FILE.controller.xml, the controller's nominal model)")
+    model.add_argument("--cuff-stiffness", type=float, default=4500.0, metavar="N_PER_M",
+                       help="each cuff's translational stiffness (default 4500 N/m, Schiebl et al. 2025)")
+    model.add_argument("--cuff-damping", type=float, default=40.0, metavar="N_S_PER_M",
+                       help="each cuff's damping (default 40 N s/m)")
+    model.add_argument("--misalignment-mm", default="0,0,0", metavar="X,Y,Z",
+                       help="the human shoulder centre's offset from the exoskeleton's axis, mm (default 0,0,0)")
+    model.add_argument("--exo-armature", default=None, metavar="A1,A2[,A3]",
+                       help="the drives' reflected inertia per joint, kg m^2 (default 0.10,0.07,0.01)")
     sweep = sub.add_parser("sweep", help="many episodes over grids and seeded draws; resumable")
     sweep.add_argument("file", type=pathlib.Path, help="sweep file (TOML); keys in docs/sweeps.md")
     sweep.add_argument("--out", type=pathlib.Path, default=None, help="default: results/sweeps/FILE-STEM")
@@ -362,9 +373,29 @@ def cmd_tune(args) -> int:
 
 
 def cmd_model(args) -> int:
-    from exosim.anthropometry import link_table, write_model
+    from exosim.anthropometry import EXO_ARMATURE_KG_M2, CuffConfig, link_table, write_coupled_model, write_model
 
     exo = _parse_number_list(args.exo_mass, "--exo-mass")
+    if args.human:
+        mis = _parse_number_list(args.misalignment_mm, "--misalignment-mm")
+        if len(mis) != 3:
+            raise ConfigError(f"--misalignment-mm must be X,Y,Z (three numbers), got '{args.misalignment_mm}'")
+        armature = (_parse_number_list(args.exo_armature, "--exo-armature") if args.exo_armature
+                    else EXO_ARMATURE_KG_M2)
+        cuffs = CuffConfig(stiffness_n_per_m=args.cuff_stiffness, damping_n_s_per_m=args.cuff_damping,
+                           misalignment_mm=mis)
+        links, human, omega = write_coupled_model(args.output, args.height, args.mass, args.sex, args.dof, exo,
+                                                  cuffs, armature)
+        nominal = args.output.with_name(args.output.stem + ".controller.xml")
+        print(f"wrote {args.output}: {args.sex}, {args.height:g} m, {args.mass:g} kg, {args.dof} joints, an "
+              f"exoskeleton strapped to a human arm by 2 cuffs of {cuffs.stiffness_n_per_m:g} N/m, misalignment "
+              f"{', '.join(f'{v:g}' for v in mis)} mm (highest frequency {omega:.0f} rad/s)")
+        print(f"wrote {nominal}: the controller's nominal model (exoskeleton + nominal arm), named by the first")
+        print("exoskeleton links:")
+        print(link_table(links))
+        print("human segments:")
+        print(link_table(human))
+        return 0
     links = write_model(args.output, args.height, args.mass, args.sex, args.dof, exo)
     print(f"wrote {args.output}: {args.sex}, {args.height:g} m, {args.mass:g} kg, {args.dof} joints "
           "(de Leva 1996 segment parameters + exoskeleton links)")

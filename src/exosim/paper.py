@@ -74,6 +74,11 @@ def result_json(result: BatchResult) -> dict:
         entry["safety_stop"] = bool(result.safety_stop[i])
         entry["safety_stop_time_s"] = _finite_or_none(result.safety_stop_time_s[i])
         entry["safety_stop_reason"] = result.safety_stop_reason[i] or None
+        if result.cuffs and result.cuffs[i]:  # a coupled model: the straps, in cuff order
+            ncuff = len(result.cuffs[i])
+            entry["cuffs"] = list(result.cuffs[i])
+            for key, values in result.cuff_metrics.items():
+                entry[key] = [_finite_or_none(v) for v in values[i][:ncuff]]
         out["scenarios"].setdefault(scenario, {})[controller] = entry
     return out
 

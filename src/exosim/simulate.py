@@ -108,6 +108,11 @@ class BatchResult:
     safety_stop: np.ndarray
     safety_stop_time_s: np.ndarray
     safety_stop_reason: tuple
+    cuffs: tuple = ()                  # (nbatch,) tuples of each episode's cuff names (none: ())
+    cuff_metrics: dict | None = None   # name -> (nbatch, MAX_CUFFS): cuff_force_rms_n, cuff_force_peak_n,
+                                       # cuff_parasitic_rms_n, cuff_torque_rms_nm (NaN where no cuff)
+    cuff_traces: np.ndarray | None = None  # (nbatch, nstep, MAX_CUFFS, 6) force, torque in the cuff frame
+    qpos_traces: np.ndarray | None = None  # (nbatch, nstep, nq) every joint's angle, if recorded
 
 
 def _initial_state(arm: Arm, q0: np.ndarray, size: int) -> np.ndarray:
@@ -438,7 +443,18 @@ class Batch:
         stop_reason = tuple(
             f"{safety.BREACH_TEXT[safety.Breach(code)]} at {p.episode.arm.joint_names[j]}" if st >= 0 else ""
             for p, st, code, j in zip(prepared, stop_step, status[:, STATUS.stop_code], status[:, STATUS.stop_joint]))
+        n = np.maximum(self.acc[:, 0, ACC.count], 1.0)[:, None]
+        has = self.cuffs[:, :, CUFF.force_adr] >= 0
+        cuff_metrics = {
+            "cuff_force_rms_n": np.where(has, np.sqrt(self.cacc[..., CACC.force_sq] / n), np.nan),
+            "cuff_force_peak_n": np.where(has, self.cacc[..., CACC.force_peak], np.nan),
+            "cuff_parasitic_rms_n": np.where(has, np.sqrt(self.cacc[..., CACC.parasitic_sq] / n), np.nan),
+            "cuff_torque_rms_nm": np.where(has, np.sqrt(self.cacc[..., CACC.torque_sq] / n), np.nan),
+        }
         return BatchResult(
+            cuffs=tuple(tuple(c.name for c in p.episode.arm.cuffs[:MAX_CUFFS]) for p in prepared),
+            cuff_metrics=cuff_metrics, cuff_traces=self.cuff_traces if self.record else None,
+            qpos_traces=self.qpos_traces if self.record else None,
             names=tuple(p.episode.name for p in prepared), joint_names=prepared[0].episode.arm.joint_names,
             dt=dt, nstep=self.nstep, metrics=metrics_from_acc(self.acc), diverged=diverged,
             diverged_time_s=np.where(diverged, status[:, STATUS.diverged_step] * dt, np.nan),
