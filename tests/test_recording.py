@@ -134,3 +134,27 @@ def test_file_size_of_a_20s_episode_under_10mb(arm, tmp_path):
     ep = Episode(arm, paper_scenario("active-assistive"), ControllerConfig(), "active-assistive/haipc")
     path = write_recording(simulate([ep], record=True), 0, ep, tmp_path / "full.rrd")
     assert path.stat().st_size < 10 * 1024 * 1024
+
+
+def test_a_coupled_recording_shows_the_human_arm_and_the_cuff_forces(tmp_path):
+    from exosim.anthropometry import CuffConfig, write_coupled_model
+    from exosim.arm import load_arm
+    from exosim.safety import SafetyConfig
+    write_coupled_model(tmp_path / "c.xml", 1.741, 73.0, cuffs=CuffConfig(misalignment_mm=(10.0, 0.0, 0.0)))
+    arm = load_arm(tmp_path / "c.xml")
+    scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=0.5, human_torque=(TorqueWindow(0.2, 0.4, 3.0),))
+    ep = Episode(arm, scen, ControllerConfig(), "isotonic/haipc", SafetyConfig(mode="monitor"))
+    result = simulate([ep], record=True)
+    store = _store(write_recording(result, 0, ep, tmp_path / "c.rrd"))
+    # the human arm moves by its own joints (recorded in full): its pose is MuJoCo's at that tick
+    t, trans = _column(store, "/arm/human_forearm", "Transform3D:translation")
+    d = mujoco.MjData(arm.model)
+    k = int(t[30] // 1_000_000)
+    d.qpos[:] = result.qpos_traces[0][k]
+    mujoco.mj_kinematics(arm.model, d)
+    np.testing.assert_allclose(trans[30], d.xpos[arm.model.body("human_forearm").id], atol=1e-6)
+    # one arrow per cuff per frame, and the cuff force series equals the sensors' magnitude
+    t, vectors = _column(store, "/arm/cuff_forces", "Arrows3D:vectors")
+    assert vectors.shape[1] == 2 and len(t) == 50  # two cuffs, every 10 ms
+    t, force = _column(store, "/signals/cuff_force", "Scalars:scalars")
+    np.testing.assert_allclose(force, np.linalg.norm(result.cuff_traces[0][:500, :2, :3], axis=2), rtol=1e-6)

@@ -16,12 +16,17 @@ nanoseconds, one row per 1 ms tick):
   /signals/impedance_damping      D in use (D_hat for HAIPC), Nm s/rad
   /signals/impedance_stiffness    K in use (K_hat for HAIPC), Nm/rad
   /signals/switch_state           HIPC_SW: 1 in the impedance phase, 0 in the admittance phase
+  /signals/tau_strap              the torque the cuffs deliver at the exoskeleton's joints, Nm
+  /signals/q_human                the human's own joint angles (the controller's in a lumped arm), rad
+  /signals/cuff_force             per cuff, the magnitude of the force its strap transmits, N
+  /signals/cuff_parasitic_force   per cuff, its component along the segment (misalignment's), N
 
 each a multi-series entity with one series per joint, named after the joint (units: the list above,
 also stored in the recording at /run/units). /events holds text entries (exercise phases, torque
 saturation, divergence); /run/parameters and /run/metrics the episode's configuration and results.
 /arm is the arm built from the loaded model's own geoms, its body poses at 100 Hz, so a swapped-in
-model shows itself. A default layout (the 3D arm beside time-series panels arranged like the
+model shows itself (a coupled model: the human arm beside the exoskeleton, the cuffs, and each
+cuff's force as an arrow, /arm/cuff_forces, 5 mm per N). A default layout (the 3D arm beside time-series panels arranged like the
 paper's figures) is saved into the file.
 
 Everything is sent by columns (one call per entity), so a 20 s episode records in milliseconds.
@@ -61,6 +66,8 @@ SIGNALS = {  # entity -> (trace key or derived, unit)
     "impedance_damping": ("damping", "Nm s/rad"),
     "impedance_stiffness": ("stiffness", "Nm/rad"),
     "switch_state": ("switch_state", "1 = impedance phase"),
+    "tau_strap": ("tau_strap", "Nm"),
+    "q_human": ("q_human", "rad"),
 }
 _NAMESPACE = uuid.UUID("6d1f6e58-2b8f-4c1e-9a43-5e0c8f2a7b10")
 
@@ -118,17 +125,20 @@ def body_entity(model, b) -> str:
     return f"/arm/{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f'body{b}'}"
 
 
-def body_poses(model: mujoco.MjModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World poses of every body for joint angles q (nframe, ndof): xpos (nframe, nbody, 3) and
-    xquat (nframe, nbody, 4, w-x-y-z), from MuJoCo's own kinematics."""
+def body_poses(model: mujoco.MjModel, qpos: np.ndarray):
+    """World poses of every body and site for full joint positions qpos (nframe, nq): xpos
+    (nframe, nbody, 3), xquat (nframe, nbody, 4, w-x-y-z), site_xpos (nframe, nsite, 3) and
+    site_xmat (nframe, nsite, 3, 3), from MuJoCo's own kinematics."""
     d = mujoco.MjData(model)
-    xpos = np.empty((len(q), model.nbody, 3))
-    xquat = np.empty((len(q), model.nbody, 4))
-    for f, qf in enumerate(q):
-        d.qpos[:len(qf)] = qf
+    n = len(qpos)
+    xpos, xquat = np.empty((n, model.nbody, 3)), np.empty((n, model.nbody, 4))
+    site_xpos, site_xmat = np.empty((n, model.nsite, 3)), np.empty((n, model.nsite, 3, 3))
+    for f, qf in enumerate(qpos):
+        d.qpos[:] = qf[:model.nq]
         mujoco.mj_kinematics(model, d)
         xpos[f], xquat[f] = d.xpos, d.xquat
-    return xpos, xquat
+        site_xpos[f], site_xmat[f] = d.site_xpos, d.site_xmat.reshape(-1, 3, 3)
+    return xpos, xquat, site_xpos, site_xmat
 
 
 def blueprint(joint_names) -> rrb.Blueprint:
@@ -245,10 +255,30 @@ def write_recording(result: BatchResult, i: int, episode: Episode, path: pathlib
                 static=True)
         rec.log(entity, shape, static=True)
     frames = ticks[::POSE_EVERY_TICKS]
-    xpos, xquat = body_poses(model, tr["q"][i][frames])
+    if result.qpos_traces is not None and result.qpos_traces.shape[2] >= model.nq:
+        qpos = result.qpos_traces[i][frames][:, :model.nq]
+    else:
+        qpos = np.tile(model.qpos0, (len(frames), 1))
+        qpos[:, episode.arm.joints.qpos] = tr["q"][i][frames]
+    xpos, xquat, site_xpos, site_xmat = body_poses(model, qpos)
     for b in range(1, model.nbody):
         rec.send_columns(body_entity(model, b), indexes=times(frames),
                          columns=rr.Transform3D.columns(translation=xpos[:, b], quaternion=xquat[:, b][:, [1, 2, 3, 0]]))
+    cuffs = episode.arm.cuffs
+    if cuffs and result.cuff_traces is not None:
+        force = result.cuff_traces[i][:valid, :len(cuffs), :3]
+        names = [c.name for c in cuffs]
+        for entity, values in (("/signals/cuff_force", np.linalg.norm(force, axis=2)),
+                               ("/signals/cuff_parasitic_force", np.abs(force[..., 0]))):
+            rec.log(entity, rr.SeriesLines(names=names), static=True)
+            rec.send_columns(entity, indexes=times(ticks), columns=rr.Scalars.columns(scalars=values))
+        # the force each strap transmits, as arrows at the cuffs (world frame), 5 mm per N
+        sites = [c.site for c in cuffs]
+        origins = site_xpos[:, sites]
+        vectors = 0.005 * np.einsum("fcij,fcj->fci", site_xmat[:, sites], force[frames])
+        rec.send_columns("/arm/cuff_forces", indexes=times(frames),
+                         columns=rr.Arrows3D.columns(origins=origins.reshape(-1, 3), vectors=vectors.reshape(-1, 3))
+                         .partition([len(cuffs)] * len(frames)))
     rec.flush()
     rec.disconnect()
     tmp.replace(path)
