@@ -130,13 +130,14 @@ def test_tremor_is_in_its_band_and_seeded(arm):
 
 
 def test_spasticity_resists_fast_stretch_late(arm):
-    h = HumanConfig(spasticity_gain_nm_s_per_rad=3.0, spasticity_threshold_rad_s=0.3, reflex_delay_ms=60.0)
+    h = HumanConfig(spasticity_gain_nm_s_per_rad=3.0, spasticity_threshold_rad_s=0.3, reflex_delay_ms=60.0,
+                    strength_nm=(1.0, 1.0))
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=1.0, human_torque=())
     r = _person(arm, h, scen)
     qd, tau = r.traces["qd"][0], r.traces["tau_human"][0]
     k = np.arange(60, 1000)
     v = qd[k - 60]
-    want = -3.0 * np.sign(v) * np.maximum(np.abs(v) - 0.3, 0.0)
+    want = -np.sign(v) * np.minimum(3.0 * np.maximum(np.abs(v) - 0.3, 0.0), 1.0)  # capped at the strength
     np.testing.assert_allclose(tau[k], want, atol=1e-12)
     assert np.abs(tau).max() > 0.5  # the start-up step moves the arm faster than 0.3 rad/s
 

@@ -18,7 +18,7 @@ the exoskeleton only through the cuffs. The torque enters MuJoCo as `qfrc_applie
 
 Impairments act in every model: weakness scales the voluntary torque; spasticity adds a
 velocity-dependent stretch reflex, -G sign(theta') max(0, |theta'| - threshold) with the speed seen
-`reflex_delay_ms` late (Lance 1980); tremor adds A sin(2 pi f t + phi) with f and phi drawn, seeded,
+`reflex_delay_ms` late, at most the person's strength (Lance 1980); tremor adds A sin(2 pi f t + phi) with f and phi drawn, seeded,
 in a band (Deuschl et al. 1998); rigidity adds passive stiffness, a contracture a stiff end of range
 inside the joint's range. Passive joint stiffness and damping about the rest pose act in every
 model (by default only the volitional person's: the scripted one is the paper's pure torque).
@@ -150,12 +150,12 @@ def _involuntary(k, dt, q, qd, params, state, j):
     elif q[j] > params[j, H.contract_hi]:
         tau -= params[j, H.contract_k] * (q[j] - params[j, H.contract_hi])
     gain = params[j, H.spas_gain]
-    if gain > 0.0:
+    if gain > 0.0:  # the reflex is the muscles' own torque: at most the person's strength
         late = int(params[j, H.reflex])
         v = state[j, HS.ring + n + (k - late) % n] if k >= late else 0.0
         excess = abs(v) - params[j, H.spas_thr]
         if excess > 0.0:
-            tau -= gain * excess * (1.0 if v > 0.0 else -1.0)
+            tau -= min(gain * excess, params[j, H.strength]) * (1.0 if v > 0.0 else -1.0)
     if params[j, H.tremor_amp] > 0.0:
         tau += params[j, H.tremor_amp] * math.sin(params[j, H.tremor_omega] * k * dt + params[j, H.tremor_phase])
     return tau

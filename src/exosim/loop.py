@@ -84,7 +84,7 @@ STATUS = fields("diverged", "diverged_step", "reason", "stop_step", "stop_code",
 """Per-episode outcome (nbatch, len(STATUS)) int64, updated in place."""
 
 PLATFORM_SIGNALS = ("q", "qd", "q_reference", "q_reference_dot", "q_desired", "q_desired_dot",
-                    "tau_human", "tau_hat", "tau", "tau_gravity", "tau_strap", "q_human")
+                    "tau_human", "tau_hat", "tau", "tau_gravity", "tau_strap", "tau_interaction", "q_human")
 """Trace signals every episode has; a controller's own signals follow them (see `sig_map`)."""
 T = fields(*PLATFORM_SIGNALS)
 
@@ -130,7 +130,8 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
     out = np.empty((ndof, len(OUT)))
     sig = np.zeros((ndof, max(1, sig_map.shape[1])))
     q, qd, q_measured = np.empty(ndof), np.empty(ndof), np.empty(ndof)
-    qh, qdh, tau_strap = np.empty(ndof), np.empty(ndof), np.empty(ndof)
+    qh, qdh, tau_strap, tau_int = np.empty(ndof), np.empty(ndof), np.empty(ndof), np.empty(ndof)
+    g_exo, m_exo, mi_exo = np.empty(ndof), np.empty((ndof, ndof)), np.empty((ndof, ndof))
     a_hs = hstate.ctypes.data
     tau_human = np.empty(ndof)
     tau = np.empty(ndof)
@@ -233,6 +234,16 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
             else:
                 terms_at(cm_ptr, cd_ptr, cnv, caddr, cj, cb, cq, cdof, g_ctrl, q_measured, True,
                          full, unit, solved, gravity, mass, mass_inv)
+            # the interaction torque as the controller's model defines it: the straps' torque, less
+            # the part that carries what the model adds to the exoskeleton (a nominal arm's weight)
+            if own or not split:
+                for j in range(ndof):
+                    tau_int[j] = tau_strap[j]
+            else:
+                terms_at(m_ptr, d_ptr, nv, paddr, pj, pb, pq, pdof, g_plant, q_measured, False,
+                         full, unit, solved, g_exo, m_exo, mi_exo)
+                for j in range(ndof):
+                    tau_int[j] = tau_strap[j] + gravity[j] - g_exo[j]
             reference(k, dt, rp, rtab, ref)
             human(k, dt, qh, qdh, ref, hp, htab, hs, tau_human)
             step(k, dt, meas, ref, gravity, mass, mass_inv, cp, cs, out, sig)
@@ -267,7 +278,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
             for j in range(ndof):
                 accumulate(acc_i, j, q[j] - out[j, OUT.q_desired], out[j, OUT.tau_hat] - tau_human[j],
                            applied[j] - gravity[j], saturated[j], out[j, OUT.stable], breach[j], out[j, OUT.tau_hat],
-                           out[j, OUT.tau_hat] - tau_strap[j], tau_human[j])
+                           out[j, OUT.tau_hat] - tau_int[j], tau_human[j])
                 if record:
                     traces[i, k, j, T.q], traces[i, k, j, T.qd] = q[j], qd[j]
                     traces[i, k, j, T.q_reference], traces[i, k, j, T.q_reference_dot] = ref[j, 0], ref[j, 1]
@@ -276,6 +287,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                     traces[i, k, j, T.tau_human], traces[i, k, j, T.tau_hat] = tau_human[j], out[j, OUT.tau_hat]
                     traces[i, k, j, T.tau], traces[i, k, j, T.tau_gravity] = applied[j], gravity[j]
                     traces[i, k, j, T.tau_strap], traces[i, k, j, T.q_human] = tau_strap[j], qh[j]
+                    traces[i, k, j, T.tau_interaction] = tau_int[j]
                     for s in range(sig_i.shape[0]):
                         if sig_i[s] >= 0:
                             traces[i, k, j, sig_i[s]] = sig[j, s]

@@ -5,8 +5,9 @@ Per episode and joint, over every 1 ms tick of the episode (accumulated by the c
                      controller reports: the admittance output for the paper's controllers)
   torque_mae_nm      mean |tau_hat - tau_ext|, Nm (ESO estimate against the applied human torque)
   control_mav_nm     mean |tau - tau_G|, Nm (motor torque without the gravity compensator)
-  strap_torque_mae_nm  mean |tau_hat - tau_strap|, Nm (the estimate against the torque the cuffs
-                     really deliver at the joint; in a lumped arm tau_strap is 0)
+  strap_torque_mae_nm  mean |tau_hat - tau_interaction|, Nm, in coupled models: the estimate against
+                     the interaction torque the cuffs really deliver at the joint (the straps' torque
+                     less the weight of the nominal arm the controller's model already carries)
   human_effort_rms_nm  RMS of the torque the person applies at their own joint, Nm
 and, beyond the tables: the share of ticks at a torque limit, the share of ticks at which the
 Section 4.4 stability condition holds, and the share of ticks at which the safety supervisor saw

@@ -66,7 +66,10 @@ def result_json(result: BatchResult) -> dict:
     for i, name in enumerate(result.names):
         scenario, controller = name.split("/")
         entry = {"joints": list(result.joint_names)}
+        coupled = bool(result.cuffs and result.cuffs[i])
         for key, values in result.metrics.items():
+            if key == "strap_torque_mae_nm" and not coupled:
+                continue  # no straps: nothing to compare the estimate with
             entry[key] = [_finite_or_none(v) for v in values[i]]
         entry["diverged"] = bool(result.diverged[i])
         entry["diverged_time_s"] = _finite_or_none(result.diverged_time_s[i])
