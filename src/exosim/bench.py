@@ -13,6 +13,9 @@ decide the figure:
   (d) bare_step_loop_s              a bare Python loop of 20 000 `mujoco.mj_step` calls
   (e) env_steps_per_s_n1             exosim.env's agent steps per second, one environment, 100 Hz
   (f) env_steps_per_s_n{N}           the same for N environments (one batch), counting every copy
+  (g) coupled_*                      (a) and (b) again on a coupled model (`exosim model --human`:
+                                    exoskeleton + human arm + cuffs, 4 joints, 2 motors), its
+                                    controller on its nominal model
   closed_over_open = b / a,  single_over_bare = c / d,
   env_over_closed = the environment's time per env-tick at N over the plain closed loop's on the
                     same episodes (zero actions on HAIPC: the cost of stepping at 100 Hz)
@@ -94,12 +97,38 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
         for _ in range(nsteps):
             core.step(zero)
 
+    import tempfile
+
+    from exosim.anthropometry import write_coupled_model
+    from exosim.arm import load_arm
+    tmp = tempfile.TemporaryDirectory()
+    write_coupled_model(f"{tmp.name}/coupled.xml", 1.741, 73.0)
+    coupled = load_arm(f"{tmp.name}/coupled.xml")
+    cm = coupled.model
+    cd = mujoco.MjData(cm)
+    mujoco.mj_forward(cm, cd)
+    cstate0 = np.zeros(mujoco.mj_stateSize(cm, spec))
+    mujoco.mj_getState(cm, cd, cstate0, spec)
+    chold = np.zeros(cm.nu)
+    chold[coupled.actuator_of_joint] = load_arm(coupled.controller_model_path).terms(np.zeros((1, coupled.ndof)))[0][0]
+    ccontrol = np.tile(chold, (batch_size, nstep, 1))
+    cinitial = np.tile(cstate0, (batch_size, 1))
+    cout_state = np.empty((batch_size, nstep, cstate0.size))
+    cout_sens = np.empty((batch_size, nstep, cm.nsensordata))
+    cdatas = [mujoco.MjData(cm) for _ in range(nthread)]
+    cbatch = [Episode(coupled, short, haipc, f"bench/coupled/{i}") for i in range(batch_size)]
+
     rows = []
     with mujoco.rollout.Rollout(nthread=nthread) as pool:
         def open_loop():
             pool.rollout([m] * batch_size, datas, initial, control, state=out_state, sensordata=out_sens)
         open_loop()
         simulate(batch[:2], record=False, nthread=nthread)  # compile / warm up
+
+        def coupled_open():
+            pool.rollout([cm] * batch_size, cdatas, cinitial, ccontrol, state=cout_state, sensordata=cout_sens)
+        coupled_open()
+        simulate(cbatch[:2], record=False, nthread=nthread)
         for _ in range(repeats):
             a = _time(open_loop)
             b = _time(lambda: simulate(batch, record=False, nthread=nthread))
@@ -108,10 +137,13 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
             e1 = _time(lambda: env_run(env_single, 1))
             en = _time(lambda: env_run(env_batch, batch_size))
             plain = _time(lambda: simulate(env_episodes, record=False, nthread=nthread))
-            rows.append((a, b, c, dd, e1, en, plain))
+            ca = _time(coupled_open)
+            cb = _time(lambda: simulate(cbatch, record=False, nthread=nthread))
+            rows.append((a, b, c, dd, e1, en, plain, ca, cb))
     env_batch.close()
     env_single.close()
-    a, b, c, dd, e1, en, plain = (np.array(col) for col in zip(*rows))
+    tmp.cleanup()
+    a, b, c, dd, e1, en, plain, ca, cb = (np.array(col) for col in zip(*rows))
     per_step = batch_size * closed_loop_ticks
     return {
         "open_loop_us_per_env_step": float(np.median(a)) / per_step * 1e6,
@@ -127,6 +159,10 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
         f"env_steps_per_s_n{batch_size}": float(batch_size * nsteps / np.median(en)),
         "env_over_closed": float(np.median(en / plain)),
         "env_over_closed_range": [float((en / plain).min()), float((en / plain).max())],
+        "coupled_open_loop_us_per_env_step": float(np.median(ca)) / per_step * 1e6,
+        "coupled_closed_loop_us_per_env_step": float(np.median(cb)) / per_step * 1e6,
+        "coupled_closed_over_open": float(np.median(cb / ca)),
+        "coupled_closed_over_open_range": [float((cb / ca).min()), float((cb / ca).max())],
         "threads": nthread,
         "closed_loop_ticks": closed_loop_ticks,
         "repeats": repeats,
@@ -138,6 +174,7 @@ def format_bench(r: dict) -> str:
     lo, hi = r["closed_over_open_range"]
     slo, shi = r["single_over_bare_range"]
     elo, ehi = r["env_over_closed_range"]
+    clo, chi = r["coupled_closed_over_open_range"]
     n = r["batch_size"]
     return "\n".join([
         f"exosim bench on {os.path.basename(r['model'])}, {r['threads']} threads, {r['repeats']} interleaved rounds (medians)",
@@ -150,4 +187,7 @@ def format_bench(r: dict) -> str:
         f"  (e) exosim.env, 1 environment     {r['env_steps_per_s_n1']:10.0f} steps/s  (100 Hz actions)",
         f"  (f) exosim.env, N={r['batch_size']:<5d}         {r[f'env_steps_per_s_n{n}']:10.0f} steps/s  (all copies)",
         f"  env_over_closed        = {r['env_over_closed']:.3f}  [{elo:.3f}, {ehi:.3f}]   (target <= 1.3)",
+        f"  (g) coupled model: open loop {r['coupled_open_loop_us_per_env_step']:.3f}, closed loop "
+        f"{r['coupled_closed_loop_us_per_env_step']:.3f} us/env-step",
+        f"  coupled_closed_over_open = {r['coupled_closed_over_open']:.3f}  [{clo:.3f}, {chi:.3f}]   (target <= 1.5)",
     ])

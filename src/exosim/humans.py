@@ -116,7 +116,7 @@ class HumanConfig:
 
 
 DEFAULT_STRENGTH_NM = (60.0, 50.0, 10.0)
-H = fields("rows", "strength", "weakness", "spring_k", "spring_d", "intent", "shift", "kp", "kd", "tau_act",
+H = fields("involuntary", "rows", "strength", "weakness", "spring_k", "spring_d", "intent", "shift", "kp", "kd", "tau_act",
            "tau_deact", "delay", "passive_k", "passive_d", "spas_gain", "spas_thr", "reflex", "tremor_amp",
            "tremor_omega", "tremor_phase", "contract_lo", "contract_hi", "contract_k")
 """Parameter columns per joint; the windows follow, three columns each (WINDOW)."""
@@ -142,6 +142,8 @@ def _window_torque(k, params, j):
 def _involuntary(k, dt, q, qd, params, state, j):
     """Passive stiffness and damping, rigidity, contracture, spasticity, tremor of joint j, Nm.
     The speed enters the ring first (the reflex reads it `reflex` ticks late)."""
+    if params[j, H.involuntary] == 0.0:  # none of them: the paper's person
+        return 0.0
     n = (state.shape[1] - len(HS)) // 2
     state[j, HS.ring + n + k % n] = qd[j]
     tau = -(params[j, H.passive_k]) * q[j] - params[j, H.passive_d] * qd[j]
@@ -257,6 +259,9 @@ def pack(human: HumanConfig, s: Scenario, joint_names, nstep: int, dt: float):
     else:
         p[:, H.contract_lo], p[:, H.contract_hi] = -np.inf, np.inf
     p[:, H.contract_k] = human.contracture_stiffness_nm_per_rad
+    p[:, H.involuntary] = float(passive_k + human.rigidity_stiffness_nm_per_rad > 0 or passive_d > 0
+                                or human.spasticity_gain_nm_s_per_rad > 0 or human.tremor_amplitude_nm > 0
+                                or human.contracture_range_deg is not None)
     table = None
     if s.human_torque_csv is not None:
         t, v = read_profile_csv(s.human_torque_csv, joint_names)

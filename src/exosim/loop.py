@@ -52,7 +52,7 @@ _human = as_function(humans.SIGNATURE)
 
 EP = fields("reference_table", "human_table", "nstep", "own_terms",
             "split", "safety", "sensor_delay", "actuator_delay", "nan_control", "nan_state", "nq", "nv",
-            "nstate", "controller_nv", "start")
+            "nstate", "controller_nv", "start", "ncuff")
 """Per-episode integers (nbatch, len(EP)): table indices (-1: none), the episode's
 length in ticks, flags, fault ticks (-1: none), the model's sizes, and the batch tick at which the
 episode started (its own tick is the batch's minus `start`: an environment restarts episodes)."""
@@ -122,37 +122,41 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
         `record` (the cuffs' force and torque in their frames; every joint's angle).
     """
     ndof = ji.shape[1]
-    meas = np.empty((ndof, 2))
-    ref = np.empty((ndof, 2))
-    gravity = np.empty(ndof)
-    mass = np.empty((ndof, ndof))
-    mass_inv = np.empty((ndof, ndof))
-    out = np.empty((ndof, len(OUT)))
-    sig = np.zeros((ndof, max(1, sig_map.shape[1])))
-    q, qd, q_measured = np.empty(ndof), np.empty(ndof), np.empty(ndof)
-    qh, qdh, tau_strap, tau_int = np.empty(ndof), np.empty(ndof), np.empty(ndof), np.empty(ndof)
-    g_exo, m_exo, mi_exo = np.empty(ndof), np.empty((ndof, ndof)), np.empty((ndof, ndof))
+    # Every work array is a view into one buffer, made from its raw address: views without a
+    # reference count, so passing them to the plug-ins and to terms_at costs no atomic
+    # increments (measured: ~0.5 us a tick with ordinary arrays).
+    nsig = max(1, sig_map.shape[1])
+    sizes = (2 * ndof, 2 * ndof, ndof, ndof * ndof, ndof * ndof, ndof * len(OUT), ndof * nsig, ndof, ndof, ndof,
+             ndof, ndof, ndof, ndof, ndof, ndof * ndof, ndof * ndof, ndof, ndof, ndof, ndof, ndof, ndof, 3, 3,
+             nv_max * nv_max, ndof * nv_max, ndof * nv_max)
+    buf = np.zeros(sum(sizes))
+    at = np.cumsum(np.array((0,) + sizes[:-1])) * 8 + buf.ctypes.data
+    meas, ref = f64_view(at[0], (ndof, 2)), f64_view(at[1], (ndof, 2))
+    gravity, mass, mass_inv = f64_view(at[2], (ndof,)), f64_view(at[3], (ndof, ndof)), f64_view(at[4], (ndof, ndof))
+    out, sig = f64_view(at[5], (ndof, len(OUT))), f64_view(at[6], (ndof, nsig))
+    q, qd, q_measured = f64_view(at[7], (ndof,)), f64_view(at[8], (ndof,)), f64_view(at[9], (ndof,))
+    qh, qdh, tau_strap, tau_int = (f64_view(at[10], (ndof,)), f64_view(at[11], (ndof,)), f64_view(at[12], (ndof,)),
+                                   f64_view(at[13], (ndof,)))
+    g_exo, m_exo, mi_exo = f64_view(at[14], (ndof,)), f64_view(at[15], (ndof, ndof)), f64_view(at[16], (ndof, ndof))
+    tau_human, tau, applied = f64_view(at[17], (ndof,)), f64_view(at[18], (ndof,)), f64_view(at[19], (ndof,))
+    enc, vel, res = f64_view(at[20], (ndof,)), f64_view(at[21], (ndof,)), f64_view(at[22], (ndof,))
+    g_plant, g_ctrl = f64_view(at[23], (3,)), f64_view(at[24], (3,))
+    full, unit, solved = f64_view(at[25], (nv_max * nv_max,)), f64_view(at[26], (ndof * nv_max,)), f64_view(at[27], (ndof * nv_max,))
+    ibuf = np.zeros(8 * ndof, dtype=np.int64)
+    ia = ibuf.ctypes.data
+    pj, pb, pq, pdof = (i64_view(ia, (ndof,)), i64_view(ia + 8 * ndof, (ndof,)), i64_view(ia + 16 * ndof, (ndof,)),
+                        i64_view(ia + 24 * ndof, (ndof,)))
+    cj, cb, cq, cdof = (i64_view(ia + 32 * ndof, (ndof,)), i64_view(ia + 40 * ndof, (ndof,)),
+                        i64_view(ia + 48 * ndof, (ndof,)), i64_view(ia + 56 * ndof, (ndof,)))
     a_hs = hstate.ctypes.data
-    tau_human = np.empty(ndof)
-    tau = np.empty(ndof)
-    applied = np.empty(ndof)
     saturated = np.zeros(ndof, dtype=np.bool_)
     breach = np.zeros(ndof, dtype=np.int64)
-    enc, vel, res = np.empty(ndof), np.empty(ndof), np.empty(ndof)
-    g_plant, g_ctrl = np.empty(3), np.empty(3)
-    pj, pb, pq, pdof = (np.empty(ndof, np.int64), np.empty(ndof, np.int64), np.empty(ndof, np.int64),
-                        np.empty(ndof, np.int64))
-    cj, cb, cq, cdof = (np.empty(ndof, np.int64), np.empty(ndof, np.int64), np.empty(ndof, np.int64),
-                        np.empty(ndof, np.int64))
     a_state, a_scratch, a_noise, a_uniform = state.ctypes.data, scratch.ctypes.data, noise.ctypes.data, uniform.ctypes.data
     a_hist, a_slast, a_act, a_acc = sensor_hist.ctypes.data, sensor_last.ctypes.data, act_hist.ctypes.data, acc.ctypes.data
     a_last, a_paddr, a_caddr = last.ctypes.data, plant_addr.ctypes.data, controller_addr.ctypes.data
     a_cp, a_cs, a_rp, a_hp = cparams.ctypes.data, cstate.ctypes.data, rparams.ctypes.data, hparams.ctypes.data
     a_rt, a_ht, a_jf, a_ji, a_sig = (rtables.ctypes.data, htables.ctypes.data, jf.ctypes.data, ji.ctypes.data,
                                      sig_map.ctypes.data)
-    full = np.empty(nv_max * nv_max)
-    unit = np.empty(ndof * nv_max)
-    solved = np.empty(ndof * nv_max)
     for i in range(e0, e1):
         m_ptr, d_ptr = ptr[i, PTR.model], ptr[i, PTR.data]
         nq, nv, nstate = ep[i, EP.nq], ep[i, EP.nv], ep[i, EP.nstate]
@@ -206,6 +210,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
         for j in range(ndof):
             enc[j], vel[j], res[j] = jf_i[j, JF.encoder_noise], jf_i[j, JF.velocity_noise], jf_i[j, JF.resolution]
         start = ep[i, EP.start]
+        ncuff = ep[i, EP.ncuff]
         dropout = ef[i, EF.dropout]
         sdelay, adelay, nan_control = ep[i, EP.sensor_delay], ep[i, EP.actuator_delay], ep[i, EP.nan_control]
         mode, episode_nstep, nan_state = ep[i, EP.safety], ep[i, EP.nstep], ep[i, EP.nan_state]
@@ -301,10 +306,8 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
             else:
                 mj_step(m_ptr, d_ptr)
             mj_getState(m_ptr, d_ptr, new_addr, STATE_SPEC)
-            for c in range(MAX_CUFFS):  # the straps' force sensors (computed inside this step)
+            for c in range(ncuff):  # the straps' force sensors (computed inside this step)
                 fa, ta = cuffs[i, c, CUFF.force_adr], cuffs[i, c, CUFF.torque_adr]
-                if fa < 0:
-                    continue
                 fx, fy, fz = sensordata[fa], sensordata[fa + 1], sensordata[fa + 2]
                 tx, ty, tz = sensordata[ta], sensordata[ta + 1], sensordata[ta + 2]
                 f2 = fx * fx + fy * fy + fz * fz
@@ -334,3 +337,6 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                 break
             for x in range(nstate):
                 row[x] = new[x]
+    # the work buffers are used through raw views only: this last use keeps numba from freeing
+    # them while the views are live
+    buf[0] = buf[0] + float(ibuf[0])

@@ -358,7 +358,7 @@ class Batch:
                       f.sensor_delay_ticks, f.actuator_delay_ticks,
                       -1 if f.nan_control_at_s is None else round(f.nan_control_at_s / dt),
                       -1 if f.nan_state_at_s is None else round(f.nan_state_at_s / dt),
-                      arm.model.nq, arm.model.nv, len(p.state), carm.model.nv, start]
+                      arm.model.nq, arm.model.nv, len(p.state), carm.model.nv, start, min(len(arm.cuffs), MAX_CUFFS)]
         j, cj = arm.joints, p.controller_joints
         h = arm.human_joints or arm.joints  # a lumped arm: the human acts at the controller's joints
         self.ji[i] = np.stack([j.joint, j.body, j.qpos, j.dof, cj.joint, cj.body, cj.qpos, cj.dof,
