@@ -201,3 +201,24 @@ def test_human_keys_on_the_command_line_are_checked():
     assert r.returncode == 2 and "human.weakness must be in [0, 1]" in r.stderr
     r = _cli("run", "--scenario", "isotonic", "--controller", "hipc", "--set", "human.nope=1")
     assert r.returncode == 2 and "unknown human key 'human.nope'" in r.stderr
+
+
+def test_a_sweep_over_cuffs_and_patients_reports_the_straps(tmp_path):
+    from exosim.sweep import load_plan, run_sweep
+    write_coupled_model(tmp_path / "arm.xml", 1.62, 60.0, "female", 3)
+    (tmp_path / "s.toml").write_text('''
+models = ["arm.xml"]
+scenarios = ["active-assistive"]
+controllers = ["haipc"]
+[scenario]
+duration_s = 0.5
+[human]
+model = "volitional"
+[grid]
+"human.weakness" = [0.2, 1.0]
+''')
+    run_sweep(load_plan(tmp_path / "s.toml"), tmp_path / "out")
+    lines = (tmp_path / "out" / "results.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert "cuff_force_rms_n_upper_arm_cuff" in header and "strap_torque_mae_nm_wrist" in header
+    assert "human_effort_rms_nm_elbow" in header and len(lines) == 3

@@ -89,7 +89,7 @@ TOP_KEYS = {"name", "seed", "batch_size", "scenarios", "controllers", "models", 
             "scenario", "grid", "random", "recordings", "safety", "faults", "human"}
 SAFETY_KEYS = {"mode", "range_deg", "speed_limit_rad_s", "interaction_limit_nm"}
 RANDOM_KEYS = {"samples", "uniform", "loguniform"}
-METRIC_COLUMNS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
+METRIC_COLUMNS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "human_effort_rms_nm", "saturation_fraction",
                   "stability_fraction", "range_breach_fraction", "speed_breach_fraction",
                   "interaction_breach_fraction")
 
@@ -344,11 +344,26 @@ def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
     return Episode(arm, scenario, controller, f"{spec.scenario}/{cspec.name}", plan.safety, faults, human=human)
 
 
+CUFF_METRIC_COLUMNS = ("cuff_force_rms_n", "cuff_force_peak_n", "cuff_parasitic_rms_n", "cuff_torque_rms_nm")
+
+
+def _cuff_names(plan: SweepPlan) -> tuple[str, ...]:
+    """The cuffs of the sweep's coupled models (the first model's; all must have the same)."""
+    names = {tuple(c.name for c in a.cuffs) for a in plan.arms.values()}
+    if len(names) > 1:
+        raise ConfigError(f"{plan.path}: models must all have the same cuffs, got {sorted(names)}")
+    return names.pop()
+
+
 def _columns(plan: SweepPlan, joints) -> list[str]:
     cols = ["episode", "model", "scenario", "controller", "sample"]
     for key in plan.swept_keys:
         cols += [f"{key}_{j}" for j in joints] if _is_per_joint(key, list(plan.specs.values())) else [key]
     cols += [f"{m}_{j}" for m in METRIC_COLUMNS for j in joints]
+    cuffs = _cuff_names(plan)
+    if cuffs:  # coupled models: the straps, and the estimate against what they deliver
+        cols += [f"strap_torque_mae_nm_{j}" for j in joints]
+        cols += [f"{m}_{c}" for m in CUFF_METRIC_COLUMNS for c in cuffs]
     return cols + ["diverged", "diverged_time_s", "diverged_reason", "safety_stop", "safety_stop_time_s",
                    "safety_stop_reason"]
 
@@ -367,6 +382,11 @@ def _rows(plan, specs, result) -> list[list]:
                 row.append(json.dumps(v))
         for m in METRIC_COLUMNS:
             row += [repr(float(x)) for x in result.metrics[m][n]]
+        ncuff = len(_cuff_names(plan))
+        if ncuff:
+            row += [repr(float(x)) for x in result.metrics["strap_torque_mae_nm"][n]]
+            for m in CUFF_METRIC_COLUMNS:
+                row += [repr(float(x)) for x in result.cuff_metrics[m][n][:ncuff]]
         t = result.diverged_time_s[n]
         row += [int(result.diverged[n]), "" if math.isnan(t) else repr(float(t)), result.diverged_reason[n]]
         ts = result.safety_stop_time_s[n]
