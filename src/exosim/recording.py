@@ -17,6 +17,8 @@ nanoseconds, one row per 1 ms tick):
   /signals/impedance_stiffness    K in use (K_hat for HAIPC), Nm/rad
   /signals/switch_state           HIPC_SW: 1 in the impedance phase, 0 in the admittance phase
   /signals/tau_strap              the torque the cuffs deliver at the exoskeleton's joints, Nm
+  /signals/tau_interaction        the straps' torque less the nominal arm's weight the controller's
+                                  model carries: what tau_human_estimated should find, Nm
   /signals/q_human                the human's own joint angles (the controller's in a lumped arm), rad
   /signals/cuff_force             per cuff, the magnitude of the force its strap transmits, N
   /signals/cuff_parasitic_force   per cuff, its component along the segment (misalignment's), N
@@ -67,6 +69,7 @@ SIGNALS = {  # entity -> (trace key or derived, unit)
     "impedance_stiffness": ("stiffness", "Nm/rad"),
     "switch_state": ("switch_state", "1 = impedance phase"),
     "tau_strap": ("tau_strap", "Nm"),
+    "tau_interaction": ("tau_interaction", "Nm"),
     "q_human": ("q_human", "rad"),
 }
 _NAMESPACE = uuid.UUID("6d1f6e58-2b8f-4c1e-9a43-5e0c8f2a7b10")
@@ -153,7 +156,7 @@ def blueprint(joint_names) -> rrb.Blueprint:
             rrb.Grid(
                 ts("angles (Fig. 5/11), rad", "q", "q_reference", "q_desired"),
                 ts("position error (Fig. 6/12), rad", "position_error"),
-                ts("human torque (Fig. 7/13), Nm", "tau_human_applied", "tau_human_estimated"),
+                ts("human torque (Fig. 7/13), Nm", "tau_human_applied", "tau_human_estimated", "tau_interaction"),
                 ts("control torque (Fig. 9/15), Nm", "tau_control", "tau_pd", "tau_impedance", "tau_gravity"),
                 ts("impedance D (Fig. 10a/16a), Nm s/rad", "impedance_damping"),
                 ts("impedance K (Fig. 10b/16b), Nm/rad", "impedance_stiffness"),
