@@ -91,3 +91,27 @@ def test_bad_range(arm):
         SafetyConfig(range_deg=((0, 1),)).limits(arm.joint_ranges)
     with pytest.raises(ConfigError, match="low < high"):
         SafetyConfig(range_deg=((10, 0), (0, 1))).limits(arm.joint_ranges)
+
+
+def test_a_stopped_episodes_metrics_cover_only_the_ticks_before_the_stop(arm):
+    """HIPC_SW's Case I stops at 8 ms under the default supervisor: its metrics must not look
+    better for the 20 s of protective hold that follow (exosim run once reported 0.0009 deg)."""
+    from exosim.paper import result_json
+    ep = Episode(arm, paper_scenario("isotonic"), ControllerConfig(kind=ControllerKind.HIPC_SW), "isotonic/hipcsw",
+                 SafetyConfig())
+    r = simulate([ep], record=True)
+    assert r.safety_stop[0] and r.metrics_until_s[0] == pytest.approx(r.safety_stop_time_s[0])
+    k = int(round(r.safety_stop_time_s[0] * 1000))
+    want = np.degrees(np.abs(r.traces["q"][0][:k] - r.traces["q_desired"][0][:k]).mean(axis=0))
+    np.testing.assert_allclose(r.metrics["position_mae_deg"][0], want, rtol=1e-12)
+    entry = result_json(r)["scenarios"]["isotonic"]["hipcsw"]
+    assert entry["metrics_until_s"] == entry["safety_stop_time_s"] == 0.008  # ticks x 1 ms, no float noise
+    full = simulate([dataclasses.replace(ep, safety=SafetyConfig(mode="monitor"))], record=False)
+    assert full.metrics_until_s[0] == 20.0
+
+
+def test_tune_cost_penalizes_a_stop_like_a_divergence():
+    from exosim.tune import TuneSettings, episode_cost
+    metrics = {k: np.zeros((2, 2)) for k in ("position_mae_deg", "control_mav_nm", "saturation_fraction")}
+    cost = episode_cost(metrics, np.array([False, False]), TuneSettings(), np.array([False, True]))
+    assert cost.tolist() == [0.0, 1000.0]

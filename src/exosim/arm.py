@@ -290,6 +290,9 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
     arm = dataclasses.replace(arm, human_joints=human, cuffs=tuple(cuffs), controller_model_path=nominal_path)
     rest = arm.terms(model.qpos0[joints.qpos][None])[1][0]
     cond = np.linalg.cond(rest) if np.all(np.isfinite(rest)) else np.inf
+    if np.isfinite(cond) and np.any(np.linalg.eigvalsh(0.5 * (rest + rest.T)) <= 0):
+        raise ModelError(f"{path}: the mass matrix at the rest pose is not positive definite "
+                         "(a negative armature or inertia?)")
     if not cond < 1e10:
         raise ModelError(f"{path}: the mass matrix at the rest pose is singular or ill-conditioned "
                          f"(condition number {cond:.3g}): masses and inertias out of proportion")

@@ -248,10 +248,13 @@ def cmd_run(args) -> int:
             vals = ", ".join(f"{j} {'nan' if v is None else f'{v:.4f}'}" for j, v in zip(entry["joints"], entry[key]))
             print(f"  {key:22s} {vals}")
         if entry["diverged"]:
-            print(f"  DIVERGED at {entry['diverged_time_s']} s: {entry['diverged_reason']}")
+            print(f"  DIVERGED at {entry['diverged_time_s']:.3f} s: {entry['diverged_reason']}")
         if entry["safety_stop"]:
-            print(f"  SAFETY STOP at {entry['safety_stop_time_s']} s: {entry['safety_stop_reason']} "
+            print(f"  SAFETY STOP at {entry['safety_stop_time_s']:.3f} s: {entry['safety_stop_reason']} "
                   "(motors hold with gravity compensation and damping from then on)")
+        if entry["metrics_until_s"] < scenario.duration() - 1e-9:
+            print(f"  warning: the metrics cover only the first {entry['metrics_until_s']:.3f} s of "
+                  f"{scenario.duration():g} s", file=sys.stderr)
     return 1 if result.diverged.any() else 0
 
 
@@ -368,6 +371,10 @@ def cmd_tune(args) -> int:
         for key in ("position_mae_deg", "torque_mae_nm", "control_mav_nm"):
             tm, sm = summary["metrics"]["tuned"][key], summary["metrics"]["start"][key]
             print(f"  {key:18s} tuned " + ", ".join(f"{v:.4f}" for v in tm) + "   start " + ", ".join(f"{v:.4f}" for v in sm))
+        for which in ("start", "tuned"):
+            if summary["stopped"][which]:
+                print(f"  warning: the {which} gains' episode diverged or was stopped by the safety supervisor; "
+                      "its metrics cover only the ticks before that", file=sys.stderr)
         print(f"wrote {args.out} (use it with --gains)")
     return 0
 
@@ -427,6 +434,13 @@ def cmd_sweep(args) -> int:
     bar.close()
     print(f"{manifest['episodes']} episodes in {manifest['batches']} batches, {time.perf_counter() - t0:.1f} s: "
           f"{out / 'results.csv'}, {out / 'manifest.json'}")
+    import csv as _csv
+    with open(out / "results.csv", newline="") as f:
+        rows = list(_csv.DictReader(f))
+    stopped = sum(r["safety_stop"] == "1" or r["diverged"] == "1" for r in rows)
+    if stopped:
+        print(f"warning: {stopped} of {len(rows)} episodes diverged or were stopped by the safety supervisor; their "
+              "metrics cover only the ticks before (column metrics_until_s)", file=sys.stderr)
     return 0
 
 

@@ -281,9 +281,12 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                 status[i, STATUS.reason] = R_TORQUE
                 break
             for j in range(ndof):
+                if stopped:  # the metrics cover the ticks before a protective stop, never the hold
+                    break
                 accumulate(acc_i, j, q[j] - out[j, OUT.q_desired], out[j, OUT.tau_hat] - tau_human[j],
                            applied[j] - gravity[j], saturated[j], out[j, OUT.stable], breach[j], out[j, OUT.tau_hat],
                            out[j, OUT.tau_hat] - tau_int[j], tau_human[j])
+            for j in range(ndof):
                 if record:
                     traces[i, k, j, T.q], traces[i, k, j, T.qd] = q[j], qd[j]
                     traces[i, k, j, T.q_reference], traces[i, k, j, T.q_reference_dot] = ref[j, 0], ref[j, 1]
@@ -307,14 +310,17 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                 mj_step(m_ptr, d_ptr)
             mj_getState(m_ptr, d_ptr, new_addr, STATE_SPEC)
             for c in range(ncuff):  # the straps' force sensors (computed inside this step)
+                if stopped and not record:
+                    break
                 fa, ta = cuffs[i, c, CUFF.force_adr], cuffs[i, c, CUFF.torque_adr]
                 fx, fy, fz = sensordata[fa], sensordata[fa + 1], sensordata[fa + 2]
                 tx, ty, tz = sensordata[ta], sensordata[ta + 1], sensordata[ta + 2]
                 f2 = fx * fx + fy * fy + fz * fz
-                cacc[i, c, CACC.force_sq] += f2
-                cacc[i, c, CACC.force_peak] = max(cacc[i, c, CACC.force_peak], math.sqrt(f2))
-                cacc[i, c, CACC.parasitic_sq] += fx * fx
-                cacc[i, c, CACC.torque_sq] += tx * tx + ty * ty + tz * tz
+                if not stopped:  # like the other metrics: the ticks before a protective stop
+                    cacc[i, c, CACC.force_sq] += f2
+                    cacc[i, c, CACC.force_peak] = max(cacc[i, c, CACC.force_peak], math.sqrt(f2))
+                    cacc[i, c, CACC.parasitic_sq] += fx * fx
+                    cacc[i, c, CACC.torque_sq] += tx * tx + ty * ty + tz * tz
                 if record:
                     cuff_traces[i, k, c, 0], cuff_traces[i, k, c, 1], cuff_traces[i, k, c, 2] = fx, fy, fz
                     cuff_traces[i, k, c, 3], cuff_traces[i, k, c, 4], cuff_traces[i, k, c, 5] = tx, ty, tz

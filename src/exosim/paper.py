@@ -72,11 +72,12 @@ def result_json(result: BatchResult) -> dict:
                 continue  # no straps: nothing to compare the estimate with
             entry[key] = [_finite_or_none(v) for v in values[i]]
         entry["diverged"] = bool(result.diverged[i])
-        entry["diverged_time_s"] = _finite_or_none(result.diverged_time_s[i])
+        entry["diverged_time_s"] = _ms(result.diverged_time_s[i])
         entry["diverged_reason"] = result.diverged_reason[i] or None
         entry["safety_stop"] = bool(result.safety_stop[i])
-        entry["safety_stop_time_s"] = _finite_or_none(result.safety_stop_time_s[i])
+        entry["safety_stop_time_s"] = _ms(result.safety_stop_time_s[i])
         entry["safety_stop_reason"] = result.safety_stop_reason[i] or None
+        entry["metrics_until_s"] = round(float(result.metrics_until_s[i]), 3)
         if result.cuffs and result.cuffs[i]:  # a coupled model: the straps, in cuff order
             ncuff = len(result.cuffs[i])
             entry["cuffs"] = list(result.cuffs[i])
@@ -84,6 +85,12 @@ def result_json(result: BatchResult) -> dict:
                 entry[key] = [_finite_or_none(v) for v in values[i][:ncuff]]
         out["scenarios"].setdefault(scenario, {})[controller] = entry
     return out
+
+
+def _ms(t):
+    """A tick time in s, rounded to the 1 ms tick (no float noise such as 0.013000000000000001)."""
+    t = float(t)
+    return round(t, 3) if math.isfinite(t) else None
 
 
 def _finite_or_none(x):
@@ -131,9 +138,10 @@ def tables_text(result: BatchResult, show_paper: bool = True) -> str:
                         cell += f" | {paper[ctrl][m][jj]:.4f}"
                     row += f" {cell:<{width}s}"
             if entry["diverged"]:
-                row += f"  DIVERGED at {entry['diverged_time_s']} s: {entry['diverged_reason']}"
+                row += f"  DIVERGED at {entry['diverged_time_s']:.3f} s: {entry['diverged_reason']}"
             if entry["safety_stop"]:
-                row += f"  SAFETY STOP at {entry['safety_stop_time_s']} s: {entry['safety_stop_reason']}"
+                row += (f"  SAFETY STOP at {entry['safety_stop_time_s']:.3f} s: {entry['safety_stop_reason']}; "
+                        f"metrics cover the first {entry['metrics_until_s']:.3f} s")
             lines.append(row.rstrip())
         red = reductions(result).get(scenario, {})
         for other, vals in red.items():
@@ -151,7 +159,7 @@ def tables_csv(result: BatchResult, show_paper: bool = True) -> str:
     data = result_json(result)["scenarios"]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["scenario", "controller", "joint", "metric", "exosim", "paper"])
+    w.writerow(["scenario", "controller", "joint", "metric", "exosim", "paper", "metrics_until_s", "safety_stop"])
     for scenario, ctrls in data.items():
         for ctrl, entry in ctrls.items():
             for jj, joint in enumerate(entry["joints"]):
@@ -160,7 +168,8 @@ def tables_csv(result: BatchResult, show_paper: bool = True) -> str:
                              if show_paper and len(entry["joints"]) == 2 else None)
                     v = entry[m][jj]
                     w.writerow([scenario, ctrl, joint, m, "" if v is None else repr(v),
-                                "" if paper is None else paper[jj]])
+                                "" if paper is None else paper[jj], f"{entry['metrics_until_s']:.3f}",
+                                int(entry["safety_stop"])])
     return buf.getvalue()
 
 

@@ -9,7 +9,9 @@ shared machine), and returns a frozen `BatchResult`.
 An episode that diverges (a non-finite torque or state, or a joint speed above
 `DIVERGENCE_SPEED`) is marked with the time and the reason and is not stepped again: MuJoCo never
 sees a bad value (which it would warn about and, with auto-reset on, silently reset). Its traces
-are NaN from then on and its metrics cover the ticks before the divergence.
+are NaN from then on and its metrics cover the ticks before the divergence. An episode the
+supervisor stops runs on in the protective hold, but its metrics cover the ticks before the stop
+(`metrics_until_s` says how long): a hold must never make a controller look good.
 
 A single episode is a batch of one, through the same code; episode i of a batch equals the
 episode alone, bit for bit, whatever the thread count.
@@ -108,6 +110,8 @@ class BatchResult:
     safety_stop: np.ndarray
     safety_stop_time_s: np.ndarray
     safety_stop_reason: tuple
+    metrics_until_s: np.ndarray | None = None  # (nbatch,) s: the time the metrics cover (the ticks
+                                       # before a divergence or a protective stop; else the episode)
     cuffs: tuple = ()                  # (nbatch,) tuples of each episode's cuff names (none: ())
     cuff_metrics: dict | None = None   # name -> (nbatch, MAX_CUFFS): cuff_force_rms_n, cuff_force_peak_n,
                                        # cuff_parasitic_rms_n, cuff_torque_rms_nm (NaN where no cuff)
@@ -452,6 +456,7 @@ class Batch:
             "cuff_torque_rms_nm": np.where(has, np.sqrt(self.cacc[..., CACC.torque_sq] / n), np.nan),
         }
         return BatchResult(
+            metrics_until_s=self.acc[:, 0, ACC.count] * dt,
             cuffs=tuple(tuple(c.name for c in p.episode.arm.cuffs[:MAX_CUFFS]) for p in prepared),
             cuff_metrics=cuff_metrics, cuff_traces=self.cuff_traces if self.record else None,
             qpos_traces=self.qpos_traces if self.record else None,

@@ -364,8 +364,8 @@ def _columns(plan: SweepPlan, joints) -> list[str]:
     if cuffs:  # coupled models: the straps, and the estimate against what they deliver
         cols += [f"strap_torque_mae_nm_{j}" for j in joints]
         cols += [f"{m}_{c}" for m in CUFF_METRIC_COLUMNS for c in cuffs]
-    return cols + ["diverged", "diverged_time_s", "diverged_reason", "safety_stop", "safety_stop_time_s",
-                   "safety_stop_reason"]
+    return cols + ["metrics_until_s", "diverged", "diverged_time_s", "diverged_reason", "safety_stop",
+                   "safety_stop_time_s", "safety_stop_reason"]
 
 
 def _rows(plan, specs, result) -> list[list]:
@@ -388,9 +388,10 @@ def _rows(plan, specs, result) -> list[list]:
             for m in CUFF_METRIC_COLUMNS:
                 row += [repr(float(x)) for x in result.cuff_metrics[m][n][:ncuff]]
         t = result.diverged_time_s[n]
-        row += [int(result.diverged[n]), "" if math.isnan(t) else repr(float(t)), result.diverged_reason[n]]
+        row += [f"{result.metrics_until_s[n]:.3f}"]
+        row += [int(result.diverged[n]), "" if math.isnan(t) else f"{t:.3f}", result.diverged_reason[n]]
         ts = result.safety_stop_time_s[n]
-        row += [int(result.safety_stop[n]), "" if math.isnan(ts) else repr(float(ts)), result.safety_stop_reason[n]]
+        row += [int(result.safety_stop[n]), "" if math.isnan(ts) else f"{ts:.3f}", result.safety_stop_reason[n]]
         rows.append(row)
     return rows
 

@@ -13,10 +13,10 @@ Cost of one episode (stated here, in the docs and in the output file):
     J = sum_j position_mae_deg_j
         + control_weight    * sum_j control_mav_nm_j
         + saturation_weight * sum_j saturation_fraction_j
-        + divergence_penalty * diverged
+        + divergence_penalty * (diverged or stopped by the safety supervisor)
 
-with the metrics of Tables 3 and 4 (exosim.metrics). A diverged episode's metrics cover only its
-ticks before the divergence, so the penalty must dominate: the default is 1000.
+with the metrics of Tables 3 and 4 (exosim.metrics). A diverged or stopped episode's metrics cover
+only its ticks before the divergence or the stop, so the penalty must dominate: the default is 1000.
 """
 
 from __future__ import annotations
@@ -68,12 +68,14 @@ class TuneSettings:
                 raise ConfigError(f"--{name.replace('_', '-')} must be a non-negative number, got {v!r}")
 
 
-def episode_cost(metrics: dict, diverged: np.ndarray, s: TuneSettings) -> np.ndarray:
-    """J per episode of a batch (see the module doc), (nbatch,)."""
+def episode_cost(metrics: dict, diverged: np.ndarray, s: TuneSettings, stopped: np.ndarray | None = None) -> np.ndarray:
+    """J per episode of a batch (see the module doc), (nbatch,); a protective stop costs what a
+    divergence does (its metrics cover only the ticks before it)."""
+    failed = diverged if stopped is None else (diverged | stopped)
     return (metrics["position_mae_deg"].sum(axis=1)
             + s.control_weight * metrics["control_mav_nm"].sum(axis=1)
             + s.saturation_weight * metrics["saturation_fraction"].sum(axis=1)
-            + s.divergence_penalty * diverged.astype(float))
+            + s.divergence_penalty * failed.astype(float))
 
 
 def _episodes(arm: Arm, s: TuneSettings, gains: np.ndarray, base: ControllerConfig):
@@ -88,7 +90,7 @@ def evaluate(arm: Arm, s: TuneSettings, gains: np.ndarray, base: ControllerConfi
              nthread: int | None = None):
     """Simulate one episode per gain vector (rows [kp..., kd...]) as one batch: (cost, result)."""
     result = simulate(_episodes(arm, s, gains, base), record=False, nthread=nthread)
-    return episode_cost(result.metrics, result.diverged, s), result
+    return episode_cost(result.metrics, result.diverged, s, result.safety_stop), result
 
 
 def tune(arm: Arm, s: TuneSettings, *, start: ControllerConfig = ControllerConfig(),
@@ -174,4 +176,6 @@ def _tune(arm, s, start, progress, backend):
             "divergence_penalty": s.divergence_penalty,
         },
         "metrics": {"tuned": metrics_of(1), "start": metrics_of(0)},
+        "stopped": {"tuned": bool(result.safety_stop[1] or result.diverged[1]),
+                    "start": bool(result.safety_stop[0] or result.diverged[0])},
     }

@@ -35,6 +35,7 @@ import numba
 import numpy as np
 from numba import types
 
+from exosim.errors import ConfigError
 from exosim.layout import fields
 
 warnings.filterwarnings("ignore", category=numba.NumbaExperimentalFeatureWarning)
@@ -145,9 +146,11 @@ class ControllerSpec:
         hold = np.asarray(p.hold_damping, dtype=float)
         for what, arr in (("params", params), ("state", state)):
             if arr.ndim != 2 or arr.shape[0] != ctx.ndof:
-                raise ValueError(f"controller '{self.name}': pack's {what} must be (ndof={ctx.ndof}, n), got {arr.shape}")
+                raise ConfigError(f"controller '{self.name}': pack's {what} must be (ndof={ctx.ndof}, n), got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ConfigError(f"controller '{self.name}': pack's {what} has a NaN or infinite value")
         if hold.shape != (ctx.ndof,) or not np.all(np.isfinite(hold)) or np.any(hold < 0):
-            raise ValueError(f"controller '{self.name}': pack's hold_damping must be {ctx.ndof} non-negative numbers")
+            raise ConfigError(f"controller '{self.name}': pack's hold_damping must be {ctx.ndof} non-negative numbers")
         return Packed(params, state, hold)
 
 
