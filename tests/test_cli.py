@@ -138,3 +138,27 @@ def test_bad_plug_in_input_is_one_line_and_exit_2(args, needle):
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], r.stderr
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--set", "scenario.duration_s=0.0001"], "shorter than one 1 ms tick"),
+    (["--set", "scenario.step_rad=100,100"], "leaves the joints' ranges"),
+    (["--set", "scenario.initial_angle_rad=3,0"], "initial_angle_rad [3.0, 0.0] is outside"),
+    (["--safety", ""], "unknown safety mode ''"),
+    (["--kp", "-500,450"], "kp must be positive"),   # a negative value parses, and is refused for what it is
+])
+def test_nonsense_is_refused_in_one_line(args, needle):
+    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", *args)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert needle in r.stderr.strip().splitlines()[-1]
+
+
+def test_windows_outside_the_episode_warn_and_times_print_to_the_tick(tmp_path):
+    r = exosim("run", "--scenario", "isotonic", "--controller", "hipcsw", "--set", "scenario.duration_s=1.0")
+    assert r.returncode == 0
+    assert "window [7, 9) s lies outside the 1 s episode" in r.stderr
+    assert "SAFETY STOP at 0.008 s" in r.stdout and "metrics cover only the first 0.008 s" in r.stderr
+    gains = tmp_path / "g.toml"
+    gains.write_text('[gains]\njoints = ["wrist", "ankle"]\nkp = [1, 2]\nkd = [1, 2]\n')
+    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--gains", str(gains))
+    assert r.returncode == 2 and "not this arm's ['shoulder', 'elbow']" in r.stderr

@@ -182,3 +182,31 @@ def test_impedance_scales_with_effective_inertia_unless_told_not_to():
         np.testing.assert_allclose(scaled[:, P.k_max], 200.0 * inertia_ratio(arm.rest_mass_matrix), rtol=1e-15)
         assert plain[:, P.k_fixed].tolist() == [200.0] * arm.ndof
     assert packed(paper, ControllerConfig())[:, P.k_fixed].tolist() == [200.0, 200.0]
+
+
+def test_models_that_would_break_the_controllers_assumptions(tmp_path):
+    """A forcerange narrower than the ctrlrange sets the limit (with a notice); a joint equality on a
+    motorized joint is refused; a joint spring is part of what the gravity compensation holds."""
+    text = PAPER_MODEL.read_text()
+    (tmp_path / "common").mkdir()
+    (tmp_path / "common" / "visual.xml").write_text((PAPER_MODEL.parent / "common" / "visual.xml").read_text())
+    (tmp_path / "f.xml").write_text(text.replace('ctrlrange="-60 60"', 'ctrlrange="-60 60" forcerange="-20 20"'))
+    notices = []
+    arm = load_arm(tmp_path / "f.xml", notify=notices.append)
+    assert arm.torque_limits[0].tolist() == [-20.0, 20.0] and "forcerange" in notices[0]
+    (tmp_path / "e.xml").write_text(text.replace("</actuator>", '</actuator><equality><joint name="tie" joint1="shoulder" joint2="elbow"/></equality>'))
+    with pytest.raises(ModelError, match="equality 'tie' couples a motorized joint"):
+        load_arm(tmp_path / "e.xml")
+    (tmp_path / "s.xml").write_text(text.replace('<joint name="elbow" range="-20 145"/>',
+                                                 '<joint name="elbow" range="-20 145" stiffness="3" springref="10"/>'))
+    sprung = load_arm(tmp_path / "s.xml")
+    q = np.array([[0.2, 0.4]])
+    g0, g1 = load_arm(PAPER_MODEL).terms(q)[0], sprung.terms(q)[0]
+    np.testing.assert_allclose(g1 - g0, [[0.0, 3.0 * (0.4 - np.radians(10))]], atol=1e-12)
+    # and it holds the arm still: the compensation is the static load
+    m, d = sprung.model, mujoco.MjData(sprung.model)
+    d.qpos[:] = q[0]
+    d.ctrl[:] = g1[0]
+    for _ in range(500):
+        mujoco.mj_step(m, d)
+    np.testing.assert_allclose(d.qpos, q[0], atol=1e-9)

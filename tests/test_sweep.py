@@ -102,7 +102,7 @@ def test_sigterm_then_same_command_completes(tmp_path):
         time.sleep(0.01)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 143, err  # the convention for SIGTERM
     assert "run the same command again" in err
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "interrupted" and 0 < manifest["episodes_done"] < manifest["episodes"]
@@ -185,3 +185,12 @@ human_torque_csv = "push.csv"   # relative to the sweep file
     assert all(float(r[torque]) >= 0 for r in rows[1:])
     with pytest.raises(ConfigError, match="unknown controller key 'stiffnes'"):
         load_plan(_write(tmp_path, text.replace("rls_forgetting = 0.995", "stiffnes = [1, 2]"), "bad.toml"))
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("[controller]\n\"scenario.duration_s\" = 1.0\n", "is not a controller key (put it in [scenario]"),
+    ("[controller]\nkp = [600, 570]\n[grid]\nkp = [[500, 450]]\n", "kp is both fixed"),
+])
+def test_misplaced_and_doubled_keys_are_refused(tmp_path, text, needle):
+    with pytest.raises(ConfigError, match=needle.replace("[", r"\[").replace("(", r"\(")):
+        load_plan(_write(tmp_path, 'scenarios = ["isotonic"]\ncontrollers = ["hipc"]\n' + text))

@@ -265,6 +265,21 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
     actuator_of_joint = np.array([motors[j] for j in driven], dtype=np.int64)
     gear = model.actuator_gear[actuator_of_joint, 0].copy()
     torque_limits = np.sort(model.actuator_ctrlrange[actuator_of_joint] * gear[:, None], axis=1)
+    for n, a in enumerate(actuator_of_joint):  # a forcerange narrower than ctrlrange x gear is the limit
+        if model.actuator_forcelimited[a]:
+            flo, fhi = model.actuator_forcerange[a] * abs(gear[n])
+            lo, hi = max(torque_limits[n, 0], flo), min(torque_limits[n, 1], fhi)
+            if (lo, hi) != tuple(torque_limits[n]):
+                notify(f"notice: {path}: actuator '{_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)}' has a forcerange "
+                       f"narrower than its ctrlrange x gear: the torque limits are [{lo:g}, {hi:g}] Nm")
+            if not lo < hi:
+                raise ModelError(f"{path}: actuator '{_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)}' has no torque "
+                                 "left between its ctrlrange and its forcerange")
+            torque_limits[n] = lo, hi
+    for e in range(model.neq):  # a joint coupling's constraint force would be read as human torque
+        if model.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT and (model.eq_obj1id[e] in driven or model.eq_obj2id[e] in driven):
+            raise ModelError(f"{path}: equality '{_name(model, mujoco.mjtObj.mjOBJ_EQUALITY, e)}' couples a motorized "
+                             "joint: its constraint force would be estimated as human torque; exosim refuses it")
     ranges = np.array([model.jnt_range[j] if model.jnt_limited[j] else (-np.inf, np.inf) for j in driven], dtype=float)
     arm = Arm(path=pathlib.Path(path), model=model, joint_names=names, joints=joints, passive_joints=passive,
               actuator_of_joint=actuator_of_joint, gear=gear, torque_limits=torque_limits,

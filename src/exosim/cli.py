@@ -157,7 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _base_config(args, ndof, spec=None):
+def _base_config(args, ndof, spec=None, joint_names=None):
     """The controller config of `spec` (default HAIPC) with --gains, --kp, --kd applied."""
     from exosim.controllers import BUILTIN, default_config
 
@@ -166,7 +166,7 @@ def _base_config(args, ndof, spec=None):
     gains = {}
     if getattr(args, "gains", None) is not None:
         from exosim.gains import read_gains
-        gains["kp"], gains["kd"] = read_gains(args.gains, ndof)
+        gains["kp"], gains["kd"] = read_gains(args.gains, ndof, joint_names)
     if args.kp is not None:
         gains["kp"] = _parse_number_list(args.kp, "--kp")
     if args.kd is not None:
@@ -218,16 +218,19 @@ def cmd_run(args) -> int:
     spec = resolve(args.controller)
     arm, nominal = _load_models(args)
     _check_rk4(arm)
-    cfg = _base_config(args, arm.ndof, spec)
+    cfg = _base_config(args, arm.ndof, spec, arm.joint_names)
     cfg, scenario, faults, human = _apply_settings(args.set, cfg, paper_scenario(scenario_name, arm.ndof))
     from exosim.safety import SafetyConfig, SafetyMode
-    mode = SafetyMode.parse(args.safety).name.lower() if args.safety else "stop"
+    mode = SafetyMode.parse(args.safety).name.lower() if args.safety is not None else "stop"
     ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{spec.name}", SafetyConfig(mode=mode), faults, nominal,
                  human)
     human.validate(arm.ndof)
     if args.rerun is not None and args.rerun.suffix != ".rrd":
         raise ConfigError(f"--rerun takes a file name ending in .rrd, got '{args.rerun}'")
-    scenario.validate(arm.ndof, arm.joint_names)
+    scenario.validate(arm.ndof, arm.joint_names, arm.joint_ranges)
+    for w in scenario.windows_outside():
+        print(f"warning: the human-torque window [{w.start_s:g}, {w.end_s:g}) s lies outside the {scenario.duration():g} s "
+              "episode", file=sys.stderr)
     bar, update = _progress(scenario.nstep(1e-3), ep.name)
     t0 = time.perf_counter()
     result = simulate([ep], record=args.rerun is not None, progress=update)
@@ -267,14 +270,14 @@ def cmd_paper(args) -> int:
 
     arm, nominal = _load_models(args)
     _check_rk4(arm)
-    base = _base_config(args, arm.ndof)
+    base = _base_config(args, arm.ndof, joint_names=arm.joint_names)
     user_specs = [resolve(text) for text in args.controller]
     scenarios = []
     for name in ScenarioName:  # --set overrides apply to both exercises
         cfg, scenario, faults, human = _apply_settings(args.set, base, paper_scenario(name, arm.ndof))
         scenarios.append(scenario)
     from exosim.safety import SafetyConfig, SafetyMode
-    mode = SafetyMode.parse(args.safety).name.lower() if args.safety else "monitor"
+    mode = SafetyMode.parse(args.safety).name.lower() if args.safety is not None else "monitor"
     episodes = [dataclasses.replace(e, faults=faults, controller_model=nominal, human=human)
                 for e in comparison_episodes(arm, scenarios, cfg, SafetyConfig(mode=mode))]
     for spec in user_specs:  # your own controllers, on the same exercises
@@ -425,14 +428,15 @@ def cmd_sweep(args) -> int:
     try:
         manifest = run_sweep(plan, out, progress=bar.update, backend=args.backend, address=args.address,
                              num_cpus=args.num_cpus)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from exosim.sweep import Terminated
         bar.close()
         done = json.loads((out / "manifest.json").read_text())
         print(f"exosim: interrupted; {done['episodes_done']} of {done['episodes']} episodes kept in {out}; "
               "run the same command again to finish", file=sys.stderr)
-        return 130
+        return 143 if isinstance(exc, Terminated) else 130
     bar.close()
-    print(f"{manifest['episodes']} episodes in {manifest['batches']} batches, {time.perf_counter() - t0:.1f} s: "
+    print(f"{manifest['episodes']} episodes in {manifest['batches']} batches, this run {time.perf_counter() - t0:.1f} s: "
           f"{out / 'results.csv'}, {out / 'manifest.json'}")
     import csv as _csv
     with open(out / "results.csv", newline="") as f:
@@ -458,18 +462,47 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def _negative_values(argv):
+    """`--kp -500,450`: argparse takes a value starting with '-' for an option; join it."""
+    out, it = [], iter(argv)
+    for a in it:
+        if a in NUMBER_OPTIONS:
+            nxt = next(it, None)
+            if nxt is not None and nxt.startswith("-") and not nxt.startswith("--"):
+                out.append(f"{a}={nxt}")
+                continue
+            out.append(a)
+            if nxt is not None:
+                out.append(nxt)
+            continue
+        out.append(a)
+    return out
+
+
+NUMBER_OPTIONS = ("--kp", "--kd", "--kp-bounds", "--kd-bounds", "--misalignment-mm", "--exo-mass", "--exo-armature")
+
+
+def _log_mujoco_warnings() -> None:
+    """MuJoCo's warnings to stderr, one line each, instead of a MUJOCO_LOG.TXT in the user's folder."""
+    import mujoco
+    mujoco.set_mju_user_warning(lambda msg: print(f"notice: MuJoCo: {msg.strip()}", file=sys.stderr))
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     try:
+        argv = _negative_values(sys.argv[1:] if argv is None else list(argv))
         args = parser.parse_args(argv)
+        _log_mujoco_warnings()
         handler = {"run": cmd_run, "paper": cmd_paper, "bench": cmd_bench, "sweep": cmd_sweep, "model": cmd_model, "tune": cmd_tune}[args.command]
         return handler(args)
     except ExosimError as exc:
         print(f"exosim: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from exosim.sweep import Terminated
         print("exosim: interrupted", file=sys.stderr)
-        return 130
+        return 143 if isinstance(exc, Terminated) else 130
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ def write_gains(path: pathlib.Path, summary: dict) -> None:
     write_atomic(pathlib.Path(path), tomli_w.dumps(summary))
 
 
-def read_gains(path: pathlib.Path, ndof: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+def read_gains(path: pathlib.Path, ndof: int, joint_names=None) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The kp, kd of a gains file (`exosim tune --out`), checked against the arm's joint count."""
     path = pathlib.Path(path)
     if not path.is_file():
@@ -31,6 +31,9 @@ def read_gains(path: pathlib.Path, ndof: int) -> tuple[tuple[float, ...], tuple[
     unknown = set(gains) - {"joints", "kp", "kd"}
     if unknown:
         raise ConfigError(f"{path}: unknown key '{sorted(unknown)[0]}' in [gains] (known: joints, kp, kd)")
+    joints = gains.get("joints")
+    if joint_names is not None and joints is not None and list(joints) != list(joint_names):
+        raise ConfigError(f"{path}: its gains are for joints {joints}, not this arm's {list(joint_names)}")
     out = []
     for key in ("kp", "kd"):
         v = gains.get(key)

@@ -100,7 +100,28 @@ class Scenario:
     def nstep(self, dt: float) -> int:
         return round(self.duration() / dt)
 
-    def validate(self, ndof: int, joint_names: tuple[str, ...] | None = None) -> None:
+    def validate(self, ndof: int, joint_names: tuple[str, ...] | None = None, joint_ranges=None) -> None:
+        """Raise ConfigError naming the first bad field; `joint_ranges` (ndof, 2) rad, if given,
+        bound the initial angles and the reference (an exercise beyond the device's stops)."""
+        self._validate(ndof, joint_names)
+        if joint_ranges is not None:
+            lo, hi = np.asarray(joint_ranges)[:, 0], np.asarray(joint_ranges)[:, 1]
+            q0 = np.asarray(self.initial_angle_rad, dtype=float)
+            if np.any(q0 < lo) or np.any(q0 > hi):
+                raise ConfigError(f"scenario.initial_angle_rad {q0.tolist()} is outside the joints' ranges "
+                                  f"{np.round(np.asarray(joint_ranges), 3).tolist()} rad")
+            top = np.asarray(self.step_rad, dtype=float) + np.maximum(np.asarray(self.sine_amplitude_rad, dtype=float), 0)
+            bottom = np.asarray(self.step_rad, dtype=float) + np.minimum(np.asarray(self.sine_amplitude_rad, dtype=float), 0)
+            if self.reference_csv is None and (np.any(top > hi) or np.any(bottom < lo)):
+                raise ConfigError(f"the reference (scenario.step_rad + sine_amplitude_rad) leaves the joints' ranges "
+                                  f"{np.round(np.asarray(joint_ranges), 3).tolist()} rad")
+
+    def windows_outside(self) -> list:
+        """The torque windows that lie wholly outside the episode (legitimate, but likely a mistake)."""
+        d = self.duration()
+        return [w for w in self.human_torque if w.start_s >= d or w.end_s <= 0]
+
+    def _validate(self, ndof: int, joint_names: tuple[str, ...] | None = None) -> None:
         for field in ("step_rad", "sine_amplitude_rad", "initial_angle_rad"):
             v = np.asarray(getattr(self, field), dtype=float)
             if v.shape != (ndof,):
@@ -122,6 +143,8 @@ class Scenario:
         d = self.duration()
         if not 0 < d <= MAX_DURATION_S:
             raise ConfigError(f"the exercise must last (0, {MAX_DURATION_S:g}] s, got {d:g} s")
+        if round(d / 1e-3) < 1:
+            raise ConfigError(f"scenario.duration_s {d:g} s is shorter than one 1 ms tick")
         if joint_names is not None:
             for key in ("reference_csv", "human_torque_csv"):
                 path = getattr(self, key)

@@ -182,7 +182,7 @@ def _prepare(episodes: Sequence[Episode], dt: float) -> list[_Prepared]:
     for e in episodes:
         arm = e.arm
         memo.get_or(("valid", e.faults, e.safety, e.scenario, e.human, id(arm)), lambda: (
-            e.faults.validate(), e.safety.validate(), e.scenario.validate(arm.ndof, arm.joint_names),
+            e.faults.validate(), e.safety.validate(), e.scenario.validate(arm.ndof, arm.joint_names, arm.joint_ranges),
             e.human.validate(arm.ndof)))
         spec = controllers.spec_of(e.controller)
         nstep = e.scenario.nstep(dt)

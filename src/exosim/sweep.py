@@ -218,6 +218,10 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
     spec_list = list(specs.values())
     fixed = {}
     for key, value in table("controller").items():
+        if key.startswith(("scenario.", "faults.", "human.")):
+            group = key.split(".")[0]
+            raise ConfigError(f"{where} [controller]: '{key}' is not a controller key (put it in [{group}] "
+                              f"without the prefix)")
         _check_key(key, f"{where} [controller]", spec_list)
         fixed[key] = value
     for key, value in table("scenario").items():
@@ -234,12 +238,16 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
 
     if gains is not None:
         from exosim.gains import read_gains
-        kp, kd = read_gains(gains, next(iter(arms.values())).ndof)
+        first = next(iter(arms.values()))
+        kp, kd = read_gains(gains, first.ndof, first.joint_names)
         fixed = {"kp": list(kp), "kd": list(kd), **fixed}
 
     grid = table("grid")
     for key, values in grid.items():
         _check_key(key, f"{where} [grid]", spec_list)
+        if key in fixed and not (gains is not None and key in ("kp", "kd")):
+            raise ConfigError(f"{where}: {key} is both fixed ([controller], [scenario], [faults] or [human]) and in "
+                              "[grid]: choose one")
         if not isinstance(values, list) or not values:
             raise ConfigError(f"{where} [grid]: {key} must be a non-empty list of values")
     rnd = table("random")
@@ -255,6 +263,8 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
             _check_key(key, f"{where} [random.{dist}]", spec_list)
             if key in grid:
                 raise ConfigError(f"{where}: {key} is both in [grid] and [random.{dist}]")
+            if key in fixed and not (gains is not None and key in ("kp", "kd")):
+                raise ConfigError(f"{where}: {key} is both fixed and in [random.{dist}]: choose one")
             lo, hi = _bounds(bounds, key, f"{where} [random.{dist}]", dist, _is_per_joint(key, spec_list))
             draws_spec.append((key, dist, lo, hi))
     samples = rnd.get("samples", 1 if draws_spec else 0) if rnd else 0
@@ -337,7 +347,7 @@ def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
     try:
         if isinstance(controller, ControllerConfig):
             controller.per_joint("kp", arm.rest_mass_matrix), controller.per_joint("kd", arm.rest_mass_matrix)
-        scenario.validate(ndof, arm.joint_names)
+        scenario.validate(ndof, arm.joint_names, arm.joint_ranges)
         human.validate(ndof)
     except ConfigError as exc:
         raise ConfigError(f"{plan.path}: {exc}") from None
@@ -516,5 +526,9 @@ def _batch_task(plan: SweepPlan, b: int) -> str:
     return batch_csv(plan, b, nthread=1)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into an interrupt so that the sweep keeps what it finished (exit 143)."""
+
+
 def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
+    raise Terminated

@@ -4,10 +4,11 @@ The controllers need, at every tick and over their own joints: the gravity torqu
 (Eq. 4, Eqs. 12-13 for the paper's arm), the mass matrix M(theta) (Eq. 2; the ESO's input gain and
 torque scale, Section 4.2) and M^-1 (the coupled observer). MuJoCo computes all three:
 
-  gravity   for hinge j on body b: tau_G,j = -a_j . ((c_b - p_j) x m_b g), with a_j, p_j the
+  gravity   the static holding torque: for hinge j on body b, -a_j . ((c_b - p_j) x m_b g) (a_j, p_j the
             joint's world axis and anchor (`xaxis`, `xanchor`), c_b and m_b the centre of mass and
             mass of the subtree of b (`subtree_com`, `body_subtreemass`): the torque that holds
-            the subtree still against gravity (equal to `mj_rne` at zero velocity)
+            the subtree still against gravity (equal to `mj_rne` at zero velocity), plus a joint
+            spring's k_j (q_j - q_spring,j) if the model has one (the controller knows its own springs)
   mass      `mj_fullM`, the rows and columns of the controller's joints
   mass_inv  `mj_solveM` on the unit vectors of the controller's joints: the rows and columns of
             M^-1 of the whole model there (with passive joints free; for a model whose joints are
@@ -29,8 +30,8 @@ import numpy as np
 
 from exosim.mj import address, f64, mj_comPos, mj_crb, mj_factorM, mj_fullM, mj_kinematics, mj_solveM
 
-TermAddresses = collections.namedtuple("TermAddresses", "subtree_com xanchor xaxis subtreemass qpos")
-ADDR = TermAddresses(*range(5))
+TermAddresses = collections.namedtuple("TermAddresses", "subtree_com xanchor xaxis subtreemass qpos stiffness springref")
+ADDR = TermAddresses(*range(7))
 """Columns of the address vector `terms_at` reads: fields of one mjData and its mjModel."""
 
 
@@ -42,6 +43,8 @@ def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     out[ADDR.xaxis] = address(data.xaxis)
     out[ADDR.subtreemass] = address(model.body_subtreemass)
     out[ADDR.qpos] = address(data.qpos)
+    out[ADDR.stiffness] = address(model.jnt_stiffness)
+    out[ADDR.springref] = address(model.qpos_spring)
     return out
 
 
@@ -78,6 +81,11 @@ def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pos
         r0, r1, r2 = com[0] - anchor[0], com[1] - anchor[1], com[2] - anchor[2]
         f0, f1, f2 = m * gravity_vec[0], m * gravity_vec[1], m * gravity_vec[2]
         gravity[j] = -(axis[0] * (r1 * f2 - r2 * f1) + axis[1] * (r2 * f0 - r0 * f2) + axis[2] * (r0 * f1 - r1 * f0))
+        # a joint spring of the model is a static load too: the holding torque includes k (q - q_spring)
+        k = f64(addr[ADDR.stiffness] + 8 * joint[j], 1)[0]
+        if k != 0.0:
+            qj = f64(addr[ADDR.qpos] + 8 * qpos[j], 1)[0]
+            gravity[j] += k * (qj - f64(addr[ADDR.springref] + 8 * qpos[j], 1)[0])
     mj_fullM(m_ptr, d_ptr, full.ctypes.data)
     for a in range(ndof):
         for c in range(ndof):

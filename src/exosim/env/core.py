@@ -144,7 +144,7 @@ class ExoBatch:
         controller, scenario, faults, human = apply_overrides(base, paper_scenario(config.scenario, ndof),
                                                               dict(config.settings), "environment settings",
                                                               human=HumanConfig())
-        scenario.validate(ndof, self.arm.joint_names)
+        scenario.validate(ndof, self.arm.joint_names, self.arm.joint_ranges)
         human.validate(ndof)
         self.controller, self.scenario, self.faults, self.human = controller, scenario, faults, human
         self.safety = SafetyConfig(mode=config.safety)
