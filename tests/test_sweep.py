@@ -194,3 +194,61 @@ human_torque_csv = "push.csv"   # relative to the sweep file
 def test_misplaced_and_doubled_keys_are_refused(tmp_path, text, needle):
     with pytest.raises(ConfigError, match=needle.replace("[", r"\[").replace("(", r"\(")):
         load_plan(_write(tmp_path, 'scenarios = ["isotonic"]\ncontrollers = ["hipc"]\n' + text))
+
+
+def _gains_file(path, kp):
+    path.write_text(f'[gains]\njoints = ["shoulder", "elbow"]\nkp = [{kp}, {kp}]\nkd = [80, 60]\n')
+    return path
+
+
+def test_a_resume_with_other_inputs_is_refused_naming_what_changed(tmp_path):
+    sweep = _write(tmp_path, SMALL)
+    g1, g2 = _gains_file(tmp_path / "g1.toml", 500), _gains_file(tmp_path / "g2.toml", 400)
+    run_sweep(load_plan(sweep, gains=g1), tmp_path / "out")
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert manifest["inputs"]["gains file"] and manifest["inputs"]["mujoco"]
+    with pytest.raises(ConfigError, match="cannot resume: the gains file changed"):
+        run_sweep(load_plan(sweep, gains=g2), tmp_path / "out")
+    # a model file the sweep uses, changed between two runs
+    import shutil
+    from exosim.arm import PAPER_MODEL
+    shutil.copytree(PAPER_MODEL.parent, tmp_path / "models")
+    text = SMALL + '\nmodels = ["models/shoulder_elbow.xml"]\n'
+    text = 'models = ["models/shoulder_elbow.xml"]\n' + SMALL
+    sweep2 = _write(tmp_path, text, "m.toml")
+    run_sweep(load_plan(sweep2), tmp_path / "out2")
+    model = tmp_path / "models" / "shoulder_elbow.xml"
+    model.write_text(model.read_text().replace('mass="1.47"', 'mass="1.57"'))
+    with pytest.raises(ConfigError, match="cannot resume: the model file shoulder_elbow.xml changed"):
+        run_sweep(load_plan(sweep2), tmp_path / "out2")
+
+
+def test_damaged_foreign_and_orphan_parts_are_recomputed(tmp_path, capsys):
+    sweep = _write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    run_sweep(load_plan(sweep), out)
+    good = (out / "results.csv").read_text()
+    part = out / "parts" / "batch-000001.csv"
+    part.write_text("\n".join(part.read_text().splitlines()[:2]) + "\n")  # truncated
+    run_sweep(load_plan(sweep), out)
+    assert "part 1" in capsys.readouterr().err and (out / "results.csv").read_text() == good
+    (out / "manifest.json").unlink()  # parts without a manifest are not adopted
+    run_sweep(load_plan(sweep), out)
+    assert "but no manifest" in capsys.readouterr().err and (out / "results.csv").read_text() == good
+    (out / "manifest.json").write_text("[1, 2]")
+    with pytest.raises(ConfigError, match="is not a sweep manifest"):
+        run_sweep(load_plan(sweep), out)
+
+
+def test_a_second_sweep_into_the_same_directory_is_refused_at_once(tmp_path):
+    import fcntl
+    sweep = _write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    out.mkdir()
+    with open(out / ".lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(ConfigError, match="in use by another running sweep"):
+            run_sweep(load_plan(sweep), out)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ConfigError, match="exists and is not a directory"):
+        run_sweep(load_plan(sweep), tmp_path / "file")

@@ -53,8 +53,13 @@ episodes [b * batch_size, (b + 1) * batch_size). The output directory receives:
     recordings/     episode-NNNNNN.rrd for the episodes listed in `recordings`
 
 Interrupted (Ctrl-C, SIGTERM), a sweep keeps the batches it finished; the same command again runs
-only the missing batches, so no episode is redone or duplicated. A directory holding another sweep's
-results is refused.
+only the missing batches, so no episode is redone or duplicated. The manifest records the content
+hash of every input (`plan_inputs`: the sweep file, the gains file, the model files and their
+includes, the profile CSVs, user controller files, exosim's and MuJoCo's versions); a resume with
+any of them different is refused, naming it. A directory holding another sweep's results is
+refused; a second sweep into a directory in use fails at once (an exclusive lock); a part is
+trusted only if it has the sweep's columns and exactly its batch's episodes (a damaged part, or
+parts without a manifest, are recomputed, and the run says so).
 """
 
 from __future__ import annotations
@@ -69,6 +74,7 @@ import math
 import pathlib
 import platform
 import signal
+import sys
 import tomllib
 from typing import Any, Callable
 
@@ -120,6 +126,7 @@ class SweepPlan:
     recordings: tuple = ()  # episode indices to record
     safety: SafetyConfig = SafetyConfig()
     specs: dict = dataclasses.field(default_factory=dict)  # controller name -> ControllerSpec
+    gains: pathlib.Path | None = None                      # the --gains file, if any
 
     @property
     def nbatch(self) -> int:
@@ -310,7 +317,7 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
     plan = SweepPlan(path=path, recordings=tuple(sorted(set(recordings))), safety=safety, raw=raw, sha256=hashlib.sha256(text).hexdigest(), batch_size=batch_size,
                      seed=seed, arms=arms, fixed=fixed,
                      swept_keys=tuple(grid_keys) + tuple(k for k, *_ in draws_spec), episodes=tuple(episodes),
-                     specs=specs)
+                     specs=specs, gains=pathlib.Path(gains) if gains is not None else None)
     # validate every distinct value once per controller, before anything runs
     per_controller = len(points) * len(draws)
     for c in range(len(names)):
@@ -440,6 +447,71 @@ def batch_csv(plan: SweepPlan, b: int, *, nthread: int | None = None,
     return _csv(_columns(plan, joints), _rows(plan, specs, result))
 
 
+def _sha256(path: pathlib.Path) -> str:
+    return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
+
+
+def _model_files(path: pathlib.Path, seen: set) -> list[pathlib.Path]:
+    """An MJCF file, its includes (recursively) and the controller model it names."""
+    import xml.etree.ElementTree as ET
+
+    path = pathlib.Path(path).resolve()
+    if path in seen or not path.is_file():
+        return []
+    seen.add(path)
+    out = [path]
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError:
+        return out
+    for inc in root.iter("include"):
+        if inc.get("file"):
+            out += _model_files(path.parent / inc.get("file"), seen)
+    for text in root.iter("text"):
+        if text.get("name") == "exosim_controller_model" and text.get("data"):
+            out += _model_files(path.parent / text.get("data"), seen)
+    return out
+
+
+def plan_inputs(plan: SweepPlan) -> dict:
+    """Content hashes of everything a sweep's results depend on: the sweep file, the gains file,
+    every model file with its includes, every profile CSV, every user controller file, and the
+    versions of exosim and MuJoCo. A resume with any of them different is refused."""
+    import mujoco
+
+    import exosim
+    inputs = {"sweep file": plan.sha256, "exosim": exosim.__version__, "mujoco": mujoco.__version__,
+              "gains file": _sha256(plan.gains) if plan.gains is not None else None}
+    seen: set = set()
+    for arm in plan.arms.values():
+        for f in _model_files(arm.path, seen):
+            inputs[f"model file {f.name}"] = _sha256(f)
+    for key, value in plan.fixed.items():
+        if key.endswith("_csv") and isinstance(value, str) and pathlib.Path(value).is_file():
+            inputs[f"profile {pathlib.Path(value).name}"] = _sha256(value)
+    for name in plan.specs:
+        if ":" in name and name.split(":")[0].endswith(".py"):
+            file = (plan.path.parent / name.rsplit(":", 1)[0]).resolve()
+            inputs[f"controller file {file.name}"] = _sha256(file)
+    return inputs
+
+
+def _valid_part(path: pathlib.Path, header: list, first: int, count: int) -> bool:
+    """A part is trusted only if it has the sweep's columns and exactly its batch's episodes."""
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return False
+    if not rows or rows[0] != header or len(rows) != count + 1:
+        return False
+    try:
+        ids = [int(r[0]) for r in rows[1:]]
+    except (ValueError, IndexError):
+        return False
+    return ids == list(range(first, first + count)) and all(len(r) == len(header) for r in rows[1:])
+
+
 def run_sweep(plan: SweepPlan, out: pathlib.Path, *, progress: Callable[[float], None] | None = None,
               nthread: int | None = None, backend: str = "local", address: str | None = None,
               num_cpus: int | None = None) -> dict:
@@ -452,20 +524,65 @@ def run_sweep(plan: SweepPlan, out: pathlib.Path, *, progress: Callable[[float],
     if backend not in ("local", "ray"):
         raise ConfigError(f"unknown backend '{backend}' (choose from local, ray)")
     out = pathlib.Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} exists and is not a directory")
     parts = out / "parts"
     manifest_path = out / "manifest.json"
-    if manifest_path.exists():
-        old = json.loads(manifest_path.read_text())
-        if old.get("config_sha256") != plan.sha256:
-            raise ConfigError(f"{out} holds the results of another sweep (its file changed); "
-                              "choose another --out or remove it")
-    parts.mkdir(parents=True, exist_ok=True)
+    inputs = plan_inputs(plan)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock = open(out / ".lock", "w")
+    except OSError as exc:
+        raise ConfigError(f"cannot write into {out}: {exc.strerror}") from None
+    import fcntl
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.close()
+        raise ConfigError(f"{out} is in use by another running sweep") from None
+    try:
+        return _run_locked(plan, out, parts, manifest_path, inputs, progress, nthread, backend, address, num_cpus)
+    finally:
+        lock.close()
+
+
+def _run_locked(plan, out, parts, manifest_path, inputs, progress, nthread, backend, address, num_cpus):
     joints = next(iter(plan.arms.values())).joint_names
     ndof = len(joints)
     header = _columns(plan, joints)
+    if manifest_path.exists():
+        try:
+            old = json.loads(manifest_path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            old = None
+        if not isinstance(old, dict):
+            raise ConfigError(f"{manifest_path} is not a sweep manifest (corrupt); remove {out} or choose another --out")
+        if old.get("config_sha256") != plan.sha256:
+            raise ConfigError(f"{out} holds the results of another sweep (its file changed); "
+                              "choose another --out or remove it")
+        old_inputs = old.get("inputs", {})
+        for key in sorted(set(inputs) | set(old_inputs)):
+            if old_inputs.get(key) != inputs.get(key):
+                raise ConfigError(f"{out}: cannot resume: the {key} changed since these results were computed "
+                                  "(choose another --out or remove it)")
+    elif parts.exists() and any(parts.glob("batch-*.csv")):
+        stale = list(parts.glob("batch-*.csv"))
+        for p in stale:
+            p.unlink()
+        print(f"notice: {out} had {len(stale)} part files but no manifest: not trusted, recomputed", file=sys.stderr)
+    parts.mkdir(parents=True, exist_ok=True)
+    for p in parts.glob("*.partial"):  # a killed run's half-written part
+        p.unlink()
+    for b in sorted(int(p.stem.split("-")[1]) for p in parts.glob("batch-*.csv")):
+        first = b * plan.batch_size
+        count = min(plan.batch_size, len(plan.episodes) - first)
+        if b >= plan.nbatch or not _valid_part(parts / f"batch-{b:06d}.csv", header, first, count):
+            (parts / f"batch-{b:06d}.csv").unlink()
+            print(f"notice: part {b} in {parts} is damaged or not this sweep's: recomputed", file=sys.stderr)
     manifest = {"sweep_file": str(plan.path), "config": plan.raw, "config_sha256": plan.sha256,
                 "seed": plan.seed, "episodes": len(plan.episodes), "batch_size": plan.batch_size,
-                "batches": plan.nbatch, "columns": header, "versions": _versions(), "status": "running"}
+                "batches": plan.nbatch, "columns": header, "versions": _versions(), "inputs": inputs,
+                "status": "running"}
 
     def finished():
         return sorted(int(p.stem.split("-")[1]) for p in parts.glob("batch-*.csv"))
