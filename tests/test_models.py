@@ -104,7 +104,12 @@ def test_default_gains_keep_the_papers_bandwidth(tmp_path):
     kp = default_gains("kp", wrist.rest_mass_matrix)
     m_eff = 1 / np.diag(np.linalg.inv(wrist.rest_mass_matrix))
     paper_m = 1 / np.diag(np.linalg.inv(arm.rest_mass_matrix))
-    np.testing.assert_allclose(kp / m_eff, [600 / paper_m[0], 570 / paper_m[1], 570 / paper_m[1]], rtol=1e-12)
+    # every joint the paper's Kp / m_eff, all of them times one factor for the coupled margin
+    from exosim.controllers.hybrid import coupling_scale
+    c = coupling_scale(wrist.rest_mass_matrix)
+    assert 0.5 < c < 1.0
+    np.testing.assert_allclose(kp / m_eff, c * np.array([600 / paper_m[0], 570 / paper_m[1], 570 / paper_m[1]]),
+                               rtol=1e-12)
 
 
 def test_other_timestep_runs_at_1ms_with_a_notice(tmp_path):
@@ -168,7 +173,7 @@ def test_model_command_rejects_bad_values():
 
 def test_impedance_scales_with_effective_inertia_unless_told_not_to():
     from exosim.controllers import PackContext
-    from exosim.controllers.hybrid import P, inertia_ratio, pack
+    from exosim.controllers.hybrid import P, coupling_scale, inertia_ratio, pack
     paper, wrist = load_arm(PAPER_MODEL), load_arm(WRIST_MODEL)
 
     def packed(arm, cfg):
@@ -178,8 +183,9 @@ def test_impedance_scales_with_effective_inertia_unless_told_not_to():
     for arm in (paper, wrist):
         scaled = packed(arm, ControllerConfig())
         plain = packed(arm, ControllerConfig(impedance_scaling="none"))
-        np.testing.assert_allclose(scaled[:, P.k_fixed], 200.0 * inertia_ratio(arm.rest_mass_matrix), rtol=1e-15)
-        np.testing.assert_allclose(scaled[:, P.k_max], 200.0 * inertia_ratio(arm.rest_mass_matrix), rtol=1e-15)
+        c = coupling_scale(arm.rest_mass_matrix)
+        np.testing.assert_allclose(scaled[:, P.k_fixed], 200.0 * inertia_ratio(arm.rest_mass_matrix) * c, rtol=1e-15)
+        np.testing.assert_allclose(scaled[:, P.k_max], 200.0 * inertia_ratio(arm.rest_mass_matrix) * c, rtol=1e-15)
         assert plain[:, P.k_fixed].tolist() == [200.0] * arm.ndof
     assert packed(paper, ControllerConfig())[:, P.k_fixed].tolist() == [200.0, 200.0]
 
@@ -210,3 +216,20 @@ def test_models_that_would_break_the_controllers_assumptions(tmp_path):
     for _ in range(500):
         mujoco.mj_step(m, d)
     np.testing.assert_allclose(d.qpos, q[0], atol=1e-9)
+
+
+def test_light_coupled_distal_joints_get_gains_inside_the_1khz_margin(tmp_path):
+    """The reproduction of issue 14: a generated 1.90 m, 95 kg 3-DOF arm on Case I with HAIPC
+    stopped at 0.23 s (wrist above pi rad/s): per-joint scaling left the coupled damping margin
+    h max eig(M^-1 (Kd + Di)) at 2.18 > 2. The coupling factor brings it to the paper's 1.36."""
+    from exosim.controllers.hybrid import PAPER_DAMPING, coupling_scale, damping_margin, inertia_ratio
+    from exosim.safety import SafetyConfig
+    assert coupling_scale(load_arm(PAPER_MODEL).rest_mass_matrix) == 1.0
+    write_model(tmp_path / "a.xml", 1.90, 95.0, "male", 3)
+    arm = load_arm(tmp_path / "a.xml")
+    m = arm.rest_mass_matrix
+    damping = default_gains("kd", m) + PAPER_DAMPING * inertia_ratio(m) * coupling_scale(m)
+    assert damping_margin(m, damping) == pytest.approx(1.364, abs=2e-3)
+    r = simulate([Episode(arm, paper_scenario("isotonic", 3), ControllerConfig(), "isotonic/haipc", SafetyConfig())],
+                 record=True)
+    assert not r.safety_stop[0] and np.abs(r.traces["qd"][0]).max() < np.pi

@@ -70,7 +70,37 @@ def default_gains(field: str, rest_mass_matrix: np.ndarray) -> np.ndarray:
     """
     base = np.array(PAPER_KP if field == "kp" else PAPER_KD)
     idx = np.minimum(np.arange(len(rest_mass_matrix)), 1)
-    return base[idx] * inertia_ratio(rest_mass_matrix)
+    return base[idx] * inertia_ratio(rest_mass_matrix) * coupling_scale(rest_mass_matrix)
+
+
+PAPER_DAMPING = 2.0 * 0.7 * math.sqrt(200.0)  # HIPC's Di on the paper's arm, Nm s/rad
+
+
+def damping_margin(rest_mass_matrix: np.ndarray, damping: np.ndarray, dt: float = 1e-3) -> float:
+    """h * max eig(M^-1 D): the 1 kHz loop's margin for the joint damping D (Kd + Di); the
+    semi-implicit Euler loop is unstable above 2, the paper's arm runs at 1.36."""
+    m = np.asarray(rest_mass_matrix, dtype=float)
+    return float(dt * np.max(np.linalg.eigvals(np.linalg.solve(m, np.diag(damping))).real))
+
+
+def coupling_scale(rest_mass_matrix: np.ndarray) -> float:
+    """A factor <= 1 on every default gain of an arm whose joints are strongly coupled.
+
+    Scaling each joint's gains by its effective inertia keeps each joint's own margin Kd h / m_j
+    at the paper's (1.25 at the elbow), but the coupled modes of light distal joints can have far
+    less inertia: on a generated 1.90 m, 95 kg 3-DOF arm h max eig(M^-1 (Kd + Di)) is 2.18 > 2, the
+    1 kHz loop is unstable and the wrist passes pi rad/s in 0.24 s. The factor brings that
+    margin back to the paper's own (1.36); it is exactly 1 for the paper's arm.
+    """
+    m = np.asarray(rest_mass_matrix, dtype=float)
+    idx = np.minimum(np.arange(len(m)), 1)
+    ratio = inertia_ratio(m)
+    damping = (np.array(PAPER_KD)[idx] + PAPER_DAMPING) * ratio
+    from exosim.analytic import TwoLinkParams, mass_matrix
+    paper_m = mass_matrix(TwoLinkParams(), np.zeros((1, 2)))[0]
+    paper = damping_margin(paper_m, np.array(PAPER_KD) + PAPER_DAMPING)
+    mine = damping_margin(m, damping)
+    return 1.0 if mine <= paper * (1 + 1e-9) else paper / mine
 
 
 def inertia_ratio(rest_mass_matrix: np.ndarray) -> np.ndarray:
@@ -185,7 +215,7 @@ def pack(c: ControllerConfig, ctx: PackContext) -> Packed:
     adm = zoh_transition(c.admittance_mass * one, da * one, c.admittance_stiffness * one, ctx.dt)
     omega_c = np.sqrt(kp / np.diagonal(m0))
     l1, l2, l3 = eso_gains(c.observer_bandwidth_factor * omega_c, ctx.dt)
-    scale = inertia_ratio(m0) if c.impedance_scaling == "inertia" else one
+    scale = inertia_ratio(m0) * coupling_scale(m0) if c.impedance_scaling == "inertia" else one
     period = max(1, round(c.switch_period_s / ctx.dt))
     p = np.zeros((ndof, len(P)))
     columns = {
