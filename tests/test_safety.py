@@ -22,10 +22,14 @@ def _run(arm, scenario, safety):
     return simulate([ep], record=True)
 
 
-def _check_protective_hold(r, k_stop):
-    """From the stop on: tau = tau_G - Kd theta' (clipped), the arm comes to rest."""
-    tau, grav, qd = r.traces["tau"][0], r.traces["tau_gravity"][0], r.traces["qd"][0]
-    want = np.clip(grav[k_stop:] - np.array([100.0, 70.0]) * qd[k_stop:], [-60, -40], [60, 40])
+def _check_protective_hold(r, k_stop, rom=((-90, 90), (-5, 145))):
+    """From the stop on: the compliant position hold tau = tau_G + Kp (q_hold - q) - Kd theta'
+    (clipped), q_hold the pose at the stop inside the range; the arm comes to rest."""
+    tau, grav, q, qd = r.traces["tau"][0], r.traces["tau_gravity"][0], r.traces["q"][0], r.traces["qd"][0]
+    lo, hi = np.radians(np.array(rom)).T
+    hold = np.clip(q[k_stop], lo, hi)
+    want = np.clip(grav[k_stop:] + np.array([600.0, 570.0]) * (hold - q[k_stop:]) - np.array([100.0, 70.0]) * qd[k_stop:],
+                   [-60, -40], [60, 40])
     np.testing.assert_allclose(tau[k_stop:], want, rtol=0, atol=1e-12)
     assert np.all(np.abs(qd[-1]) < 0.05)
 
@@ -52,7 +56,30 @@ def test_range_of_motion_breach_stops(arm):
     assert r.safety_stop[0] and r.safety_stop_reason[0] == "range of motion at shoulder"
     k = int(round(r.safety_stop_time_s[0] * 1000))
     assert r.traces["q"][0][k, 0] > np.radians(40) >= r.traces["q"][0][k - 1, 0]
-    _check_protective_hold(r, k)
+    _check_protective_hold(r, k, rom=((-90, 40), (-5, 145)))
+
+
+def test_the_hold_keeps_every_joint_in_range_whatever_the_person_does(arm, tmp_path):
+    """A stop at start-up, then the largest human torque of the scenarios (3 Nm, Case I) pushing
+    each way for seconds: the hold keeps the arm where it stopped, every joint inside its range."""
+    from exosim.anthropometry import write_model
+    from exosim.arm import load_arm
+    write_model(tmp_path / "a.xml", 1.90, 95.0, "male", 3)
+    for model in (arm, load_arm(tmp_path / "a.xml")):
+        n = model.ndof
+        for sign in (1.0, -1.0):
+            scen = dataclasses.replace(paper_scenario("isotonic", n), duration_s=6.0,
+                                       human_torque=(TorqueWindow(0.5, 5.5, sign * 3.0),))
+            r = simulate([Episode(model, scen, ControllerConfig(), "isotonic/haipc", SafetyConfig(speed_limit_rad_s=0.05))])
+            assert r.safety_stop[0] and r.safety_stop_time_s[0] < 0.5
+            q = r.traces["q"][0]
+            lo, hi = SafetyConfig().limits(model.joint_ranges).T
+            assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
+            k = int(round(r.safety_stop_time_s[0] * 1000))
+            # held where it stopped: the 3 Nm push deflects each joint by about 3 Nm / its hold stiffness
+            from exosim.controllers.hybrid import default_gains
+            kp = default_gains("kp", model.rest_mass_matrix)
+            assert np.all(np.abs(q[5000] - q[k]) < 1.5 * 3.0 / kp + 1e-3)
 
 
 def test_monitor_counts_without_stopping_and_off_ignores(arm):

@@ -74,9 +74,10 @@ CACC = fields("force_sq", "force_peak", "parasitic_sq", "torque_sq")
 """Per-cuff sums (nbatch, MAX_CUFFS, len(CACC)): |F|^2, max |F|, F_x^2 (along the segment: the part
 that pushes the segment along itself, which misalignment causes), |T|^2; N, N m."""
 JF = fields("gear", "tau_lo", "tau_hi", "rom_lo", "rom_hi", "speed_max", "interaction_max",
-            "encoder_noise", "velocity_noise", "resolution", "hold_damping")
+            "encoder_noise", "velocity_noise", "resolution", "hold_damping", "hold_stiffness", "hold")
 """Per-joint floats (nbatch, ndof, len(JF)): motor gear and torque limits (Nm), the supervisor's
-limits, the sensing faults, the protective stop's damping."""
+limits, the sensing faults, the protective hold's damping and stiffness, and (set when a stop
+latches) the pose it holds."""
 EF = fields("dropout", "gravity_x", "gravity_y", "gravity_z", "controller_gravity_x",
             "controller_gravity_y", "controller_gravity_z")
 """Per-episode floats (nbatch, len(EF))."""
@@ -262,11 +263,14 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                     status[i, STATUS.stop_step] = k
                     status[i, STATUS.stop_code] = breach[j]
                     status[i, STATUS.stop_joint] = j
+                    for x in range(ndof):  # hold where it stopped, inside the range of motion
+                        jf_i[x, JF.hold] = min(max(meas[x, 0], jf_i[x, JF.rom_lo]), jf_i[x, JF.rom_hi])
             stopped = status[i, STATUS.stop_step] >= 0
             for j in range(ndof):
                 command = out[j, OUT.command]
                 if stopped:
-                    command = protective_torque(gravity[j], meas[j, 1], jf_i[j, JF.hold_damping])
+                    command = protective_torque(gravity[j], meas[j, 0], meas[j, 1], jf_i[j, JF.hold],
+                                                jf_i[j, JF.hold_stiffness], jf_i[j, JF.hold_damping])
                 tau[j] = min(max(command, jf_i[j, JF.tau_lo]), jf_i[j, JF.tau_hi])
                 saturated[j] = tau[j] != command
             commit(tau, gravity, mass, mass_inv, cp, cs)

@@ -9,10 +9,13 @@ At every tick, after the controller and before the motors, the supervisor checks
   `saturation_fraction`)
 
 Modes: "stop" (the default): the first breach latches a protective stop, logged with its time,
-reason and joint, for the rest of the episode: the motors hold the arm with gravity compensation
-and damping, tau = tau_G(theta) - D theta' (D: the controller's hold damping, the PD's Kd for the
-paper's controllers; saturated), the controller's command is discarded (it keeps running, so its
-traces show what it would have commanded). "monitor": breaches are counted, nothing is stopped (used by `exosim paper`,
+reason and joint, for the rest of the episode: the motors hold the arm where it stopped, a
+compliant position hold with gravity compensation, tau = tau_G(theta) + K (theta_hold - theta) -
+D theta' (theta_hold: the pose at the stop, clipped into the patient's range of motion; K, D: the
+controller's hold stiffness and damping, the PD's Kp and Kd for the paper's controllers;
+saturated), so that whatever the person does the joints stay inside their range; the
+controller's command is discarded (it keeps running, so its traces show what it would have
+commanded). "monitor": breaches are counted, nothing is stopped (used by `exosim paper`,
 since the paper had no supervisor). "off": nothing is checked.
 
 Default limits and their sources (override them per joint):
@@ -108,6 +111,7 @@ def breach_of(theta, theta_dot, tau_hat, range_lo, range_hi, speed_limit, intera
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def protective_torque(gravity, theta_dot, damping):
-    """Hold with gravity compensation and damping: tau_G - D theta' (saturated by the loop), Nm."""
-    return gravity - damping * theta_dot
+def protective_torque(gravity, theta, theta_dot, hold, stiffness, damping):
+    """The compliant position hold: tau_G + K (theta_hold - theta) - D theta' (saturated by the
+    loop), Nm; theta_hold is the pose where the stop latched, clipped into the range of motion."""
+    return gravity + stiffness * (hold - theta) - damping * theta_dot

@@ -377,7 +377,7 @@ class Batch:
         self.jf[i] = np.stack([arm.gear, p.limits[:, 0], p.limits[:, 1], rom[:, 0], rom[:, 1],
                                np.full(ndof, speed), np.full(ndof, interaction), np.full(ndof, f.encoder_noise_rad),
                                np.full(ndof, f.velocity_noise_rad_s), np.full(ndof, f.encoder_resolution_rad),
-                               p.packed.hold_damping], axis=1)
+                               p.packed.hold_damping, p.packed.hold_stiffness, np.zeros(ndof)], axis=1)
         self.ef[i] = [f.dropout_probability, *arm.model.opt.gravity, *carm.model.opt.gravity]
         self.state[i] = 0.0
         self.state[i, :len(p.state)] = p.state

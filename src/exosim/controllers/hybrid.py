@@ -239,7 +239,7 @@ def pack(c: ControllerConfig, ctx: PackContext) -> Packed:
     adaptive = c.kind is ControllerKind.HAIPC
     s[:, S.prev_d] = 0.0 if adaptive else p[:, P.d_fixed]
     s[:, S.prev_k] = 0.0 if adaptive else p[:, P.k_fixed]
-    return Packed(params=p, state=s, hold_damping=kd)
+    return Packed(params=p, state=s, hold_damping=kd, hold_stiffness=kp)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -93,11 +93,14 @@ class Packed:
       params: (ndof, nparam) float64, read-only for the step.
       state: (ndof, nstate) float64, the initial state.
       hold_damping: (ndof,) Nm s/rad, the damping of the protective stop's hold (exosim.safety).
+      hold_stiffness: (ndof,) Nm/rad, its stiffness about the pose where the stop latched (None:
+        hold_damping^2 / (4 M_ii), a critically damped hold).
     """
 
     params: np.ndarray
     state: np.ndarray
     hold_damping: np.ndarray
+    hold_stiffness: np.ndarray | None = None
 
 
 _BY_CONFIG_TYPE: dict[type, "ControllerSpec"] = {}
@@ -151,7 +154,11 @@ class ControllerSpec:
                 raise ConfigError(f"controller '{self.name}': pack's {what} has a NaN or infinite value")
         if hold.shape != (ctx.ndof,) or not np.all(np.isfinite(hold)) or np.any(hold < 0):
             raise ConfigError(f"controller '{self.name}': pack's hold_damping must be {ctx.ndof} non-negative numbers")
-        return Packed(params, state, hold)
+        stiff = (hold**2 / (4 * np.diagonal(ctx.rest_mass_matrix)) if p.hold_stiffness is None
+                 else np.asarray(p.hold_stiffness, dtype=float))
+        if stiff.shape != (ctx.ndof,) or not np.all(np.isfinite(stiff)) or np.any(stiff < 0):
+            raise ConfigError(f"controller '{self.name}': pack's hold_stiffness must be {ctx.ndof} non-negative numbers")
+        return Packed(params, state, hold, stiff)
 
 
 def spec_for_config_type(config_type: type) -> "ControllerSpec | None":
