@@ -162,3 +162,19 @@ def test_windows_outside_the_episode_warn_and_times_print_to_the_tick(tmp_path):
     gains.write_text('[gains]\njoints = ["wrist", "ankle"]\nkp = [1, 2]\nkd = [1, 2]\n')
     r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--gains", str(gains))
     assert r.returncode == 2 and "not this arm's ['shoulder', 'elbow']" in r.stderr
+
+
+def test_bad_output_paths_fail_before_any_work(tmp_path):
+    a_file = tmp_path / "f"
+    a_file.write_text("x")
+    cases = [(["paper", "--out", str(a_file)], "exists and is not a directory"),
+             (["paper", "--no-figures", "--rerun", str(a_file)], "exists and is not a directory"),
+             (["run", "--scenario", "isotonic", "--controller", "haipc", "--rerun", str(tmp_path / "d.rrd" / "x.rrd")],
+              "cannot write"),
+             (["model", "--height", "1.7", "--mass", "70", "-o", str(tmp_path)], "is a directory"),
+             (["tune", "--out", str(tmp_path)], "is a directory")]
+    (tmp_path / "d.rrd").write_text("a file where a folder would be")
+    for args, needle in cases[:2] + cases[3:]:
+        r = exosim(*args)
+        assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
+    assert not list(tmp_path.glob("**/*.partial"))

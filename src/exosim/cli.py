@@ -179,6 +179,29 @@ def _base_config(args, ndof, spec=None, joint_names=None):
     return cfg
 
 
+def _check_output(path, kind: str, flag: str) -> None:
+    """Refuse, before any simulation, an output path that cannot be written: one line, exit 2.
+
+    kind "file": `path` must not be a directory and its folder must be writable (or creatable);
+    kind "dir": `path` must not be a file and must be writable (or creatable)."""
+    import os
+    if path is None:
+        return
+    text = str(path)
+    if not text.strip():
+        raise ConfigError(f"{flag} needs a path, got an empty one")
+    path = pathlib.Path(path)
+    if kind == "file" and path.is_dir():
+        raise ConfigError(f"{flag} {path} is a directory; give a file name")
+    if kind == "dir" and path.exists() and not path.is_dir():
+        raise ConfigError(f"{flag} {path} exists and is not a directory")
+    probe = path if (kind == "dir" and path.exists()) else path.parent
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"{flag} {path}: cannot write into {probe}")
+
+
 def _load_models(args):
     """The simulated arm and the controller's model (None: the arm's own)."""
     from exosim.arm import PAPER_MODEL, load_arm
@@ -227,6 +250,7 @@ def cmd_run(args) -> int:
     human.validate(arm.ndof)
     if args.rerun is not None and args.rerun.suffix != ".rrd":
         raise ConfigError(f"--rerun takes a file name ending in .rrd, got '{args.rerun}'")
+    _check_output(args.rerun, "file", "--rerun")
     scenario.validate(arm.ndof, arm.joint_names, arm.joint_ranges)
     for w in scenario.windows_outside():
         print(f"warning: the human-torque window [{w.start_s:g}, {w.end_s:g}) s lies outside the {scenario.duration():g} s "
@@ -268,6 +292,8 @@ def cmd_paper(args) -> int:
     from exosim.scenarios import ScenarioName, paper_scenario
     from exosim.simulate import Episode, simulate
 
+    _check_output(args.out, "dir", "--out")
+    _check_output(args.rerun, "dir", "--rerun")
     arm, nominal = _load_models(args)
     _check_rk4(arm)
     base = _base_config(args, arm.ndof, joint_names=arm.joint_names)
@@ -349,6 +375,7 @@ def cmd_tune(args) -> int:
                             control_weight=args.control_weight, saturation_weight=args.saturation_weight,
                             divergence_penalty=args.divergence_penalty)
     settings.validate()
+    _check_output(args.out, "file", "--out")
     arm = load_arm(args.model or PAPER_MODEL)
     bar = tqdm(total=settings.generations, unit="gen", desc="tune", file=sys.stderr, disable=None)
 
@@ -385,6 +412,7 @@ def cmd_tune(args) -> int:
 def cmd_model(args) -> int:
     from exosim.anthropometry import EXO_ARMATURE_KG_M2, CuffConfig, link_table, write_coupled_model, write_model
 
+    _check_output(args.output, "file", "-o")
     exo = _parse_number_list(args.exo_mass, "--exo-mass")
     if args.human:
         mis = _parse_number_list(args.misalignment_mm, "--misalignment-mm")
@@ -420,8 +448,9 @@ def cmd_sweep(args) -> int:
 
     if args.backend not in ("local", "ray"):
         raise ConfigError(f"unknown backend '{args.backend}' (choose from local, ray)")
-    plan = load_plan(args.file, gains=args.gains)
     out = args.out or pathlib.Path("results/sweeps") / args.file.stem
+    _check_output(out, "dir", "--out")
+    plan = load_plan(args.file, gains=args.gains)
     bar = tqdm(total=len(plan.episodes), unit="episode", desc=args.file.stem, file=sys.stderr, disable=None,
                bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} [{elapsed}<{remaining}]")
     t0 = time.perf_counter()
