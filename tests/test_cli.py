@@ -178,3 +178,29 @@ def test_bad_output_paths_fail_before_any_work(tmp_path):
         r = exosim(*args)
         assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
     assert not list(tmp_path.glob("**/*.partial"))
+
+
+def test_the_keys_page_is_current_and_every_option_has_help():
+    import pathlib
+    from exosim.cli import build_parser
+    from exosim.config import keys_markdown
+    root = pathlib.Path(__file__).resolve().parents[1]
+    assert (root / "docs" / "keys.md").read_text() == keys_markdown(), "regenerate docs/keys.md"
+    import exosim.sweep
+    assert exosim.sweep.__doc__.strip()[:200] in (root / "docs" / "sweeps.md").read_text()
+    parser = build_parser()
+    for name, sub in parser._subparsers._group_actions[0].choices.items():
+        for action in sub._actions:
+            if action.dest != "help":
+                assert action.help, f"exosim {name} {action.option_strings or action.dest} has no help"
+
+
+def test_plans_too_large_are_refused_before_any_work(tmp_path):
+    r = exosim("tune", "--population", "100000000")
+    assert r.returncode == 2 and "--population must be an integer in [5, 10,000]" in r.stderr
+    r = exosim("paper", "--set", "scenario.duration_s=3600", "--out", str(tmp_path / "p"))
+    assert r.returncode == 2 and "needs 9.0 GiB" in r.stderr
+    big = tmp_path / "big.toml"
+    big.write_text('scenarios = ["isotonic"]\n[random]\nsamples = 1000000000000\n[random.uniform]\nkp = [[100, 100], [200, 200]]\n')
+    r = exosim("sweep", str(big), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "samples must be at most 1,000,000" in r.stderr

@@ -34,7 +34,7 @@ def test_tuned_gains_are_no_worse_than_the_start(arm):
 @pytest.mark.parametrize("settings, needle", [
     (TuneSettings(kp_bounds=(100.0, 50.0)), "--kp-bounds must be LOW,HIGH"),
     (TuneSettings(kd_bounds=(-1.0, 5.0)), "--kd-bounds"),
-    (TuneSettings(population=2), "--population must be an integer of at least 5"),
+    (TuneSettings(population=2), "--population must be an integer in [5, 10,000]"),
     (TuneSettings(generations=0), "--generations"),
     (TuneSettings(seed=-3), "--seed"),
     (TuneSettings(control_weight=float("nan")), "--control-weight"),

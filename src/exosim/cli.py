@@ -24,6 +24,10 @@ EXIT_USAGE = 2
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *a, **kw):
+        kw.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)  # every default shown
+        super().__init__(*a, **kw)
+
     def error(self, message):  # one line, exit 2, no usage dump
         raise ConfigError(message)
 
@@ -80,7 +84,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a controller parameter (e.g. rls_forgetting=0.995), a scenario one "
                         "(e.g. scenario.sine_period_s=10), the person (e.g. human.model=volitional) or inject a "
-                        "fault (e.g. faults.sensor_delay_ticks=5); values are TOML; keys: README, --set keys")
+                        "fault (e.g. faults.sensor_delay_ticks=5); values are TOML; every key: docs/keys.md")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout only")
     p.add_argument("--safety", default=None, metavar="MODE",
                    help="safety supervisor: stop (run's default), monitor (paper's default) or off")
@@ -97,7 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="write a Rerun recording of the episode (open it with `rerun FILE.rrd`)")
     _add_common(run)
     paper = sub.add_parser("paper", help="both exercises x three controllers; Tables 3 and 4; figures")
-    paper.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/paper"))
+    paper.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/paper"),
+                       help="the folder for tables.csv, metrics.json and the figures")
     paper.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     paper.add_argument("--rerun", type=pathlib.Path, default=None, metavar="DIR",
                        help="write one Rerun recording per episode into DIR")
@@ -124,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     model.add_argument("--exo-armature", default=None, metavar="A1,A2[,A3]",
                        help="the drives' reflected inertia per joint, kg m^2 (default 0.10,0.07,0.01)")
     sweep = sub.add_parser("sweep", help="many episodes over grids and seeded draws; resumable")
-    sweep.add_argument("file", type=pathlib.Path, help="sweep file (TOML); keys in docs/sweeps.md")
+    sweep.add_argument("file", type=pathlib.Path, help="sweep file (TOML); its keys: docs/sweeps.md")
     sweep.add_argument("--out", type=pathlib.Path, default=None, help="default: results/sweeps/FILE-STEM")
     sweep.add_argument("--gains", type=pathlib.Path, default=None, metavar="FILE.toml",
                        help="PD gains from `exosim tune --out` for every episode (the file's kp/kd keys win)")
@@ -132,28 +137,30 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
     sweep.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray (default: all)")
     tune = sub.add_parser("tune", help="evolutionary tuning of the PD gains (the paper's GA_PD)")
-    tune.add_argument("--scenario", default="isotonic")
+    tune.add_argument("--scenario", default="isotonic", help="isotonic or active-assistive")
     tune.add_argument("--controller", default="haipc", help="haipc, hipc or hipcsw (its kp and kd are tuned)")
     tune.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
     tune.add_argument("--population", type=int, default=24, help="members per generation (one batch)")
-    tune.add_argument("--generations", type=int, default=20)
-    tune.add_argument("--seed", type=int, default=0)
+    tune.add_argument("--generations", type=int, default=20, help="generations of the evolution")
+    tune.add_argument("--seed", type=int, default=0, help="the evolution's seed (same seed, same gains)")
     tune.add_argument("--kp-bounds", default="50,1500", help="LOW,HIGH for every joint, Nm/rad")
     tune.add_argument("--kd-bounds", default="5,300", help="LOW,HIGH for every joint, Nm s/rad")
     tune.add_argument("--control-weight", type=float, default=0.01, help="cost per Nm of control MAV (in deg of MAE)")
-    tune.add_argument("--saturation-weight", type=float, default=10.0)
-    tune.add_argument("--divergence-penalty", type=float, default=1000.0)
-    tune.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/tuned_gains.toml"))
-    tune.add_argument("--json", action="store_true")
+    tune.add_argument("--saturation-weight", type=float, default=10.0, help="cost per unit of saturation fraction")
+    tune.add_argument("--divergence-penalty", type=float, default=1000.0,
+                      help="cost of an episode that diverges or is stopped by the safety supervisor")
+    tune.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/tuned_gains.toml"),
+                      help="the gains file to write (TOML; use it with --gains)")
+    tune.add_argument("--json", action="store_true", help="print the summary as JSON")
     tune.add_argument("--backend", default="local", help="local (this machine) or ray (exosim[ray])")
     tune.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
     tune.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray (default: all)")
     bench = sub.add_parser("bench", help="closed-loop speed against MuJoCo's own, as ratios")
     bench.add_argument("--model", type=pathlib.Path, default=None, help="MJCF arm (default: the paper's)")
-    bench.add_argument("--batch-size", type=int, default=1024)
+    bench.add_argument("--batch-size", type=int, default=1024, help="episodes of the batched measurements")
     bench.add_argument("--ticks", type=int, default=2000, help="closed-loop ticks per batch run")
     bench.add_argument("--repeats", type=int, default=5, help="interleaved rounds (median reported)")
-    bench.add_argument("--json", action="store_true")
+    bench.add_argument("--json", action="store_true", help="print the figures as JSON")
     return parser
 
 

@@ -208,3 +208,36 @@ def parse_cli_value(key: str, text: str) -> Any:
     except ValueError:
         return text  # a bare word or a path, for a string key (checked against the key's type)
     return nums if len(nums) > 1 else nums[0]
+
+
+def keys_markdown() -> str:
+    """docs/keys.md: every `--set` / sweep key of the paper's controllers, the exercise, the person
+    and the faults, with its type and default (generated; tests/test_cli.py checks it is current)."""
+    import typing as _t
+
+    from exosim.controllers import ControllerConfig
+
+    def rows(cls, prefix):
+        hints = _hints(cls)
+        out = []
+        for f in dataclasses.fields(cls):
+            if f.name in ("kind", "name"):
+                continue
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            hint = hints[f.name]
+            kind = hint.__name__ if isinstance(hint, type) else str(hint)
+            kind = kind.replace("typing.", "").replace("exosim.scenarios.", "").replace("|", "or")
+            out.append(f"| `{prefix}{f.name}` | {kind} | `{default!r}` |")
+        return out
+    lines = ["# Keys of `--set KEY=VALUE` and sweep files", "",
+             "Generated from the config dataclasses (`exosim.config.keys_markdown`); each field's comment in",
+             "its source says its unit and meaning. Values are TOML (`kp=[600, 570]`, `observer_model=\"coupled\"`);",
+             "per-joint fields take one value per joint. A user controller's keys are its own config's fields.", ""]
+    for title, cls, prefix, where in (
+            ("The paper's controllers (HAIPC, HIPC, HIPC_SW)", ControllerConfig, "", "src/exosim/controllers/hybrid.py"),
+            ("The exercise", Scenario, "scenario.", "src/exosim/scenarios.py"),
+            ("The person", HumanConfig, "human.", "src/exosim/humans.py; docs/human.md"),
+            ("Device faults", FaultConfig, "faults.", "src/exosim/faults.py")):
+        lines += [f"## {title} ({where})", "", "| key | type | default |", "| --- | --- | --- |"]
+        lines += rows(cls, prefix) + [""]
+    return "\n".join(lines)

@@ -48,6 +48,9 @@ DIVERGENCE_REASONS = ("", "non-finite motor torque from the controller", "non-fi
                       f"joint speed above {DIVERGENCE_SPEED:g} rad/s")
 """Why an episode diverged, by code (exosim.loop's R_NONE, R_TORQUE, R_STATE, R_SPEED)."""
 
+MAX_TRACE_BYTES = 4 * 2**30
+"""Traces are held in memory (figures, recordings): a batch that would need more is refused."""
+
 BLOCK_TICKS = 1000
 """The loop returns to Python every this many ticks (progress, Ctrl-C)."""
 
@@ -312,6 +315,11 @@ class Batch:
         self.acc = np.zeros((nbatch, ndof, len(ACC)))
         self.last = np.zeros((nbatch, ndof, len(LAST)))
         self.status = np.zeros((nbatch, len(STATUS)), dtype=np.int64)
+        need = nbatch * self.nstep * (ndof * len(names) + 6 * MAX_CUFFS + max(p.episode.arm.model.nq for p in prepared)) * 8
+        if record and need > MAX_TRACE_BYTES:
+            raise ConfigError(f"recording the traces of {nbatch} episodes x {self.nstep} ticks needs "
+                              f"{need / 2**30:.1f} GiB (at most {MAX_TRACE_BYTES / 2**30:.0f}): run without figures "
+                              "or recordings (--no-figures), or shorter or fewer episodes")
         self.traces = (np.full((nbatch, self.nstep, ndof, len(names)), np.nan) if record
                        else np.zeros((1, 1, 1, len(names))))
         self.cuffs = np.full((nbatch, MAX_CUFFS, len(CUFF)), -1, dtype=np.int64)

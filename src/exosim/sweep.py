@@ -91,6 +91,10 @@ from exosim.safety import SafetyConfig
 from exosim.scenarios import ScenarioName, paper_scenario
 from exosim.simulate import Episode, simulate
 
+MAX_EPISODES = 1_000_000
+"""A sweep is planned in full before it runs (its episodes numbered, its draws made): more than
+this many is refused rather than let planning fill the memory."""
+
 TOP_KEYS = {"name", "seed", "batch_size", "scenarios", "controllers", "models", "controller",
             "scenario", "grid", "random", "recordings", "safety", "faults", "human"}
 SAFETY_KEYS = {"mode", "range_deg", "speed_limit_rad_s", "interaction_limit_nm"}
@@ -277,6 +281,8 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
     samples = rnd.get("samples", 1 if draws_spec else 0) if rnd else 0
     if rnd and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 1):
         raise ConfigError(f"{where} [random]: samples must be a positive integer, got {samples!r}")
+    if samples > MAX_EPISODES:
+        raise ConfigError(f"{where} [random]: samples must be at most {MAX_EPISODES:,}, got {samples:,}")
     seed = raw.get("seed")
     if draws_spec and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ConfigError(f"{where}: seed must be a non-negative integer when [random] is used, got {seed!r}")
@@ -291,6 +297,10 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
             draws[s][key] = vals[s].tolist()
 
     grid_keys = list(grid)
+    total = len(arms) * len(scenarios) * len(names) * max(samples, 1) * math.prod(len(grid[k]) for k in grid_keys)
+    if total > MAX_EPISODES:
+        raise ConfigError(f"{where}: the sweep has {total:,} episodes; at most {MAX_EPISODES:,} in one sweep file "
+                          "(split it)")
     points = [dict(zip(grid_keys, combo)) for combo in itertools.product(*(grid[k] for k in grid_keys))]
     ndof = ndofs.pop()
     episodes = []

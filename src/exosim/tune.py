@@ -52,10 +52,10 @@ class TuneSettings:
     def validate(self) -> None:
         ScenarioName.parse(self.scenario)
         ControllerKind.parse(self.controller)
-        for name in ("population", "generations"):
+        for name, lo, hi in (("population", 5, 10_000), ("generations", 1, 100_000)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < (5 if name == "population" else 1):
-                raise ConfigError(f"--{name} must be an integer of at least {5 if name == 'population' else 1}, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise ConfigError(f"--{name} must be an integer in [{lo}, {hi:,}], got {v!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"--seed must be a non-negative integer, got {self.seed!r}")
         for name in ("kp_bounds", "kd_bounds"):
