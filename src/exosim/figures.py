@@ -7,7 +7,10 @@
   control_torques   tau - tau_G, the motor torque without gravity     (Figures 9, 15)
   adaptive_gains    HAIPC's D_hat and K_hat                            (Figures 10, 16)
 
-Active-mode windows (human torque on) are shaded.
+Active-mode windows (human torque on) are shaded, with a legend entry. HAIPC is drawn on top,
+solid, the others dashed and dotted (HAIPC and HIPC often coincide). The control torques get a
+second column zoomed on the steady state after the first second, where the paper's headline
+difference lives (the start-up transient of tens of Nm would set the scale otherwise).
 """
 
 from __future__ import annotations
@@ -19,15 +22,16 @@ import numpy as np
 from exosim.simulate import BatchResult
 
 COLORS = {"haipc": "tab:blue", "hipc": "tab:orange", "hipcsw": "tab:green"}
+STYLES = {"haipc": ("-", 3), "hipc": ("--", 2), "hipcsw": (":", 1)}  # linestyle, z-order
 LABELS = {"haipc": "HAIPC", "hipc": "HIPC", "hipcsw": "HIPC_SW"}
 
 
 def _shade(ax, t, tau_human):
-    """Shade the ticks where the human applies torque (active mode)."""
+    """Shade the ticks where the human applies torque (active mode), labelled once."""
     active = np.any(tau_human != 0, axis=-1).astype(int)
     change = np.flatnonzero(np.diff(np.concatenate([[0], active, [0]])))
-    for a, b in zip(change[::2], change[1::2]):
-        ax.axvspan(t[a], t[b - 1], color="0.9", zorder=0)
+    for n, (a, b) in enumerate(zip(change[::2], change[1::2])):
+        ax.axvspan(t[a], t[b - 1], color="0.9", zorder=0, label="human torque on" if n == 0 else None)
 
 
 def _save_atomic(fig, path: pathlib.Path) -> None:
@@ -71,22 +75,40 @@ def write_figures(result: BatchResult, out_dir: pathlib.Path) -> list[pathlib.Pa
     for scenario, ctrls in by_scenario.items():
         first = next(iter(ctrls.values()))
         for kind in ("angles", "position_errors", "human_torque", "torque_errors", "control_torques"):
-            fig, axes = plt.subplots(len(joints), 1, figsize=(9, 2.6 * len(joints)), sharex=True, squeeze=False)
-            for jj, ax in enumerate(axes[:, 0]):
-                _shade(ax, t, tr["tau_human"][first])
-                if kind == "angles":
-                    ax.plot(t, np.degrees(tr["q_reference"][first][:, jj]), "k--", lw=1, label="reference theta_r")
-                if kind == "human_torque":
-                    ax.plot(t, tr["tau_human"][first][:, jj], "k--", lw=1, label="applied tau_ext")
-                for ctrl, i in ctrls.items():
-                    y, ylabel = signal(kind, i)
-                    lw = 0.6 if kind == "control_torques" else 1.2
-                    ax.plot(t, y[:, jj], color=COLORS.get(ctrl), lw=lw, label=LABELS.get(ctrl, ctrl))
-                ax.set_ylabel(ylabel)
-                ax.set_title(f"{joints[jj]}", fontsize=10)
-                ax.grid(alpha=0.3)
-            axes[0, 0].legend(fontsize=8, ncol=4, loc="best")
-            axes[-1, 0].set_xlabel("time (s)")
+            zoom = kind == "control_torques"
+            ncol = 2 if zoom else 1
+            fig, axes = plt.subplots(len(joints), ncol, figsize=(9 * ncol, 2.6 * len(joints)), sharex="col", squeeze=False)
+            for jj in range(len(joints)):
+                for col in range(ncol):
+                    ax = axes[jj, col]
+                    _shade(ax, t, tr["tau_human"][first])
+                    if kind == "angles":
+                        ax.plot(t, np.degrees(tr["q_reference"][first][:, jj]), "k--", lw=1, label="reference theta_r")
+                    if kind == "human_torque":
+                        ax.plot(t, tr["tau_human"][first][:, jj], "k--", lw=1, label="applied tau_ext")
+                    steady = []
+                    for ctrl, i in ctrls.items():
+                        y, ylabel = signal(kind, i)
+                        style, z = STYLES.get(ctrl, ("-.", 1))
+                        lw = (0.6 if zoom else 1.2) * (1.6 if ctrl == "haipc" else 1.0)
+                        ax.plot(t, y[:, jj], style, color=COLORS.get(ctrl), lw=lw, zorder=z, label=LABELS.get(ctrl, ctrl))
+                        steady.append(y[t >= 1.0, jj])
+                    if col == 1:  # the steady state after the start-up transient
+                        v = np.concatenate(steady)
+                        v = v[np.isfinite(v)]
+                        if v.size:
+                            lo, hi = np.percentile(v, [0.5, 99.5])
+                            pad = 0.1 * max(hi - lo, 1e-3)
+                            ax.set_ylim(lo - pad, hi + pad)
+                            ax.set_xlim(1.0, t[-1])
+                        ax.set_title(f"{joints[jj]}, zoomed after 1 s", fontsize=10)
+                    else:
+                        ax.set_title(f"{joints[jj]}", fontsize=10)
+                    ax.set_ylabel(ylabel)
+                    ax.grid(alpha=0.3)
+            axes[0, 0].legend(fontsize=8, ncol=5, loc="best")
+            for col in range(ncol):
+                axes[-1, col].set_xlabel("time (s)")
             fig.suptitle(f"{scenario}: {kind.replace('_', ' ')}")
             fig.tight_layout()
             path = out_dir / f"{scenario}_{kind}.png"
