@@ -36,6 +36,10 @@ COHORT = [  # (label, sex, stature m, body mass kg)
 METRICS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm")
 
 
+TITLES = {"position_mae_deg": "position MAE (deg)", "torque_mae_nm": "torque MAE (Nm)",
+          "control_mav_nm": "control MAV (Nm)"}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/geometry"))
@@ -94,13 +98,20 @@ def main(argv=None) -> int:
                                      and json.loads(r["impedance_scaling"]) == scaling
                                      and by_label[pathlib.Path(r["model"]).stem][1] == sex)
                         x, y = np.array(pts).T
-                        ax.plot(x, y, style, marker=marker, color=color,
-                                label=f"{ctrl} {sex}, impedance {scaling}" if sex == "female" else None)
-            ax.set_title(f"{metric} ({joint}), Case I", fontsize=9)
+                        ax.plot(x, y, style, marker=marker, color=color)
+            ax.set_title(f"{TITLES.get(metric, metric)}, {joint}, Case I", fontsize=9)
             ax.set_xlabel("stature (m)")
             ax.set_yscale("log")
             ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=6, ncol=2)
+    # one legend for the three encodings: colour = controller, line = impedance, marker = sex
+    from matplotlib.lines import Line2D
+    handles = [Line2D([], [], color=c, label={"haipc": "HAIPC", "hipc": "HIPC", "hipcsw": "HIPC_SW"}[k])
+               for k, c in colors.items()]
+    handles += [Line2D([], [], color="0.3", linestyle="-", label="impedance scaled (default)"),
+                Line2D([], [], color="0.3", linestyle=":", label="impedance: the paper's values"),
+                Line2D([], [], color="0.3", marker="o", linestyle="", label="female"),
+                Line2D([], [], color="0.3", marker="s", linestyle="", label="male")]
+    axes[0, 0].legend(handles=handles, fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(out / "metrics_vs_stature.png", dpi=110)
     print(f"wrote {out / 'table.md'}, {out / 'table.csv'}, {out / 'metrics_vs_stature.png'}")
