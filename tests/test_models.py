@@ -233,3 +233,27 @@ def test_light_coupled_distal_joints_get_gains_inside_the_1khz_margin(tmp_path):
     r = simulate([Episode(arm, paper_scenario("isotonic", 3), ControllerConfig(), "isotonic/haipc", SafetyConfig())],
                  record=True)
     assert not r.safety_stop[0] and np.abs(r.traces["qd"][0]).max() < np.pi
+
+
+def test_generated_arms_run_both_exercises_without_a_stop(tmp_path):
+    """Issue 14's requirement for HAIPC and HIPC: generated 2- and 3-DOF arms of 1.50-1.95 m run
+    both exercises under the default supervisor without a protective stop. (HIPC_SW's start-up,
+    its impedance phase pulling on the raw reference step, is stopped on every arm, the paper's
+    too: a supervisor doing its job.)"""
+    from exosim.safety import SafetyConfig
+    eps = []
+    for h, m in ((1.50, 50.0), (1.95, 84.0)):
+        for dof in (2, 3):
+            path = tmp_path / f"{h}-{dof}.xml"
+            write_model(path, h, m, "male", dof)
+            a = load_arm(path)
+            eps += [Episode(a, paper_scenario(s, dof), ControllerConfig(kind=k), f"{s}/{k.value}", SafetyConfig())
+                    for s in ("isotonic", "active-assistive") for k in (ControllerKind.HAIPC, ControllerKind.HIPC)]
+    by_dof = {}
+    for e in eps:
+        by_dof.setdefault(e.arm.ndof, []).append(e)
+    for batch in by_dof.values():
+        r = simulate(batch, record=False)
+        assert not r.safety_stop.any(), [(n, t, why) for n, t, why, s in
+                                         zip(r.names, r.safety_stop_time_s, r.safety_stop_reason, r.safety_stop) if s]
+        assert not r.diverged.any()

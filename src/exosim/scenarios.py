@@ -40,6 +40,11 @@ MAX_DURATION_S = 3600.0
 DISTAL_REFERENCE_RAD = 0.30
 """Case I step / Case II amplitude of joints past the elbow (exosim's choice)."""
 
+DISTAL_TORQUE_FRACTION = 0.2
+"""The human torque at joints past the elbow, as a fraction of the paper's (exosim's choice: the
+ratio of wrist to elbow strength, 10 to 50 Nm, humans.HumanConfig): the paper's 3 Nm on a light
+wrist drives it past pi rad/s within milliseconds of the push, an exercise no one does."""
+
 
 class ScenarioName(enum.Enum):
     ISOTONIC = "isotonic"
@@ -229,16 +234,20 @@ def paper_scenario(name: ScenarioName | str, ndof: int = 2) -> Scenario:
     """Case I or Case II with the paper's values (and exosim's choices where the paper is silent).
 
     For an arm with more joints than the paper's two, the joints past the elbow (a wrist) get a
-    reference of 0.30 rad (17 degrees of wrist flexion, inside a first-stage rehabilitation range);
-    an arm with one joint gets the shoulder's. See docs/fidelity.md.
+    reference of 0.30 rad (17 degrees of wrist flexion, inside a first-stage rehabilitation range)
+    and a fifth of the paper's human torque (`DISTAL_TORQUE_FRACTION`); an arm with one joint gets
+    the shoulder's. See docs/fidelity.md.
     """
     name = ScenarioName.parse(name) if isinstance(name, str) else name
     pad = lambda v: (tuple(v) + (DISTAL_REFERENCE_RAD,) * max(0, ndof - len(v)))[:ndof]  # noqa: E731
     zeros = (0.0,) * ndof
+
+    def push(tau):  # the paper's torque at every joint, a fifth of it past the elbow
+        return tau if ndof <= 2 else tuple(tau if j < 2 else DISTAL_TORQUE_FRACTION * tau for j in range(ndof))
     if name is ScenarioName.ISOTONIC:
         return Scenario(name=name.value, step_rad=pad((0.55, 0.75)), sine_amplitude_rad=zeros,
-                        human_torque=(TorqueWindow(7.0, 9.0, 3.0), TorqueWindow(14.0, 16.0, 2.25)),
+                        human_torque=(TorqueWindow(7.0, 9.0, push(3.0)), TorqueWindow(14.0, 16.0, push(2.25))),
                         initial_angle_rad=zeros)
     return Scenario(name=name.value, step_rad=zeros, sine_amplitude_rad=pad((0.55, 0.75)), sine_period_s=8.0,
-                    human_torque=(TorqueWindow(6.0, 8.0, 2.0), TorqueWindow(14.0, 16.0, 1.5)),
+                    human_torque=(TorqueWindow(6.0, 8.0, push(2.0)), TorqueWindow(14.0, 16.0, push(1.5))),
                     initial_angle_rad=zeros)
