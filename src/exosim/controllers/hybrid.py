@@ -148,6 +148,18 @@ class ControllerConfig:
                                                    # values at every joint of any arm
     switch_period_s: float = 0.010                 # HIPC_SW delta
     switch_duty: float = 0.5                       # HIPC_SW n: impedance share of each period
+    # -- the paper's open readings, each a key (docs/fidelity.md; defaults: exosim's reading) --
+    observer_bandwidth_rad_s: tuple[float, ...] | None = None  # w_obs per joint; None: the factor x w_c
+    feedforward_estimate: bool = True              # Eq. 10's -tau_hat in the command
+    impedance_target: str = "desired"              # HAIPC/HIPC: e = theta_d - theta ("desired") or
+                                                   # theta_r - theta ("reference")
+    switch_reset: bool = True                      # HIPC_SW resets the admittance state in its
+                                                   # impedance phase
+    switch_impedance_target: str = "reference"     # HIPC_SW's impedance law about theta_r
+                                                   # ("reference") or the admittance's theta_d ("desired")
+    switch_cancels_human: bool = True              # HIPC_SW's impedance phase subtracts tau_hat too
+    rls_bounds: str = "impedance"                  # "impedance": D_hat, K_hat in [0, Di], [0, Ki] (or the
+                                                   # *_max keys); "none": only >= 0 and rate-limited
 
     @property
     def impedance_damping(self) -> float:
@@ -191,17 +203,29 @@ class ControllerConfig:
             raise ConfigError(f"observer_model must be one of {', '.join(OBSERVER_MODELS)}, got {self.observer_model!r}")
         if not 0 <= self.switch_duty <= 1:
             raise ConfigError(f"switch_duty must be in [0, 1], got {self.switch_duty!r}")
+        for name, allowed in (("impedance_target", ("desired", "reference")),
+                              ("switch_impedance_target", ("reference", "desired")), ("rls_bounds", ("impedance", "none"))):
+            if getattr(self, name) not in allowed:
+                raise ConfigError(f"{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        for name in ("feedforward_estimate", "switch_reset", "switch_cancels_human"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        w = self.observer_bandwidth_rad_s
+        if w is not None and not all(isinstance(x, (int, float)) and math.isfinite(x) and 0 < x <= 5000 for x in w):
+            raise ConfigError(f"observer_bandwidth_rad_s must be positive numbers up to 5000 rad/s, got {list(w)}")
 
 
 P = fields("kp", "kd", "phi00", "phi01", "phi10", "phi11", "gamma0", "gamma1", "ka", "l1", "l2", "l3",
            "d_fixed", "k_fixed", "rls_p", "rls_q", "d_max", "k_max", "d_rate", "k_rate",
-           "coupled", "period", "impedance_steps", "tau_extra")
+           "coupled", "period", "impedance_steps", "tau_extra", "feedforward", "target_reference",
+           "switch_reset", "switch_target_desired", "switch_cancel")
 """Parameter columns, per joint (coupled, period, impedance_steps are per episode, repeated at every
 joint; tau_extra, Nm, is added to the command: 0 unless an agent sets it, exosim.env)."""
 S = fields("z1", "z2", "z3", "xd", "vd", "d_hat", "k_hat", "b11", "b12", "b22", "accel_in", "prev_d", "prev_k")
 """State columns: the ESO's z, the admittance's theta_d and theta_d', the projected RLS estimate
 (D_hat, K_hat, in use) and its information matrix, the ESO's next input, the last impedance."""
 SIGNALS = ("tau_pd", "tau_impedance", "damping", "stiffness", "switch_state")
+UNBOUNDED = 1e12  # rls_bounds = "none": a bound no estimate reaches (params must be finite)
 SIG = fields(*SIGNALS)
 
 
@@ -214,7 +238,14 @@ def pack(c: ControllerConfig, ctx: PackContext) -> Packed:
     one = np.ones(ndof)
     adm = zoh_transition(c.admittance_mass * one, da * one, c.admittance_stiffness * one, ctx.dt)
     omega_c = np.sqrt(kp / np.diagonal(m0))
-    l1, l2, l3 = eso_gains(c.observer_bandwidth_factor * omega_c, ctx.dt)
+    if c.observer_bandwidth_rad_s is not None:
+        if len(c.observer_bandwidth_rad_s) != ndof:
+            raise ConfigError(f"observer_bandwidth_rad_s must have {ndof} values (one per joint), "
+                              f"got {len(c.observer_bandwidth_rad_s)}")
+        omega_obs = np.asarray(c.observer_bandwidth_rad_s, dtype=float)
+    else:
+        omega_obs = c.observer_bandwidth_factor * omega_c
+    l1, l2, l3 = eso_gains(omega_obs, ctx.dt)
     scale = inertia_ratio(m0) * coupling_scale(m0) if c.impedance_scaling == "inertia" else one
     period = max(1, round(c.switch_period_s / ctx.dt))
     p = np.zeros((ndof, len(P)))
@@ -222,8 +253,11 @@ def pack(c: ControllerConfig, ctx: PackContext) -> Packed:
         P.kp: kp, P.kd: kd, P.ka: c.admittance_stiffness, P.l1: l1, P.l2: l2, P.l3: l3,
         P.d_fixed: c.impedance_damping * scale, P.k_fixed: c.impedance_stiffness * scale,
         P.rls_p: c.rls_forgetting, P.rls_q: c.rls_regularization,
-        P.d_max: (c.damping_max if c.damping_max is not None else c.impedance_damping) * scale,
-        P.k_max: (c.stiffness_max if c.stiffness_max is not None else c.impedance_stiffness) * scale,
+        P.d_max: UNBOUNDED if c.rls_bounds == "none" else (c.damping_max if c.damping_max is not None else c.impedance_damping) * scale,
+        P.k_max: UNBOUNDED if c.rls_bounds == "none" else (c.stiffness_max if c.stiffness_max is not None else c.impedance_stiffness) * scale,
+        P.feedforward: float(c.feedforward_estimate), P.target_reference: float(c.impedance_target == "reference"),
+        P.switch_reset: float(c.switch_reset), P.switch_target_desired: float(c.switch_impedance_target == "desired"),
+        P.switch_cancel: float(c.switch_cancels_human),
         P.d_rate: c.damping_rate_max * scale, P.k_rate: c.stiffness_rate_max * scale,
         P.coupled: float(c.observer_model == "coupled"), P.period: period,
         P.impedance_steps: round(c.switch_duty * period),
@@ -262,30 +296,39 @@ def _hybrid_step(k, dt, meas, ref, gravity, mass, params, state, out, signals, a
             tau_hat = mass[j, j] * state[j, S.z3]
         theta, theta_dot = meas[j, MEAS.theta], meas[j, MEAS.theta_dot]
         theta_r, theta_r_dot = ref[j, REF.theta], ref[j, REF.theta_dot]
-        if impedance_phase:  # HIPC_SW resets the admittance state in its impedance phase
+        if impedance_phase and params[j, P.switch_reset] != 0.0:  # HIPC_SW resets the admittance state
             theta_d, theta_d_dot = theta, theta_dot
         else:
             theta_d, theta_d_dot = state[j, S.xd], state[j, S.vd]
         e, e_dot = theta_d - theta, theta_d_dot - theta_dot
+        if params[j, P.target_reference] != 0.0 and not switched:  # the series impedance about theta_r
+            e_imp, e_imp_dot = theta_r - theta, theta_r_dot - theta_dot
+        else:
+            e_imp, e_imp_dot = e, e_dot
         if adaptive:  # control.impedance: RLS (Eqs. 34-39), rate limit, bounds
             damping, stiffness, b11, b12, b22 = adaptive_impedance_update(
                 state[j, S.d_hat], state[j, S.k_hat], state[j, S.b11], state[j, S.b12], state[j, S.b22],
-                e, e_dot, tau_hat, params[j, P.rls_p], params[j, P.rls_q], params[j, P.d_max],
+                e_imp, e_imp_dot, tau_hat, params[j, P.rls_p], params[j, P.rls_q], params[j, P.d_max],
                 params[j, P.k_max], params[j, P.d_rate], params[j, P.k_rate], dt)
             state[j, S.b11], state[j, S.b12], state[j, S.b22] = b11, b12, b22
             state[j, S.d_hat], state[j, S.k_hat] = damping, stiffness
         else:
             damping, stiffness = params[j, P.d_fixed], params[j, P.k_fixed]
         tau_pd = pd_torque(e, e_dot, params[j, P.kp], params[j, P.kd])  # Eq. 11
+        ff = params[j, P.feedforward]  # Eq. 10's -tau_hat (1.0) or not (0.0)
         if switched:
-            if impedance_phase:  # the impedance law about the reference
-                tau_imp = impedance_torque(theta_r - theta, theta_r_dot - theta_dot, damping, stiffness)
+            if impedance_phase:  # the impedance law about the reference (or the admittance's theta_d)
+                if params[j, P.switch_target_desired] != 0.0:
+                    tau_imp = impedance_torque(state[j, S.xd] - theta, state[j, S.vd] - theta_dot, damping, stiffness)
+                else:
+                    tau_imp = impedance_torque(theta_r - theta, theta_r_dot - theta_dot, damping, stiffness)
                 tau_pd = 0.0
+                ff = ff * params[j, P.switch_cancel]
             else:
                 tau_imp = 0.0
         else:
-            tau_imp = impedance_torque(e, e_dot, damping, stiffness)  # Eq. 32
-        out[j, OUT.command] = tau_pd + tau_imp - tau_hat + gravity[j] + params[j, P.tau_extra]  # Eq. 10 + tau_G
+            tau_imp = impedance_torque(e_imp, e_imp_dot, damping, stiffness)  # Eq. 32
+        out[j, OUT.command] = tau_pd + tau_imp - ff * tau_hat + gravity[j] + params[j, P.tau_extra]  # Eq. 10 + tau_G
         out[j, OUT.tau_hat] = tau_hat
         out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = theta_d, theta_d_dot
         # control.impedance.stability_condition (Section 4.4), with M_ii

@@ -1,0 +1,80 @@
+"""The paper's open readings as keys (issue 13's first part): each changes what it says it changes."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from exosim.control.eso import eso_gains
+from exosim.controllers import ControllerConfig, ControllerKind, PackContext
+from exosim.controllers.hybrid import P, pack
+from exosim.errors import ConfigError
+from exosim.safety import SafetyConfig
+from exosim.scenarios import TorqueWindow, paper_scenario
+from exosim.simulate import Episode, simulate
+
+MONITOR = SafetyConfig(mode="monitor")
+
+
+def _run(arm, **kw):
+    kind = kw.pop("kind", ControllerKind.HIPC)
+    scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=2.0, human_torque=(TorqueWindow(1.0, 1.6, 3.0),))
+    return simulate([Episode(arm, scen, ControllerConfig(kind=kind, **kw), "x", MONITOR)])
+
+
+def test_observer_bandwidth_in_rad_s_sets_the_gains(arm):
+    ctx = PackContext(arm.joint_names, arm.rest_mass_matrix, arm.torque_limits, np.zeros(2), np.zeros(2), 1e-3)
+    p = pack(ControllerConfig(observer_bandwidth_rad_s=(7.0, 8.0)), ctx).params
+    np.testing.assert_array_equal(p[:, P.l1], eso_gains(np.array([7.0, 8.0]), 1e-3)[0])
+    with pytest.raises(ConfigError, match="observer_bandwidth_rad_s must have 2 values"):
+        pack(ControllerConfig(observer_bandwidth_rad_s=(7.0,)), ctx)
+
+
+def test_feedforward_off_drops_the_estimate_from_the_command(arm):
+    on, off = _run(arm), _run(arm, feedforward_estimate=False)
+    for r, sign in ((on, 1.0), (off, 0.0)):
+        tr = r.traces
+        k = slice(1200, 1500)  # the push, motors unsaturated
+        rest = tr["tau"][0][k] - tr["tau_gravity"][0][k] - tr["tau_pd"][0][k] - tr["tau_impedance"][0][k]
+        np.testing.assert_allclose(rest, -sign * tr["tau_hat"][0][k], atol=1e-9)
+
+
+def test_impedance_about_the_reference(arm):
+    r = _run(arm, impedance_target="reference")
+    tr = r.traces
+    want = tr["damping"][0] * (tr["q_reference_dot"][0] - tr["qd"][0]) + tr["stiffness"][0] * (tr["q_reference"][0] - tr["q"][0])
+    np.testing.assert_allclose(tr["tau_impedance"][0], want, atol=1e-9)
+
+
+def test_hipcsw_reset_target_and_cancellation(arm):
+    base = _run(arm, kind=ControllerKind.HIPC_SW)
+    no_reset = _run(arm, kind=ControllerKind.HIPC_SW, switch_reset=False, switch_impedance_target="desired",
+                    switch_cancels_human=False)
+    phase = base.traces["switch_state"][0][:, 0] == 1.0
+    # with the reset, theta_d is the measured state in the impedance phase; without, the admittance's
+    np.testing.assert_array_equal(base.traces["q_desired"][0][phase], base.traces["q"][0][phase])
+    tr = no_reset.traces
+    assert np.abs(tr["q_desired"][0][phase] - tr["q"][0][phase]).max() > 1e-4
+    # the impedance about the admittance's theta_d, and no -tau_hat in the impedance phase
+    want = (tr["damping"][0] * (tr["q_desired_dot"][0] - tr["qd"][0])
+            + tr["stiffness"][0] * (tr["q_desired"][0] - tr["q"][0]))
+    np.testing.assert_allclose(tr["tau_impedance"][0][phase], want[phase], atol=1e-9)
+    k = phase & (np.arange(len(phase)) > 1200)
+    unsat = np.all(np.abs(tr["tau"][0]) < 39.0, axis=1) & k
+    np.testing.assert_allclose(tr["tau"][0][unsat], (tr["tau_impedance"][0] + tr["tau_gravity"][0])[unsat], atol=1e-9)
+
+
+def test_rls_bounds_none_lets_the_estimates_pass_hipcs_values(arm):
+    bounded = _run(arm, kind=ControllerKind.HAIPC)
+    free = _run(arm, kind=ControllerKind.HAIPC, rls_bounds="none")
+    di = 2 * 0.7 * np.sqrt(200.0)
+    assert bounded.traces["damping"][0].max() <= di + 1e-9 and bounded.traces["stiffness"][0].max() <= 200.0 + 1e-9
+    assert free.traces["damping"][0].max() > 1.5 * di and free.traces["stiffness"][0].max() > 200.0
+
+
+@pytest.mark.parametrize("kw, needle", [({"impedance_target": "x"}, "impedance_target must be one of"),
+                                        ({"rls_bounds": "tight"}, "rls_bounds must be one of"),
+                                        ({"switch_reset": 1}, "switch_reset must be true or false")])
+def test_bad_readings_are_refused(kw, needle):
+    with pytest.raises(ConfigError, match=needle):
+        ControllerConfig(**kw).validate()
