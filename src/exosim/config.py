@@ -124,7 +124,8 @@ def coerce(value: Any, annotation, key: str, where: str):
 
 
 def check_key(key: str, where: str, controller_type=None) -> None:
-    """Raise ConfigError unless `key` is a known key (see the module doc)."""
+    """Raise ConfigError unless `key` is a known key (see the module doc). `controller_type`: a
+    controller config type, or a list of them (a sweep: a key of at least one)."""
     from exosim.controllers import ControllerConfig
 
     controller_type = controller_type or ControllerConfig
@@ -135,7 +136,8 @@ def check_key(key: str, where: str, controller_type=None) -> None:
     elif key.startswith("human."):
         known, kind = HUMAN_KEYS, "human"
     else:
-        known, kind = controller_keys(controller_type), "controller"
+        types = controller_type if isinstance(controller_type, (list, tuple)) else [controller_type]
+        known, kind = tuple(dict.fromkeys(k for t in types for k in controller_keys(t))), "controller"
     if key not in known:
         raise ConfigError(f"{where}: unknown {kind} key '{key}' (known: {', '.join(known)})")
 

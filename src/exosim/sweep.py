@@ -82,7 +82,7 @@ import numpy as np
 
 from exosim import controllers
 from exosim.arm import PAPER_MODEL, Arm, load_arm
-from exosim.config import FAULT_KEYS, HUMAN_KEYS, SCENARIO_KEYS, apply_overrides, controller_keys, is_per_joint, key_annotation
+from exosim.config import apply_overrides, check_key, controller_keys, is_per_joint, key_annotation
 from exosim.controllers import ControllerConfig
 from exosim.errors import ConfigError, ExosimError
 from exosim.humans import HumanConfig
@@ -147,18 +147,9 @@ def _is_per_joint(key: str, plan_specs=None) -> bool:
 
 
 def _check_key(key: str, where: str, specs) -> None:
-    """A key must belong to the scenario, the faults or at least one of the sweep's controllers."""
-    if key.startswith("scenario."):
-        known, kind = SCENARIO_KEYS, "scenario"
-    elif key.startswith("faults."):
-        known, kind = FAULT_KEYS, "fault"
-    elif key.startswith("human."):
-        known, kind = HUMAN_KEYS, "human"
-    else:
-        known = tuple(dict.fromkeys(k for sp in specs for k in controller_keys(sp.config_type)))
-        kind = "controller"
-    if key not in known:
-        raise ConfigError(f"{where}: unknown {kind} key '{key}' (known: {', '.join(known)})")
+    """A key must belong to the scenario, the faults, the person or at least one of the sweep's
+    controllers."""
+    check_key(key, where, [sp.config_type for sp in specs])
 
 
 def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPlan:
