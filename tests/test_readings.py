@@ -78,3 +78,15 @@ def test_rls_bounds_none_lets_the_estimates_pass_hipcs_values(arm):
 def test_bad_readings_are_refused(kw, needle):
     with pytest.raises(ConfigError, match=needle):
         ControllerConfig(**kw).validate()
+
+
+def test_every_controller_reports_its_error_against_the_reference(arm):
+    """position_mae_reference_deg = mean |theta - theta_r| for every controller, beside each one's
+    error against its own theta_d (HIPC_SW's is ~0 by construction: its theta_d is reset to theta)."""
+    r = simulate([Episode(arm, dataclasses.replace(paper_scenario("isotonic"), duration_s=2.0),
+                          ControllerConfig(kind=k), "x", MONITOR) for k in ControllerKind])
+    for i in range(3):
+        want = np.degrees(np.abs(r.traces["q"][i] - r.traces["q_reference"][i]).mean(axis=0))
+        np.testing.assert_allclose(r.metrics["position_mae_reference_deg"][i], want, rtol=1e-12)
+    sw = 2
+    assert r.metrics["position_mae_reference_deg"][sw].min() > 100 * r.metrics["position_mae_deg"][sw].max()

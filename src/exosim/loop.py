@@ -289,7 +289,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                     break
                 accumulate(acc_i, j, q[j] - out[j, OUT.q_desired], out[j, OUT.tau_hat] - tau_human[j],
                            applied[j] - gravity[j], saturated[j], out[j, OUT.stable], breach[j], out[j, OUT.tau_hat],
-                           out[j, OUT.tau_hat] - tau_int[j], tau_human[j])
+                           out[j, OUT.tau_hat] - tau_int[j], tau_human[j], q[j] - ref[j, 0])
             for j in range(ndof):
                 if record:
                     traces[i, k, j, T.q], traces[i, k, j, T.qd] = q[j], qd[j]

@@ -9,6 +9,8 @@ Per episode and joint, over every 1 ms tick of the episode (accumulated by the c
                      the interaction torque the cuffs really deliver at the joint (the straps' torque
                      less the weight of the nominal arm the controller's model already carries)
   human_effort_rms_nm  RMS of the torque the person applies at their own joint, Nm
+  position_mae_reference_deg  mean |theta - theta_r|, degrees: against the exercise's reference, the
+                     same for every controller (position_mae_deg is against each one's own theta_d)
 and, beyond the tables: the share of ticks at a torque limit, the share of ticks at which the
 Section 4.4 stability condition holds, and the share of ticks at which the safety supervisor saw
 each kind of breach (range of motion, joint speed, interaction torque; exosim.safety).
@@ -23,13 +25,13 @@ from exosim.layout import fields
 
 
 ACC = fields("position", "torque", "control", "saturated", "stable", "count", "range", "speed", "interaction",
-             "estimate", "strap", "effort_sq")
+             "estimate", "strap", "effort_sq", "reference")
 """Columns of the running sums (nbatch, ndof, len(ACC)) the loop accumulates."""
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def accumulate(acc, j, position_error, torque_error, control, saturated, stable, breach, estimate, strap_error,
-               human_torque):
+               human_torque, reference_error):
     """Add one tick of joint j to its sums acc (ndof, len(ACC)); `estimate` is the controller's
     human-torque estimate (its sum of magnitudes: the interaction the device feels), `strap_error`
     the estimate against the torque the straps deliver at the joint, `human_torque` what the
@@ -38,6 +40,7 @@ def accumulate(acc, j, position_error, torque_error, control, saturated, stable,
     acc[j, ACC.estimate] += abs(estimate)
     acc[j, ACC.strap] += abs(strap_error)
     acc[j, ACC.effort_sq] += human_torque * human_torque
+    acc[j, ACC.reference] += abs(reference_error)
     acc[j, ACC.torque] += abs(torque_error)
     acc[j, ACC.control] += abs(control)
     acc[j, ACC.saturated] += 1.0 if saturated else 0.0
@@ -60,6 +63,7 @@ def metrics_from_acc(acc: np.ndarray) -> dict:
     n = np.maximum(acc[..., ACC.count], 1.0)
     out["strap_torque_mae_nm"] = acc[..., ACC.strap] / n
     out["human_effort_rms_nm"] = np.sqrt(acc[..., ACC.effort_sq] / n)
+    out["position_mae_reference_deg"] = np.degrees(acc[..., ACC.reference] / n)
     return out
 
 

@@ -99,7 +99,8 @@ TOP_KEYS = {"name", "seed", "batch_size", "scenarios", "controllers", "models", 
             "scenario", "grid", "random", "recordings", "safety", "faults", "human"}
 SAFETY_KEYS = {"mode", "range_deg", "speed_limit_rad_s", "interaction_limit_nm"}
 RANDOM_KEYS = {"samples", "uniform", "loguniform"}
-METRIC_COLUMNS = ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "human_effort_rms_nm", "saturation_fraction",
+METRIC_COLUMNS = ("position_mae_deg", "position_mae_reference_deg", "torque_mae_nm", "control_mav_nm",
+                  "human_effort_rms_nm", "saturation_fraction",
                   "stability_fraction", "range_breach_fraction", "speed_breach_fraction",
                   "interaction_breach_fraction")
 
