@@ -20,6 +20,7 @@ for a string (`scenario.reference_csv=ref.csv`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 import types
@@ -47,6 +48,7 @@ def all_keys() -> tuple[str, ...]:
     return controller_keys(ControllerConfig) + SCENARIO_KEYS + FAULT_KEYS + HUMAN_KEYS
 
 
+@functools.lru_cache(maxsize=None)
 def _hints(cls) -> dict:
     return typing.get_type_hints(cls)
 

@@ -40,7 +40,7 @@ from exosim.metrics import accumulate
 from exosim.mj import STATE_SPEC, f64, f64_view, i64_view, mj_getState, mj_setState, mj_step, mj_step1, mj_step2
 from exosim.plugins import as_function
 from exosim.safety import breach_of, protective_torque
-from exosim.terms import terms_at
+from exosim.terms import gravity_at, terms_at
 
 FN = fields("step", "step_jit", "commit", "commit_jit", "reference", "reference_jit", "human", "human_jit")
 """Per-episode plug-in addresses (nbatch, len(FN)): each function's C wrapper and native entry
@@ -56,7 +56,7 @@ EP = fields("reference_table", "human_table", "nstep", "own_terms",
 """Per-episode integers (nbatch, len(EP)): table indices (-1: none), the episode's
 length in ticks, flags, fault ticks (-1: none), the model's sizes, and the batch tick at which the
 episode started (its own tick is the batch's minus `start`: an environment restarts episodes)."""
-LAST = fields("tau_hat", "q_reference", "q_reference_dot", "tau_human", "tau", "tau_gravity")
+LAST = fields("tau_hat", "q_reference", "q_reference_dot", "tau_human")
 """Per-joint values of each episode's last tick (nbatch, ndof, len(LAST)): what an agent observes."""
 PTR = fields("model", "data", "controller_model", "controller_data", "ctrl", "qfrc_applied", "qfrc_passive",
              "sensordata")
@@ -128,7 +128,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
     # increments (measured: ~0.5 us a tick with ordinary arrays).
     nsig = max(1, sig_map.shape[1])
     sizes = (2 * ndof, 2 * ndof, ndof, ndof * ndof, ndof * ndof, ndof * len(OUT), ndof * nsig, ndof, ndof, ndof,
-             ndof, ndof, ndof, ndof, ndof, ndof * ndof, ndof * ndof, ndof, ndof, ndof, ndof, ndof, ndof, 3, 3,
+             ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, 3, 3,
              nv_max * nv_max, ndof * nv_max, ndof * nv_max)
     buf = np.zeros(sum(sizes))
     at = np.cumsum(np.array((0,) + sizes[:-1])) * 8 + buf.ctypes.data
@@ -138,11 +138,11 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
     q, qd, q_measured = f64_view(at[7], (ndof,)), f64_view(at[8], (ndof,)), f64_view(at[9], (ndof,))
     qh, qdh, tau_strap, tau_int = (f64_view(at[10], (ndof,)), f64_view(at[11], (ndof,)), f64_view(at[12], (ndof,)),
                                    f64_view(at[13], (ndof,)))
-    g_exo, m_exo, mi_exo = f64_view(at[14], (ndof,)), f64_view(at[15], (ndof, ndof)), f64_view(at[16], (ndof, ndof))
-    tau_human, tau, applied = f64_view(at[17], (ndof,)), f64_view(at[18], (ndof,)), f64_view(at[19], (ndof,))
-    enc, vel, res = f64_view(at[20], (ndof,)), f64_view(at[21], (ndof,)), f64_view(at[22], (ndof,))
-    g_plant, g_ctrl = f64_view(at[23], (3,)), f64_view(at[24], (3,))
-    full, unit, solved = f64_view(at[25], (nv_max * nv_max,)), f64_view(at[26], (ndof * nv_max,)), f64_view(at[27], (ndof * nv_max,))
+    g_exo = f64_view(at[14], (ndof,))
+    tau_human, tau, applied = f64_view(at[15], (ndof,)), f64_view(at[16], (ndof,)), f64_view(at[17], (ndof,))
+    enc, vel, res = f64_view(at[18], (ndof,)), f64_view(at[19], (ndof,)), f64_view(at[20], (ndof,))
+    g_plant, g_ctrl = f64_view(at[21], (3,)), f64_view(at[22], (3,))
+    full, unit, solved = f64_view(at[23], (nv_max * nv_max,)), f64_view(at[24], (ndof * nv_max,)), f64_view(at[25], (ndof * nv_max,))
     ibuf = np.zeros(8 * ndof, dtype=np.int64)
     ia = ibuf.ctypes.data
     pj, pb, pq, pdof = (i64_view(ia, (ndof,)), i64_view(ia + 8 * ndof, (ndof,)), i64_view(ia + 16 * ndof, (ndof,)),
@@ -246,8 +246,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                 for j in range(ndof):
                     tau_int[j] = tau_strap[j]
             else:
-                terms_at(m_ptr, d_ptr, nv, paddr, pj, pb, pq, pdof, g_plant, q_measured, False,
-                         full, unit, solved, g_exo, m_exo, mi_exo)
+                gravity_at(paddr, pj, pb, pq, g_plant, g_exo)  # the plant's, as step1 left it
                 for j in range(ndof):
                     tau_int[j] = tau_strap[j] + gravity[j] - g_exo[j]
             reference(k, dt, rp, rtab, ref)
@@ -305,7 +304,6 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                             traces[i, k, j, sig_i[s]] = sig[j, s]
                 final[j, LAST.tau_hat], final[j, LAST.q_reference] = out[j, OUT.tau_hat], ref[j, 0]
                 final[j, LAST.q_reference_dot], final[j, LAST.tau_human] = ref[j, 1], tau_human[j]
-                final[j, LAST.tau], final[j, LAST.tau_gravity] = applied[j], gravity[j]
                 ctrl[ji_i[j, JI.actuator]] = applied[j] / jf_i[j, JF.gear]
                 qfrc[ji_i[j, JI.human_dof]] = tau_human[j]
             if split:

@@ -46,24 +46,20 @@ SPLIT_INTEGRATORS = (mujoco.mjtIntegrator.mjINT_EULER, mujoco.mjtIntegrator.mjIN
 """Integrators with a split step (mj_step1 / mj_step2). RK4 has none (MuJoCo's documentation)."""
 
 
-@intrinsic
-def _f64_pointer(typingctx, address):
-    """An integer address as a float64*."""
-    sig = types.CPointer(types.float64)(types.intp)
+def _pointer_intrinsic(element):
+    """An intrinsic: an integer address as a pointer to `element`."""
+    ptr = types.CPointer(element)
 
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
-    return sig, codegen
+    @intrinsic
+    def cast(typingctx, address):
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(ptr))
+        return ptr(types.intp), codegen
+    return cast
 
 
-@intrinsic
-def _i64_pointer(typingctx, address):
-    """An integer address as an int64*."""
-    sig = types.CPointer(types.int64)(types.intp)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.int64)))
-    return sig, codegen
+_f64_pointer = _pointer_intrinsic(types.float64)
+_i64_pointer = _pointer_intrinsic(types.int64)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

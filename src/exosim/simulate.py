@@ -220,7 +220,7 @@ def _prepare(episodes: Sequence[Episode], dt: float) -> list[_Prepared]:
         hkey = (("human", e.human, sc.human_torque_csv, sc.human_torque_scale, nstep, arm.joint_names)
                 if sc.human_torque_csv else ("human", e.human, sc, arm.joint_names))
         rparams, rtable = memo.get_or(rkey, lambda: ref_plugin.pack(sc, arm.joint_names, nstep, dt))
-        hparams, htable, hstate = memo.get_or(hkey, lambda: humans.pack(e.human, sc, arm.joint_names, nstep, dt))
+        hparams, htable, hstate = memo.get_or(hkey, lambda: human_plugin.pack(e.human, sc, arm.joint_names, nstep, dt))
         rom = memo.get_or(("rom", e.safety, id(arm)), lambda: e.safety.limits(arm.joint_ranges))
         out.append(_Prepared(e, spec, nominal, cjoints, own, nstep, state, packed, ref_plugin.fn, rparams, rtable,
                              human_plugin.fn, hparams, htable, hstate, limits,

@@ -389,11 +389,13 @@ def _columns(plan: SweepPlan, joints) -> list[str]:
 
 def _rows(plan, specs, result) -> list[list]:
     rows = []
+    per_joint = {key: _is_per_joint(key, list(plan.specs.values())) for key in plan.swept_keys}
+    ncuff = len(_cuff_names(plan))
     for n, spec in enumerate(specs):
         row: list[Any] = [spec.index, spec.model, spec.scenario, spec.controller, spec.sample]
         for key in plan.swept_keys:
             v = spec.values[key]
-            if _is_per_joint(key, list(plan.specs.values())):
+            if per_joint[key]:
                 row += [repr(float(x)) for x in v]
             elif isinstance(v, (int, float)) and not isinstance(v, bool):
                 row.append(repr(float(v)))
@@ -401,7 +403,6 @@ def _rows(plan, specs, result) -> list[list]:
                 row.append(json.dumps(v))
         for m in METRIC_COLUMNS:
             row += [repr(float(x)) for x in result.metrics[m][n]]
-        ncuff = len(_cuff_names(plan))
         if ncuff:
             row += [repr(float(x)) for x in result.metrics["strap_torque_mae_nm"][n]]
             for m in CUFF_METRIC_COLUMNS:

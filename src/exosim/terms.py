@@ -48,6 +48,26 @@ def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     return out
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def gravity_at(addr, joint, body, qpos, gravity_vec, gravity):
+    """The holding torque (ndof,) Nm over the controller's joints, from an mjData whose position
+    stages have run (see the module doc; arguments as for `terms_at`)."""
+    ndof = joint.shape[0]
+    for j in range(ndof):
+        com = f64(addr[ADDR.subtree_com] + 24 * body[j], 3)
+        anchor = f64(addr[ADDR.xanchor] + 24 * joint[j], 3)
+        axis = f64(addr[ADDR.xaxis] + 24 * joint[j], 3)
+        m = f64(addr[ADDR.subtreemass] + 8 * body[j], 1)[0]
+        r0, r1, r2 = com[0] - anchor[0], com[1] - anchor[1], com[2] - anchor[2]
+        f0, f1, f2 = m * gravity_vec[0], m * gravity_vec[1], m * gravity_vec[2]
+        gravity[j] = -(axis[0] * (r1 * f2 - r2 * f1) + axis[1] * (r2 * f0 - r0 * f2) + axis[2] * (r0 * f1 - r1 * f0))
+        # a joint spring of the model is a static load too: the holding torque includes k (q - q_spring)
+        k = f64(addr[ADDR.stiffness] + 8 * joint[j], 1)[0]
+        if k != 0.0:
+            qj = f64(addr[ADDR.qpos] + 8 * qpos[j], 1)[0]
+            gravity[j] += k * (qj - f64(addr[ADDR.springref] + 8 * qpos[j], 1)[0])
+
+
 @numba.njit(cache=True, nogil=True)
 def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pose, full, unit, solved,
              gravity, mass, mass_inv):
@@ -73,19 +93,7 @@ def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pos
         mj_comPos(m_ptr, d_ptr)
         mj_crb(m_ptr, d_ptr)
         mj_factorM(m_ptr, d_ptr)
-    for j in range(ndof):
-        com = f64(addr[ADDR.subtree_com] + 24 * body[j], 3)
-        anchor = f64(addr[ADDR.xanchor] + 24 * joint[j], 3)
-        axis = f64(addr[ADDR.xaxis] + 24 * joint[j], 3)
-        m = f64(addr[ADDR.subtreemass] + 8 * body[j], 1)[0]
-        r0, r1, r2 = com[0] - anchor[0], com[1] - anchor[1], com[2] - anchor[2]
-        f0, f1, f2 = m * gravity_vec[0], m * gravity_vec[1], m * gravity_vec[2]
-        gravity[j] = -(axis[0] * (r1 * f2 - r2 * f1) + axis[1] * (r2 * f0 - r0 * f2) + axis[2] * (r0 * f1 - r1 * f0))
-        # a joint spring of the model is a static load too: the holding torque includes k (q - q_spring)
-        k = f64(addr[ADDR.stiffness] + 8 * joint[j], 1)[0]
-        if k != 0.0:
-            qj = f64(addr[ADDR.qpos] + 8 * qpos[j], 1)[0]
-            gravity[j] += k * (qj - f64(addr[ADDR.springref] + 8 * qpos[j], 1)[0])
+    gravity_at(addr, joint, body, qpos, gravity_vec, gravity)
     mj_fullM(m_ptr, d_ptr, full.ctypes.data)
     for a in range(ndof):
         for c in range(ndof):

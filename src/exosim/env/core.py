@@ -193,8 +193,6 @@ class ExoBatch:
         self.done[rows] = False
         self._start_tick = getattr(self, "_start_tick", np.zeros(self.n, dtype=np.int64))
         self._start_tick[rows] = start
-        self._acc_before = getattr(self, "_acc_before", np.zeros_like(b.acc))
-        self._acc_before[rows] = b.acc[rows]
         self._nominal = getattr(self, "_nominal", b.cparams.copy())
         self._nominal[rows] = b.cparams[rows]
 
