@@ -285,7 +285,7 @@ def cmd_run(args) -> int:
             print(f"  DIVERGED at {entry['diverged_time_s']:.3f} s: {entry['diverged_reason']}")
         if entry["safety_stop"]:
             print(f"  SAFETY STOP at {entry['safety_stop_time_s']:.3f} s: {entry['safety_stop_reason']} "
-                  "(motors hold with gravity compensation and damping from then on)")
+                  "(the motors hold the arm where it stopped, a compliant position hold, from then on)")
         if entry["metrics_until_s"] < scenario.duration() - 1e-9:
             print(f"  warning: the metrics cover only the first {entry['metrics_until_s']:.3f} s of "
                   f"{scenario.duration():g} s", file=sys.stderr)

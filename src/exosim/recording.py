@@ -188,8 +188,8 @@ def _events(result: BatchResult, i: int, valid: int, limits: np.ndarray):
         events.append((valid, f"DIVERGED: {result.diverged_reason[i]}", "ERROR"))
     if result.safety_stop[i]:
         k = int(round(result.safety_stop_time_s[i] / result.dt))
-        events.append((k, f"SAFETY STOP: {result.safety_stop_reason[i]}; motors hold with gravity compensation "
-                          "and damping", "ERROR"))
+        events.append((k, f"SAFETY STOP: {result.safety_stop_reason[i]}; the motors hold the arm where it "
+                          "stopped (a compliant position hold)", "ERROR"))
     return events
 
 
