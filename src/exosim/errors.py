@@ -1,5 +1,10 @@
 """Errors that the CLI turns into one clear line and exit code 2."""
 
+import enum
+from typing import Callable, TypeVar
+
+E = TypeVar("E", bound=enum.Enum)
+
 
 class ExosimError(Exception):
     """Bad input from a user: a model, a config, an option. The message names the problem."""
@@ -11,3 +16,13 @@ class ModelError(ExosimError):
 
 class ConfigError(ExosimError):
     """A bad parameter, option or config key."""
+
+
+def parse_choice(choices: type[E], name: str, what: str, label: Callable[[E], str] = lambda m: m.value,
+                 hint: str = "") -> E:
+    """The member of the enum `choices` whose `label` is `name` (case-insensitive); otherwise a
+    ConfigError "unknown {what} '{name}' (choose from ...{hint})"."""
+    for member in choices:
+        if label(member) == str(name).lower():
+            return member
+    raise ConfigError(f"unknown {what} '{name}' (choose from {', '.join(label(m) for m in choices)}{hint})")

@@ -39,7 +39,7 @@ import math
 import numba
 import numpy as np
 
-from exosim.errors import ConfigError
+from exosim.errors import ConfigError, parse_choice
 
 
 class SafetyMode(enum.IntEnum):
@@ -49,10 +49,7 @@ class SafetyMode(enum.IntEnum):
 
     @classmethod
     def parse(cls, name: str) -> "SafetyMode":
-        for m in cls:
-            if m.name.lower() == str(name).lower():
-                return m
-        raise ConfigError(f"unknown safety mode '{name}' (choose from off, monitor, stop)")
+        return parse_choice(cls, name, "safety mode", label=lambda m: m.name.lower())
 
 
 class Breach(enum.IntEnum):

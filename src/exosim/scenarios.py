@@ -28,7 +28,7 @@ import pathlib
 
 import numpy as np
 
-from exosim.errors import ConfigError
+from exosim.errors import ConfigError, parse_choice
 
 
 DEFAULT_DURATION_S = 20.0
@@ -52,10 +52,7 @@ class ScenarioName(enum.Enum):
 
     @classmethod
     def parse(cls, name: str) -> "ScenarioName":
-        for s in cls:
-            if s.value == str(name).lower():
-                return s
-        raise ConfigError(f"unknown scenario '{name}' (choose from {', '.join(s.value for s in cls)})")
+        return parse_choice(cls, name, "scenario")
 
 
 @dataclasses.dataclass(frozen=True)

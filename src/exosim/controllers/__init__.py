@@ -32,11 +32,9 @@ __all__ = ["BUILTIN", "COMMIT_SIGNATURE", "ControllerConfig", "ControllerKind", 
 def resolve(name: str) -> ControllerSpec:
     """A controller by name: haipc, hipc, hipcsw, or FILE.py:NAME (relative to the working directory)."""
     text = str(name)
-    if text.lower() in BUILTIN:
-        return BUILTIN[text.lower()]
-    if ":" not in text or not text.split(":")[0].endswith(".py"):
-        raise ConfigError(f"unknown controller '{text}' (choose from {', '.join(BUILTIN)}, or FILE.py:NAME for your own)")
-    return load_file(*text.rsplit(":", 1))
+    if ":" in text and text.split(":")[0].endswith(".py"):
+        return load_file(*text.rsplit(":", 1))
+    return BUILTIN[ControllerKind.parse(text).value]
 
 
 def load_file(file: str, attr: str) -> ControllerSpec:

@@ -30,7 +30,7 @@ from exosim.control.impedance import adaptive_impedance_update, impedance_torque
 from exosim.control.pd import pd_torque
 from exosim.controllers.spec import (MEAS, OUT, REF, ControllerSpec, PackContext, Packed, compiled_commit,
                                      compiled_step, fields)
-from exosim.errors import ConfigError
+from exosim.errors import ConfigError, parse_choice
 
 
 class ControllerKind(enum.Enum):
@@ -40,11 +40,7 @@ class ControllerKind(enum.Enum):
 
     @classmethod
     def parse(cls, name: str) -> "ControllerKind":
-        for kind in cls:
-            if kind.value == str(name).lower():
-                return kind
-        raise ConfigError(f"unknown controller '{name}' (choose from {', '.join(k.value for k in cls)}, "
-                          "or FILE.py:NAME for your own)")
+        return parse_choice(cls, name, "controller", hint=", or FILE.py:NAME for your own")
 
 
 OBSERVER_MODELS = ("joint", "coupled")
