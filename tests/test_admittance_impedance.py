@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from exosim.control.admittance import admittance_update, zoh_transition
-from exosim.control.impedance import adaptive_impedance_update, impedance_torque, stability_condition
+from exosim.control.impedance import (NO_IMPEDANCE, STABLE, UNSTABLE, adaptive_impedance_update, impedance_torque,
+                                      stability_state)
 from exosim.control.pd import pd_torque
 
 H = 1e-3
@@ -58,6 +59,14 @@ def test_adaptive_estimates_respect_bounds_and_rate():
 
 
 def test_stability_condition():
-    assert stability_condition(200.0, 0.0, 20.0, 0.0, 0.7)        # constant positive impedance
-    assert not stability_condition(0.0, 1000.0, 0.0, 0.0, 0.7)    # stiffness rising, no damping
-    assert stability_condition(100.0, -50.0, 5.0, 0.0, 0.7)       # decreasing stiffness with damping
+    """Section 4.4 (Kronander-Billard) per joint, with the impedance inertia Mi."""
+    assert stability_state(200.0, 0.0, 20.0, 0.0, 0.0) == STABLE         # constant positive impedance
+    assert stability_state(100.0, -50.0, 5.0, 0.0, 0.0) == STABLE        # decreasing stiffness
+    assert stability_state(0.0, 0.0, 0.0, 0.0, 0.0) == NO_IMPEDANCE      # HAIPC's passive mode
+    assert stability_state(50.0, 1000.0, 0.0, 0.0, 0.0) == NO_IMPEDANCE  # no damping to assess it with
+    assert stability_state(0.0, 0.0, 8.0, 0.0, 0.0) == STABLE            # a constant pure damper
+    # Mi = 0 (the paper's): K rising is allowed while D' < 2K; with Mi > 0 the admissible alpha
+    # is bounded by D / Mi, so the same rise can violate it
+    assert stability_state(10.0, 500.0, 5.0, 0.0, 0.0) == STABLE
+    assert stability_state(10.0, 500.0, 5.0, 0.0, 1.0) == UNSTABLE       # 500 + 5 (0 - 20) > 0
+    assert stability_state(1.0, 500.0, 5.0, 100.0, 0.0) == UNSTABLE      # D' - 2K = 98 > 0

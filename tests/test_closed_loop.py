@@ -35,8 +35,9 @@ def test_each_controller_stays_finite_and_tracks(three_controllers):
         assert np.all(np.isfinite(q)), name
         # settled on the reference before the human acts (2.4 s), within 0.5 degree
         assert np.all(np.abs(q[2400] - q_ref[2400]) < np.radians(0.5)), name
-        # positions track theta_d within a degree throughout, once past the start-up transient
-        assert np.all(np.abs(r.traces["q_desired"][i][500:] - q[500:]) < np.radians(1.0)), name
+        # positions track the theta_d the PD is given within a degree, once past the start-up transient
+        # (HIPC_SW's q_desired is the never-reset admittance trajectory its error is measured against)
+        assert np.all(np.abs(r.traces["q_desired_applied"][i][500:] - q[500:]) < np.radians(1.0)), name
 
 
 def test_eso_estimates_the_human_torque(three_controllers):

@@ -51,9 +51,12 @@ def test_hipcsw_reset_target_and_cancellation(arm):
     no_reset = _run(arm, kind=ControllerKind.HIPC_SW, switch_reset=False, switch_impedance_target="desired",
                     switch_cancels_human=False)
     phase = base.traces["switch_state"][0][:, 0] == 1.0
-    # with the reset, theta_d is the measured state in the impedance phase; without, the admittance's
-    np.testing.assert_array_equal(base.traces["q_desired"][0][phase], base.traces["q"][0][phase])
+    # with the reset, the theta_d the PD tracks is the measured state in the impedance phase, while the
+    # metrics' q_desired is the shadow admittance trajectory, never reset; without, the two are one
+    np.testing.assert_array_equal(base.traces["q_desired_applied"][0][phase], base.traces["q"][0][phase])
+    assert np.abs(base.traces["q_desired"][0][phase] - base.traces["q"][0][phase]).max() > 1e-2
     tr = no_reset.traces
+    np.testing.assert_array_equal(tr["q_desired"][0], tr["q_desired_applied"][0])
     assert np.abs(tr["q_desired"][0][phase] - tr["q"][0][phase]).max() > 1e-4
     # the impedance about the admittance's theta_d, and no -tau_hat in the impedance phase
     want = (tr["damping"][0] * (tr["q_desired_dot"][0] - tr["qd"][0])
@@ -81,12 +84,33 @@ def test_bad_readings_are_refused(kw, needle):
 
 
 def test_every_controller_reports_its_error_against_the_reference(arm):
-    """position_mae_reference_deg = mean |theta - theta_r| for every controller, beside each one's
-    error against its own theta_d (HIPC_SW's is ~0 by construction: its theta_d is reset to theta)."""
+    """position_mae_reference_deg = mean |theta - theta_r| for every controller; position_mae_deg
+    = mean |theta - theta_d| against each one's admittance trajectory, for HIPC_SW the shadow one
+    that is never reset (against the reset theta_d it would be ~0 by construction)."""
     r = simulate([Episode(arm, dataclasses.replace(paper_scenario("isotonic"), duration_s=2.0),
                           ControllerConfig(kind=k), "x", MONITOR) for k in ControllerKind])
     for i in range(3):
-        want = np.degrees(np.abs(r.traces["q"][i] - r.traces["q_reference"][i]).mean(axis=0))
+        tr = {k: v[i] for k, v in r.traces.items()}
+        want = np.degrees(np.abs(tr["q"] - tr["q_reference"]).mean(axis=0))
         np.testing.assert_allclose(r.metrics["position_mae_reference_deg"][i], want, rtol=1e-12)
+        want = np.degrees(np.abs(tr["q"] - tr["q_desired"]).mean(axis=0))
+        np.testing.assert_allclose(r.metrics["position_mae_deg"][i], want, rtol=1e-12)
     sw = 2
-    assert r.metrics["position_mae_reference_deg"][sw].min() > 100 * r.metrics["position_mae_deg"][sw].max()
+    applied = np.degrees(np.abs(r.traces["q"][sw] - r.traces["q_desired_applied"][sw]).mean(axis=0))
+    assert r.metrics["position_mae_deg"][sw].min() > 1.0 > 100 * applied.max()
+
+
+def test_stability_condition_uses_the_impedance_inertia(arm):
+    """Section 4.4 with Mi: the paper's Mi = 0 admits any alpha; a larger Mi bounds alpha by D / Mi,
+    so more of HAIPC's stiffness rises violate it. D = 0 is "no impedance", not a violation."""
+    zero = _run(arm, kind=ControllerKind.HAIPC)
+    heavy = _run(arm, kind=ControllerKind.HAIPC, impedance_inertia=5.0)
+    d = zero.traces["damping"][0]
+    np.testing.assert_allclose(zero.metrics["no_impedance_fraction"][0], (d == 0).mean(axis=0), rtol=1e-12)
+    assert np.all(zero.metrics["no_impedance_fraction"][0] > 0.05)
+    assert np.all(heavy.metrics["stability_fraction"][0] < zero.metrics["stability_fraction"][0])
+    hipc = _run(arm)
+    np.testing.assert_array_equal(hipc.metrics["stability_fraction"][0], [1.0, 1.0])
+    np.testing.assert_array_equal(hipc.metrics["no_impedance_fraction"][0], [0.0, 0.0])
+    with pytest.raises(ConfigError, match="impedance_inertia must be a number >= 0"):
+        ControllerConfig(impedance_inertia=-1.0).validate()

@@ -27,3 +27,43 @@ The Python API is `exosim.api` (README, "Python API"):
 """
 
 __version__ = "0.2.0"
+
+
+def _numba_cache_dir() -> None:
+    """Numba's on-disk cache, in a folder named by the hash of exosim's sources.
+
+    Numba keys a cached function on its own file only: a compiled function that inlines code of
+    another module (the loop inlines the metrics, the controllers inline control/) would otherwise
+    keep running the old code after that module changed. A folder per source hash makes every edit
+    recompile; folders of other versions unused for a day are removed. `NUMBA_CACHE_DIR` set by
+    the user wins.
+    """
+    import hashlib
+    import os
+    import pathlib
+    import shutil
+    import sys
+    import time
+
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    root = pathlib.Path(__file__).parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    base = pathlib.Path(os.environ.get("XDG_CACHE_HOME") or pathlib.Path.home() / ".cache") / "exosim" / "numba"
+    folder = base / digest.hexdigest()[:16]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        os.utime(folder)
+        for old in base.iterdir():
+            if old != folder and old.is_dir() and time.time() - old.stat().st_mtime > 86400:
+                shutil.rmtree(old, ignore_errors=True)
+    except OSError:
+        return  # an unwritable home: numba's default (beside the sources)
+    os.environ["NUMBA_CACHE_DIR"] = str(folder)
+    if "numba" in sys.modules:  # imported before exosim: its config was read already
+        sys.modules["numba"].config.CACHE_DIR = str(folder)
+
+
+_numba_cache_dir()

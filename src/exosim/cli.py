@@ -55,21 +55,49 @@ def _settings(settings: list[str]) -> dict:
     return values
 
 
-def _apply_settings(settings: list[str], controller, scenario, *, ignore_controller_keys=False):
-    """Apply `--set KEY=VALUE` overrides (keys: exosim.config) to one episode's configs.
+def _apply_settings(args, controller, scenario, *, ignore_controller_keys=False):
+    """The controller, scenario, faults and human with the --profile file's settings applied, then
+    --set's (which win).
 
     ignore_controller_keys: apply only the scenario and fault keys (a controller that does not have
     a key given for another one of the same command)."""
     from exosim.config import apply_overrides, check_key
-
     from exosim.humans import HumanConfig
 
-    values = _settings(settings)
-    if ignore_controller_keys:
-        values = {k: v for k, v in values.items() if k.startswith(("scenario.", "faults.", "human."))}
-    for key in values:
-        check_key(key, "--set", type(controller))
-    return apply_overrides(controller, scenario, values, "--set", human=HumanConfig())
+    human = HumanConfig()
+    faults = None
+    layers = [(_profile(args).values if _profile(args) else {}, str(args.profile)), (_settings(args.set), "--set")]
+    for values, where in layers:
+        if ignore_controller_keys:
+            values = {k: v for k, v in values.items() if k.startswith(("scenario.", "faults.", "human."))}
+        for key in values:
+            check_key(key, where, type(controller))
+        kw = {} if faults is None else {"faults": faults}
+        controller, scenario, faults, human = apply_overrides(controller, scenario, values, where, human=human, **kw)
+    return controller, scenario, faults, human
+
+
+def _profile(args):
+    """The --profile file, loaded once per command (None without one)."""
+    if getattr(args, "profile", None) is None:
+        return None
+    if getattr(args, "_loaded_profile", None) is None:
+        from exosim.profile import load_profile
+        args._loaded_profile = load_profile(args.profile)
+    return args._loaded_profile
+
+
+def _safety(args, default_mode: str, arm):
+    """The supervisor: --safety's mode, else the profile's [safety], else the command's default."""
+    from exosim.safety import SafetyConfig, SafetyMode, safety_from_table
+
+    profile = _profile(args)
+    base = SafetyConfig(mode=default_mode)
+    if profile is not None:
+        base = safety_from_table(profile.safety, str(profile.path), [arm.joint_ranges], base)
+    if args.safety is not None:
+        base = dataclasses.replace(base, mode=SafetyMode.parse(args.safety).name.lower())
+    return base
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -85,6 +113,9 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                    help="override a controller parameter (e.g. rls_forgetting=0.995), a scenario one "
                         "(e.g. scenario.sine_period_s=10), the person (e.g. human.model=volitional) or inject a "
                         "fault (e.g. faults.sensor_delay_ticks=5); values are TOML; every key: docs/keys.md")
+    p.add_argument("--profile", type=pathlib.Path, default=None, metavar="FILE.toml",
+                   help="settings from a profile file (exosim.profile; e.g. experiments/paper_fit.toml), "
+                        "applied before --set")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout only")
     p.add_argument("--safety", default=None, metavar="MODE",
                    help="safety supervisor: stop (run's default), monitor (paper's default) or off")
@@ -238,6 +269,18 @@ def _progress(total: int, desc: str):
     return bar, update
 
 
+PAPER_SAFETY_MODE = "monitor"  # the paper's simulations had no supervisor: breaches counted, nothing stopped
+
+
+def _describe_run(data: dict, args, safety) -> None:
+    """Record in a command's JSON the supervisor it ran with (beside the paper's) and its profile."""
+    data["safety"] = {"mode": safety.mode, "paper_mode": PAPER_SAFETY_MODE,
+                      "differs_from_paper": safety.mode != PAPER_SAFETY_MODE}
+    profile = _profile(args)
+    if profile is not None:
+        data["profile"] = profile.summary()
+
+
 def cmd_run(args) -> int:
     from exosim.controllers import resolve
     from exosim.paper import result_json
@@ -249,10 +292,9 @@ def cmd_run(args) -> int:
     arm, nominal = _load_models(args)
     _check_rk4(arm)
     cfg = _base_config(args, arm.ndof, spec, arm.joint_names)
-    cfg, scenario, faults, human = _apply_settings(args.set, cfg, paper_scenario(scenario_name, arm.ndof))
-    from exosim.safety import SafetyConfig, SafetyMode
-    mode = SafetyMode.parse(args.safety).name.lower() if args.safety is not None else "stop"
-    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{spec.name}", SafetyConfig(mode=mode), faults, nominal,
+    cfg, scenario, faults, human = _apply_settings(args, cfg, paper_scenario(scenario_name, arm.ndof))
+    safety = _safety(args, "stop", arm)
+    ep = Episode(arm, scenario, cfg, f"{scenario_name.value}/{spec.name}", safety, faults, nominal,
                  human)
     human.validate(arm.ndof)
     if args.rerun is not None and args.rerun.suffix != ".rrd":
@@ -271,13 +313,18 @@ def cmd_run(args) -> int:
         from exosim.recording import write_recording
         write_recording(result, 0, ep, args.rerun)
     data = result_json(result)
+    _describe_run(data, args, safety)
+    if safety.mode != PAPER_SAFETY_MODE:
+        print(f"notice: safety mode '{safety.mode}' (run's default is stop); the paper's simulations had no "
+              f"supervisor, so a stop makes these metrics differ from Tables 3-4 and `exosim paper`: "
+              f"--safety {PAPER_SAFETY_MODE} gives exactly those", file=sys.stderr)
     if args.json:
         print(json.dumps(data, indent=2))
     else:
         entry = data["scenarios"][scenario_name.value][spec.name]
         print(f"{ep.name} on {arm.path.name}: {scenario.duration():g} s simulated in {wall:.2f} s")
         for key in ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
-                    "stability_fraction", "range_breach_fraction", "speed_breach_fraction",
+                    "stability_fraction", "no_impedance_fraction", "range_breach_fraction", "speed_breach_fraction",
                     "interaction_breach_fraction"):
             vals = ", ".join(f"{j} {'nan' if v is None else f'{v:.4f}'}" for j, v in zip(entry["joints"], entry[key]))
             print(f"  {key:22s} {vals}")
@@ -307,17 +354,16 @@ def cmd_paper(args) -> int:
     user_specs = [resolve(text) for text in args.controller]
     scenarios = []
     for name in ScenarioName:  # --set overrides apply to both exercises
-        cfg, scenario, faults, human = _apply_settings(args.set, base, paper_scenario(name, arm.ndof))
+        cfg, scenario, faults, human = _apply_settings(args, base, paper_scenario(name, arm.ndof))
         scenarios.append(scenario)
-    from exosim.safety import SafetyConfig, SafetyMode
-    mode = SafetyMode.parse(args.safety).name.lower() if args.safety is not None else "monitor"
+    safety = _safety(args, "monitor", arm)
     episodes = [dataclasses.replace(e, faults=faults, controller_model=nominal, human=human)
-                for e in comparison_episodes(arm, scenarios, cfg, SafetyConfig(mode=mode))]
+                for e in comparison_episodes(arm, scenarios, cfg, safety)]
     for spec in user_specs:  # your own controllers, on the same exercises
         ucfg = _user_config(args, arm.ndof, spec)
         for scenario in scenarios:
-            ucfg_s, _, _, _ = _apply_settings(args.set, ucfg, scenario, ignore_controller_keys=True)
-            episodes.append(Episode(arm, scenario, ucfg_s, f"{scenario.name}/{spec.name}", SafetyConfig(mode=mode),
+            ucfg_s, _, _, _ = _apply_settings(args, ucfg, scenario, ignore_controller_keys=True)
+            episodes.append(Episode(arm, scenario, ucfg_s, f"{scenario.name}/{spec.name}", safety,
                                     faults, nominal, human))
     want_figures = not args.no_figures
     nstep = max(e.scenario.nstep(1e-3) for e in episodes)
@@ -331,6 +377,7 @@ def cmd_paper(args) -> int:
     write_atomic(out / "tables.csv", tables_csv(result, is_paper_arm))
     data = result_json(result)
     data["reductions_percent"] = reductions(result)
+    _describe_run(data, args, safety)
     write_atomic(out / "metrics.json", json.dumps(data, indent=2) + "\n")
     figures = []
     if want_figures:

@@ -2,7 +2,10 @@
 
 Per episode and joint, over every 1 ms tick of the episode (accumulated by the compiled loop):
   position_mae_deg   mean |theta - theta_d|, degrees (tracking of the desired trajectory the
-                     controller reports: the admittance output for the paper's controllers)
+                     controller reports: the admittance output for the paper's controllers; for
+                     HIPC_SW a shadow admittance trajectory that is never reset, since the theta_d
+                     it resets to theta in each impedance phase would make the error ~0 by
+                     construction)
   torque_mae_nm      mean |tau_hat - tau_ext|, Nm (ESO estimate against the applied human torque)
   control_mav_nm     mean |tau - tau_G|, Nm (motor torque without the gravity compensator)
   strap_torque_mae_nm  mean |tau_hat - tau_interaction|, Nm, in coupled models: the estimate against
@@ -11,9 +14,11 @@ Per episode and joint, over every 1 ms tick of the episode (accumulated by the c
   human_effort_rms_nm  RMS of the torque the person applies at their own joint, Nm
   position_mae_reference_deg  mean |theta - theta_r|, degrees: against the exercise's reference, the
                      same for every controller (position_mae_deg is against each one's own theta_d)
-and, beyond the tables: the share of ticks at a torque limit, the share of ticks at which the
-Section 4.4 stability condition holds, and the share of ticks at which the safety supervisor saw
-each kind of breach (range of motion, joint speed, interaction torque; exosim.safety).
+and, beyond the tables: the share of ticks at a torque limit; Section 4.4's stability condition
+(control.impedance) as `stability_fraction`, the share of the ticks with an impedance acting at
+which it holds (NaN if none), and `no_impedance_fraction`, the share of all ticks with D = 0;
+and the share of ticks at which the safety supervisor saw each kind of breach (range of motion,
+joint speed, interaction torque; exosim.safety).
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from exosim.layout import fields
 
 
 ACC = fields("position", "torque", "control", "saturated", "stable", "count", "range", "speed", "interaction",
-             "estimate", "strap", "effort_sq", "reference")
+             "estimate", "strap", "effort_sq", "reference", "no_impedance")
 """Columns of the running sums (nbatch, ndof, len(ACC)) the loop accumulates."""
 
 
@@ -44,7 +49,10 @@ def accumulate(acc, j, position_error, torque_error, control, saturated, stable,
     acc[j, ACC.torque] += abs(torque_error)
     acc[j, ACC.control] += abs(control)
     acc[j, ACC.saturated] += 1.0 if saturated else 0.0
-    acc[j, ACC.stable] += stable
+    if stable < 0.0:  # control.impedance.NO_IMPEDANCE
+        acc[j, ACC.no_impedance] += 1.0
+    else:
+        acc[j, ACC.stable] += stable
     acc[j, ACC.count] += 1.0
     if breach == 1:
         acc[j, ACC.range] += 1.0
@@ -58,6 +66,7 @@ def metrics_from_acc(acc: np.ndarray) -> dict:
     """The metrics from the loop's sums (nbatch, ndof, len(ACC))."""
     out = metrics_from_sums(acc[..., ACC.count], acc[..., ACC.position], acc[..., ACC.torque],
                             acc[..., ACC.control], acc[..., ACC.saturated], acc[..., ACC.stable],
+                            acc[..., ACC.no_impedance],
                             {"range": acc[..., ACC.range], "speed": acc[..., ACC.speed],
                              "interaction": acc[..., ACC.interaction]})
     n = np.maximum(acc[..., ACC.count], 1.0)
@@ -67,16 +76,21 @@ def metrics_from_acc(acc: np.ndarray) -> dict:
     return out
 
 
-def metrics_from_sums(count, position_abs, torque_abs, control_abs, saturated, stable, breach) -> dict:
+def metrics_from_sums(count, position_abs, torque_abs, control_abs, saturated, stable, no_impedance,
+                      breach) -> dict:
     """The metrics from running sums over `count` ticks (broadcastable to (nbatch, ndof)); `breach`
     maps a breach kind to its tick count."""
     n = np.maximum(count, 1.0)
+    with_impedance = np.asarray(count - no_impedance, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        stability = np.where(with_impedance > 0, stable / np.maximum(with_impedance, 1.0), np.nan)
     return {
         "position_mae_deg": np.degrees(position_abs / n),
         "torque_mae_nm": torque_abs / n,
         "control_mav_nm": control_abs / n,
         "saturation_fraction": saturated / n,
-        "stability_fraction": stable / n,
+        "stability_fraction": stability,
+        "no_impedance_fraction": no_impedance / n,
         **{f"{kind}_breach_fraction": v / n for kind, v in breach.items()},
     }
 

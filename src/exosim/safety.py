@@ -95,6 +95,26 @@ class SafetyConfig:
                 raise ConfigError(f"safety {name} must be a positive number, got {v!r}")
 
 
+SAFETY_KEYS = ("mode", "range_deg", "speed_limit_rad_s", "interaction_limit_nm")
+
+
+def safety_from_table(raw: dict, where: str, joint_ranges=(), default: SafetyConfig = SafetyConfig()) -> SafetyConfig:
+    """The [safety] table of a sweep or profile file as a SafetyConfig (its keys over `default`),
+    checked against each arm's (ndof, 2) `joint_ranges`; ConfigError naming `where` otherwise."""
+    for key in raw:
+        if key not in SAFETY_KEYS:
+            raise ConfigError(f"{where} [safety]: unknown key '{key}' (known: {', '.join(sorted(SAFETY_KEYS))})")
+    try:
+        safety = dataclasses.replace(default, **{k: (tuple(tuple(r) for r in v) if k == "range_deg" else v)
+                                                 for k, v in raw.items()})
+        safety.validate()
+        for ranges in joint_ranges:
+            safety.limits(ranges)
+    except (ConfigError, TypeError) as exc:
+        raise ConfigError(f"{where} [safety]: {exc}") from None
+    return safety
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def breach_of(theta, theta_dot, tau_hat, range_lo, range_hi, speed_limit, interaction_limit):
     """The Breach code of one joint at one tick: the first of range, speed, interaction."""

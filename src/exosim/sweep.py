@@ -87,7 +87,7 @@ from exosim.controllers import ControllerConfig
 from exosim.errors import ConfigError, ExosimError
 from exosim.humans import HumanConfig
 from exosim.paper import write_atomic
-from exosim.safety import SafetyConfig
+from exosim.safety import SafetyConfig, safety_from_table
 from exosim.scenarios import ScenarioName, paper_scenario
 from exosim.simulate import Episode, simulate
 
@@ -97,11 +97,10 @@ this many is refused rather than let planning fill the memory."""
 
 TOP_KEYS = {"name", "seed", "batch_size", "scenarios", "controllers", "models", "controller",
             "scenario", "grid", "random", "recordings", "safety", "faults", "human"}
-SAFETY_KEYS = {"mode", "range_deg", "speed_limit_rad_s", "interaction_limit_nm"}
 RANDOM_KEYS = {"samples", "uniform", "loguniform"}
 METRIC_COLUMNS = ("position_mae_deg", "position_mae_reference_deg", "torque_mae_nm", "control_mav_nm",
                   "human_effort_rms_nm", "saturation_fraction",
-                  "stability_fraction", "range_breach_fraction", "speed_breach_fraction",
+                  "stability_fraction", "no_impedance_fraction", "range_breach_fraction", "speed_breach_fraction",
                   "interaction_breach_fraction")
 
 
@@ -301,17 +300,7 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
             for s, draw in enumerate(draws):
                 values = {**point, **draw}
                 episodes.append(EpisodeSpec(len(episodes), model, scenario, controller, s, values))
-    safety_raw = table("safety")
-    for key in safety_raw:
-        if key not in SAFETY_KEYS:
-            raise ConfigError(f"{where} [safety]: unknown key '{key}' (known: {', '.join(sorted(SAFETY_KEYS))})")
-    try:
-        safety = SafetyConfig(**{k: (tuple(tuple(r) for r in v) if k == "range_deg" else v) for k, v in safety_raw.items()})
-        safety.validate()
-        for arm in arms.values():
-            safety.limits(arm.joint_ranges)
-    except (ConfigError, TypeError) as exc:
-        raise ConfigError(f"{where} [safety]: {exc}") from None
+    safety = safety_from_table(table("safety"), where, [arm.joint_ranges for arm in arms.values()])
     recordings = raw.get("recordings", [])
     if (not isinstance(recordings, list) or any(isinstance(r, bool) or not isinstance(r, int) for r in recordings)
             or any(not 0 <= r < len(episodes) for r in recordings)):

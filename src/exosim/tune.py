@@ -122,28 +122,17 @@ def _evaluate_slice(arm, s, gains, base):
     return evaluate(arm, s, gains, base, nthread=1)[0]
 
 
-def _tune(arm, s, start, progress, backend):
-    ndof = arm.ndof
-    x0 = np.concatenate([start.per_joint("kp", arm.rest_mass_matrix), start.per_joint("kd", arm.rest_mass_matrix)])
-    lo = np.array([s.kp_bounds[0]] * ndof + [s.kd_bounds[0]] * ndof)
-    hi = np.array([s.kp_bounds[1]] * ndof + [s.kd_bounds[1]] * ndof)
-    x0 = np.clip(x0, lo, hi)
-    rng = np.random.default_rng(s.seed)
-    init = lo + rng.random((s.population, 2 * ndof)) * (hi - lo)
-    init[0] = x0  # the starting gains compete in the first generation
-    evaluations = []
+def evolve(batch_cost: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray, x0: np.ndarray,
+           population: int, generations: int, seed: int,
+           progress: Callable[[int, float], None] | None = None) -> np.ndarray:
+    """Minimize a batched cost over the box [lo, hi] by differential evolution (module doc).
 
-    def batch_cost(x):  # x: (nparam, S) from scipy's vectorized mode
-        if backend == "ray":
-            from exosim.distributed import map_on_ray
-            rows = np.ascontiguousarray(x.T)
-            parts = map_on_ray(_evaluate_slice, [(arm, s, p, start) for p in _slices(rows)])
-            cost = np.concatenate(parts)
-        else:
-            cost, _ = evaluate(arm, s, x.T, start)
-        evaluations.append(len(cost))
-        return cost
-
+    batch_cost maps a generation (S, nparam) to its costs (S,), evaluated as one batch; x0 is a
+    member of the first generation (so the result is never worse than it); the other members are
+    drawn uniformly from `seed`. Returns the best parameter vector."""
+    rng = np.random.default_rng(seed)
+    init = lo + rng.random((population, len(lo))) * (hi - lo)
+    init[0] = np.clip(x0, lo, hi)
     generation = [0]
 
     def callback(intermediate_result):  # scipy passes the OptimizeResult by this parameter name
@@ -152,9 +141,30 @@ def _tune(arm, s, start, progress, backend):
             progress(generation[0], float(intermediate_result.fun))
 
     res = scipy.optimize.differential_evolution(
-        batch_cost, list(zip(lo, hi)), maxiter=s.generations, popsize=1, init=init, rng=rng,
-        polish=False, tol=0.0, atol=0.0, vectorized=True, updating="deferred", callback=callback)
-    best = res.x
+        lambda x: batch_cost(np.ascontiguousarray(x.T)), list(zip(lo, hi)), maxiter=generations, popsize=1,
+        init=init, rng=rng, polish=False, tol=0.0, atol=0.0, vectorized=True, updating="deferred", callback=callback)
+    return res.x
+
+
+def _tune(arm, s, start, progress, backend):
+    ndof = arm.ndof
+    x0 = np.concatenate([start.per_joint("kp", arm.rest_mass_matrix), start.per_joint("kd", arm.rest_mass_matrix)])
+    lo = np.array([s.kp_bounds[0]] * ndof + [s.kd_bounds[0]] * ndof)
+    hi = np.array([s.kp_bounds[1]] * ndof + [s.kd_bounds[1]] * ndof)
+    x0 = np.clip(x0, lo, hi)
+    evaluations = []
+
+    def batch_cost(rows):  # rows: (S, nparam), one generation
+        if backend == "ray":
+            from exosim.distributed import map_on_ray
+            parts = map_on_ray(_evaluate_slice, [(arm, s, p, start) for p in _slices(rows)])
+            cost = np.concatenate(parts)
+        else:
+            cost, _ = evaluate(arm, s, rows, start)
+        evaluations.append(len(cost))
+        return cost
+
+    best = evolve(batch_cost, lo, hi, x0, s.population, s.generations, s.seed, progress)
     (start_cost, best_cost), result = evaluate(arm, s, np.stack([x0, best]), start)
     joints = list(arm.joint_names)
 

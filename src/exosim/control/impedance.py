@@ -10,11 +10,15 @@ regressor here is ordered [e', e] to match). Tracking errors are a few mrad, so 
 K = tau / e reaches thousands of Nm/rad: the estimates are projected onto bounds and rate-limited
 (defaults in controllers.hybrid.ControllerConfig, reasons in docs/fidelity.md).
 
-Stability (Section 4.4, after Kronander & Billard, IEEE T-RO 2016): with constant inertia M, the
-varying impedance is stable if some alpha > 0 gives alpha M - D < 0 and K' + alpha D' - 2 alpha K < 0.
-Per joint (scalars) the condition is linear in alpha on (0, D/M), so it holds iff it holds at an end:
-K' < 0, or K' + (D/M)(D' - 2K) < 0. `stability_condition` evaluates it with M = M_ii(theta); the
-paper's own, stricter reading (Eq. 46) is "K non-increasing".
+Stability (Section 4.4, after Kronander & Billard, IEEE T-RO 2016): with the constant impedance
+inertia Mi of Eq. 31, the varying impedance is stable if some alpha > 0 gives alpha Mi - D < 0 and
+K' + alpha D' - 2 alpha K <= 0 (the paper's Eq. 46 asks for a negative semidefinite V', "K
+decreasing or constant"; Kronander & Billard's strict form would call a constant pure damper
+unstable). Per joint (scalars) the second condition is linear in alpha on the admissible
+(0, D/Mi), so it holds iff it holds at an end: K' <= 0, or K' + (D/Mi)(D' - 2K) <= 0. The paper
+sets Mi = 0 (Section 5.2): alpha is then unbounded and the condition is K' <= 0 or D' < 2K.
+`stability_state` evaluates it; where D = 0 there is no damping to assess it with (HAIPC's passive
+mode, HIPC_SW's admittance phase): it reports NO_IMPEDANCE there, neither stable nor unstable.
 """
 
 from __future__ import annotations
@@ -52,8 +56,20 @@ def adaptive_impedance_update(damping, stiffness, b11, b12, b22, error, error_ra
     return d, k, b11, b12, b22
 
 
+STABLE, UNSTABLE, NO_IMPEDANCE = 1.0, 0.0, -1.0
+"""The three values of `stability_state` (the loop's `stable` output)."""
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
-def stability_condition(stiffness, stiffness_rate, damping, damping_rate, inertia):
-    """Kronander-Billard condition of one joint (see the module doc)."""
-    at_upper = stiffness_rate + (damping / inertia) * (damping_rate - 2.0 * stiffness)
-    return damping > 0.0 and (stiffness_rate < 0.0 or at_upper < 0.0)
+def stability_state(stiffness, stiffness_rate, damping, damping_rate, inertia):
+    """Section 4.4's condition for one joint (module doc) with the impedance inertia Mi >= 0:
+    STABLE, UNSTABLE, or NO_IMPEDANCE where D = 0."""
+    if damping <= 0.0:
+        return NO_IMPEDANCE
+    if stiffness_rate <= 0.0:
+        return STABLE
+    if inertia > 0.0:
+        holds = stiffness_rate + (damping / inertia) * (damping_rate - 2.0 * stiffness) <= 0.0
+    else:  # Mi = 0: any alpha > 0 is admissible
+        holds = damping_rate - 2.0 * stiffness < 0.0
+    return STABLE if holds else UNSTABLE

@@ -26,7 +26,7 @@ import numpy as np
 
 from exosim.control.admittance import admittance_update, zoh_transition
 from exosim.control.eso import eso_gains, eso_update
-from exosim.control.impedance import adaptive_impedance_update, impedance_torque, stability_condition
+from exosim.control.impedance import NO_IMPEDANCE, adaptive_impedance_update, impedance_torque, stability_state
 from exosim.control.pd import pd_torque
 from exosim.controllers.spec import (MEAS, OUT, REF, ControllerSpec, PackContext, Packed, compiled_commit,
                                      compiled_step, fields)
@@ -156,6 +156,8 @@ class ControllerConfig:
     switch_cancels_human: bool = True              # HIPC_SW's impedance phase subtracts tau_hat too
     rls_bounds: str = "impedance"                  # "impedance": D_hat, K_hat in [0, Di], [0, Ki] (or the
                                                    # *_max keys); "none": only >= 0 and rate-limited
+    impedance_inertia: float = 0.0                 # Mi of Eq. 31, kg m^2: the paper's 0 (Section 5.2; Eq. 32
+                                                   # drops it); read only by Section 4.4's stability condition
 
     @property
     def impedance_damping(self) -> float:
@@ -191,6 +193,9 @@ class ControllerConfig:
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a positive number, got {v!r}")
+        if not (isinstance(self.impedance_inertia, (int, float)) and math.isfinite(self.impedance_inertia)
+                and self.impedance_inertia >= 0):
+            raise ConfigError(f"impedance_inertia must be a number >= 0, got {self.impedance_inertia!r}")
         if not 0 < self.rls_forgetting < 1:
             raise ConfigError(f"rls_forgetting must be in (0, 1), got {self.rls_forgetting!r}")
         if self.impedance_scaling not in ("inertia", "none"):
@@ -214,13 +219,15 @@ class ControllerConfig:
 P = fields("kp", "kd", "phi00", "phi01", "phi10", "phi11", "gamma0", "gamma1", "ka", "l1", "l2", "l3",
            "d_fixed", "k_fixed", "rls_p", "rls_q", "d_max", "k_max", "d_rate", "k_rate",
            "coupled", "period", "impedance_steps", "tau_extra", "feedforward", "target_reference",
-           "switch_reset", "switch_target_desired", "switch_cancel")
+           "switch_reset", "switch_target_desired", "switch_cancel", "mi")
 """Parameter columns, per joint (coupled, period, impedance_steps are per episode, repeated at every
 joint; tau_extra, Nm, is added to the command: 0 unless an agent sets it, exosim.env)."""
-S = fields("z1", "z2", "z3", "xd", "vd", "d_hat", "k_hat", "b11", "b12", "b22", "accel_in", "prev_d", "prev_k")
+S = fields("z1", "z2", "z3", "xd", "vd", "d_hat", "k_hat", "b11", "b12", "b22", "accel_in", "prev_d", "prev_k",
+           "xs", "vs")
 """State columns: the ESO's z, the admittance's theta_d and theta_d', the projected RLS estimate
-(D_hat, K_hat, in use) and its information matrix, the ESO's next input, the last impedance."""
-SIGNALS = ("tau_pd", "tau_impedance", "damping", "stiffness", "switch_state")
+(D_hat, K_hat, in use) and its information matrix, the ESO's next input, the last impedance, and
+HIPC_SW's shadow admittance state (Eq. 14 driven by the same theta_r and tau_hat, never reset)."""
+SIGNALS = ("tau_pd", "tau_impedance", "damping", "stiffness", "switch_state", "q_desired_applied")
 UNBOUNDED = 1e12  # rls_bounds = "none": a bound no estimate reaches (params must be finite)
 SIG = fields(*SIGNALS)
 
@@ -253,7 +260,7 @@ def pack(c: ControllerConfig, ctx: PackContext) -> Packed:
         P.k_max: UNBOUNDED if c.rls_bounds == "none" else (c.stiffness_max if c.stiffness_max is not None else c.impedance_stiffness) * scale,
         P.feedforward: float(c.feedforward_estimate), P.target_reference: float(c.impedance_target == "reference"),
         P.switch_reset: float(c.switch_reset), P.switch_target_desired: float(c.switch_impedance_target == "desired"),
-        P.switch_cancel: float(c.switch_cancels_human),
+        P.switch_cancel: float(c.switch_cancels_human), P.mi: c.impedance_inertia,
         P.d_rate: c.damping_rate_max * scale, P.k_rate: c.stiffness_rate_max * scale,
         P.coupled: float(c.observer_model == "coupled"), P.period: period,
         P.impedance_steps: round(c.switch_duty * period),
@@ -264,6 +271,7 @@ def pack(c: ControllerConfig, ctx: PackContext) -> Packed:
     s = np.zeros((ndof, len(S)))
     s[:, S.z1], s[:, S.z2] = ctx.theta0, ctx.theta_dot0
     s[:, S.xd], s[:, S.vd] = ctx.theta0, ctx.theta_dot0
+    s[:, S.xs], s[:, S.vs] = ctx.theta0, ctx.theta_dot0
     beta0 = c.rls_beta0 if c.rls_beta0 is not None else c.rls_regularization
     s[:, S.b11], s[:, S.b22] = beta0, beta0
     adaptive = c.kind is ControllerKind.HAIPC
@@ -326,11 +334,20 @@ def _hybrid_step(k, dt, meas, ref, gravity, mass, params, state, out, signals, a
             tau_imp = impedance_torque(e_imp, e_imp_dot, damping, stiffness)  # Eq. 32
         out[j, OUT.command] = tau_pd + tau_imp - ff * tau_hat + gravity[j] + params[j, P.tau_extra]  # Eq. 10 + tau_G
         out[j, OUT.tau_hat] = tau_hat
-        out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = theta_d, theta_d_dot
-        # control.impedance.stability_condition (Section 4.4), with M_ii
+        if switched:  # HIPC_SW's position error: against the never-reset admittance trajectory
+            out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = state[j, S.xs], state[j, S.vs]
+            state[j, S.xs], state[j, S.vs] = admittance_update(
+                state[j, S.xs], state[j, S.vs], theta_r, tau_hat, params[j, P.phi00], params[j, P.phi01],
+                params[j, P.phi10], params[j, P.phi11], params[j, P.gamma0], params[j, P.gamma1], params[j, P.ka])
+        else:
+            out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = theta_d, theta_d_dot
+        # control.impedance.stability_state (Section 4.4), with the impedance inertia Mi
         k_rate = (stiffness - state[j, S.prev_k]) / dt
         d_rate = (damping - state[j, S.prev_d]) / dt
-        out[j, OUT.stable] = 1.0 if stability_condition(stiffness, k_rate, damping, d_rate, mass[j, j]) else 0.0
+        if switched and not impedance_phase:
+            out[j, OUT.stable] = NO_IMPEDANCE  # the admittance phase applies no impedance
+        else:
+            out[j, OUT.stable] = stability_state(stiffness, k_rate, damping, d_rate, params[j, P.mi])
         state[j, S.prev_d], state[j, S.prev_k] = damping, stiffness
         # control.admittance (Eq. 14, zero-order hold)
         state[j, S.xd], state[j, S.vd] = admittance_update(
@@ -339,6 +356,7 @@ def _hybrid_step(k, dt, meas, ref, gravity, mass, params, state, out, signals, a
         signals[j, SIG.tau_pd], signals[j, SIG.tau_impedance] = tau_pd, tau_imp
         signals[j, SIG.damping], signals[j, SIG.stiffness] = damping, stiffness
         signals[j, SIG.switch_state] = 1.0 if impedance_phase else 0.0
+        signals[j, SIG.q_desired_applied] = theta_d
 
 
 @compiled_step

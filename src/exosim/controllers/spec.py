@@ -15,7 +15,7 @@ functions and one batch can mix them. Everything a controller needs crosses as a
     params    (ndof, nparam) what `pack` made; state: (ndof, nstate), updated in place
     out       (ndof, len(OUT)) write every column: the command (before saturation), the human
               torque estimate, the desired trajectory the position error is measured against,
-              and whether a stability condition holds (1.0 / 0.0)
+              and whether a stability condition holds (1.0 / 0.0; -1.0 where no impedance acts)
     signals   (ndof, len(spec.signals)) the controller's own trace signals, in its order
   commit(tau, gravity, mass, mass_inv, params, state)
     tau       (ndof,) the saturated torque the motors are commanded (the protective stop's hold
