@@ -1,7 +1,7 @@
 """Fit the paper's unstated parameters to the 36 cells of its Tables 3-4 (issue 13).
 
-    .venv/bin/python experiments/fit_paper.py [--out results/paper_fit] [--population 20]
-                                              [--generations 15] [--seed 0] [--profile FILE.toml]
+    .venv/bin/python experiments/fit_paper.py [--out results/paper_fit] [--population 24]
+                                              [--generations 25] [--seed 0] [--profile FILE.toml]
 
 The paper states its gains but not what its sensing looked like nor how HIPC_SW switched. This
 fits, with exosim's tuning machinery (`exosim.tune.evolve`: SciPy's differential evolution, one
@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import datetime
 import json
 import math
 import pathlib
@@ -121,7 +120,7 @@ def _profile_text(settings: dict, cost: float, clean_cost: float, args) -> str:
     def toml(v):
         return json.dumps(v).lower() if isinstance(v, bool) else json.dumps(v)
     lines = ["# The paper's unstated parameters fitted to the 36 cells of Tables 3-4 (experiments/fit_paper.py).",
-             f"# Written {datetime.date.today().isoformat()} by: .venv/bin/python experiments/fit_paper.py "
+             "# Written by: .venv/bin/python experiments/fit_paper.py "
              f"--population {args.population} --generations {args.generations} --seed {args.seed}",
              f"# Cost (mean squared log ratio over the 36 cells): {cost:.4f}; exosim's clean defaults: {clean_cost:.4f}.",
              "# A reading of the tables, never exosim's default; docs/claims.md says how plausible it is.",
@@ -140,8 +139,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/paper_fit"))
     parser.add_argument("--profile", type=pathlib.Path, default=HERE / "paper_fit.toml",
                         help="the profile file to write")
-    parser.add_argument("--population", type=int, default=20)
-    parser.add_argument("--generations", type=int, default=15)
+    parser.add_argument("--population", type=int, default=24)
+    parser.add_argument("--generations", type=int, default=25)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if args.population < 5 or args.generations < 1:
