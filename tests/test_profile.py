@@ -69,3 +69,15 @@ def test_bad_profiles_are_one_line_and_exit_2(tmp_path, text, needle):
     r = exosim("run", "--scenario", "isotonic", "--controller", "haipc", "--profile", _write(tmp_path, text))
     assert r.returncode == 2 and needle in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+def test_a_controllers_own_table_applies_to_it_alone(tmp_path):
+    profile = _write(tmp_path, "[controller]\nrls_forgetting = 0.995\n[controller.hipc]\nimpedance_stiffness = 100.0\n")
+    base = ("paper", "--json", "--no-figures", *SHORT)
+    a = json.loads(exosim(*base, "--out", str(tmp_path / "a"), "--profile", profile).stdout)["scenarios"]["isotonic"]
+    b = json.loads(exosim(*base, "--out", str(tmp_path / "b"), "--set", "rls_forgetting=0.995").stdout)["scenarios"]["isotonic"]
+    assert a["haipc"] == b["haipc"] and a["hipcsw"] == b["hipcsw"]
+    assert a["hipc"]["control_mav_nm"] != b["hipc"]["control_mav_nm"]
+    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--profile",
+               _write(tmp_path, "[controller.hipc]\nkpp = 1\n"))
+    assert r.returncode == 2 and "[controller.hipc]: unknown controller key 'kpp'" in r.stderr

@@ -56,20 +56,30 @@ def _settings(settings: list[str]) -> dict:
 
 
 def _apply_settings(args, controller, scenario, *, ignore_controller_keys=False):
-    """The controller, scenario, faults and human with the --profile file's settings applied, then
-    --set's (which win).
+    """The controller, scenario, faults and human with the --profile file's settings applied
+    ([controller], the other tables, then its [controller.NAME] for this controller), then --set's
+    (which win).
 
-    ignore_controller_keys: apply only the scenario and fault keys (a controller that does not have
-    a key given for another one of the same command)."""
+    ignore_controller_keys: apply only the scenario, fault and human keys of [controller] and
+    --set (a controller that does not have a key given for another one of the same command)."""
     from exosim.config import apply_overrides, check_key
+    from exosim.controllers import spec_of
     from exosim.humans import HumanConfig
+
+    def shared(values):
+        if ignore_controller_keys:
+            return {k: v for k, v in values.items() if k.startswith(("scenario.", "faults.", "human."))}
+        return values
 
     human = HumanConfig()
     faults = None
-    layers = [(_profile(args).values if _profile(args) else {}, str(args.profile)), (_settings(args.set), "--set")]
+    profile = _profile(args)
+    layers = [(shared(_settings(args.set)), "--set")]
+    if profile is not None:
+        name = spec_of(controller).name
+        layers[:0] = [(shared(profile.values), str(profile.path)),
+                      (profile.per_controller.get(name, {}), f"{profile.path} [controller.{name}]")]
     for values, where in layers:
-        if ignore_controller_keys:
-            values = {k: v for k, v in values.items() if k.startswith(("scenario.", "faults.", "human."))}
         for key in values:
             check_key(key, where, type(controller))
         kw = {} if faults is None else {"faults": faults}
@@ -352,13 +362,14 @@ def cmd_paper(args) -> int:
     _check_rk4(arm)
     base = _base_config(args, arm.ndof, joint_names=arm.joint_names)
     user_specs = [resolve(text) for text in args.controller]
-    scenarios = []
-    for name in ScenarioName:  # --set overrides apply to both exercises
-        cfg, scenario, faults, human = _apply_settings(args, base, paper_scenario(name, arm.ndof))
-        scenarios.append(scenario)
     safety = _safety(args, "monitor", arm)
-    episodes = [dataclasses.replace(e, faults=faults, controller_model=nominal, human=human)
-                for e in comparison_episodes(arm, scenarios, cfg, safety)]
+    scenarios, episodes = [], []
+    for name in ScenarioName:  # --profile and --set apply to both exercises, [controller.NAME] to one
+        for e in comparison_episodes(arm, [paper_scenario(name, arm.ndof)], base, safety):
+            cfg, scenario, faults, human = _apply_settings(args, e.controller, e.scenario)
+            episodes.append(dataclasses.replace(e, controller=cfg, scenario=scenario, faults=faults,
+                                                controller_model=nominal, human=human))
+        scenarios.append(scenario)
     for spec in user_specs:  # your own controllers, on the same exercises
         ucfg = _user_config(args, arm.ndof, spec)
         for scenario in scenarios:

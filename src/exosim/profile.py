@@ -10,6 +10,8 @@ without the grid:
 
     [controller]                         # controller keys (exosim.config; docs/keys.md)
     observer_bandwidth_rad_s = [6.0, 7.0]
+    [controller.hipcsw]                  # keys for one controller only (its name: haipc, hipc,
+    kp = [40.0, 38.0]                    # hipcsw, or a user controller's), over [controller]
     [scenario]                           # scenario keys, without the prefix (CSV paths: relative
     duration_s = 20.0                    # to the profile file)
     [faults]                             # device faults (exosim.faults)
@@ -45,10 +47,16 @@ class Profile:
     description: str
     values: dict[str, Any]
     safety: dict[str, Any]
+    per_controller: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+
+    def values_for(self, controller: str) -> dict[str, Any]:
+        """The settings of one controller: [controller] and the rest, then [controller.NAME]."""
+        return {**self.values, **self.per_controller.get(controller, {})}
 
     def summary(self) -> dict:
         """What the JSON of a command run with this profile records about it."""
-        return {"name": self.name, "file": str(self.path), "settings": self.values, "safety": self.safety}
+        return {"name": self.name, "file": str(self.path), "settings": self.values,
+                "per_controller": self.per_controller, "safety": self.safety}
 
 
 def load_profile(path: pathlib.Path | str) -> Profile:
@@ -67,11 +75,17 @@ def load_profile(path: pathlib.Path | str) -> Profile:
         if not isinstance(raw.get(key, ""), str):
             raise ConfigError(f"{path}: {key} must be a string")
     values: dict[str, Any] = {}
+    per_controller: dict[str, dict[str, Any]] = {}
     for table in ("controller", "scenario", "faults", "human"):
         body = raw.get(table, {})
         if not isinstance(body, dict):
             raise ConfigError(f"{path}: [{table}] must be a table")
         for key, value in body.items():
+            if table == "controller" and isinstance(value, dict):  # [controller.NAME]
+                if any(isinstance(v, dict) for v in value.values()):
+                    raise ConfigError(f"{path}: [controller.{key}] must hold keys, not tables")
+                per_controller[key] = dict(value)
+                continue
             full = key if table == "controller" else f"{table}.{key}"
             if full in PATH_KEYS and isinstance(value, str):
                 value = str((path.parent / value).resolve())
@@ -79,4 +93,4 @@ def load_profile(path: pathlib.Path | str) -> Profile:
     safety = raw.get("safety", {})
     if not isinstance(safety, dict):
         raise ConfigError(f"{path}: [safety] must be a table")
-    return Profile(path, raw.get("name", path.stem), raw.get("description", ""), values, safety)
+    return Profile(path, raw.get("name", path.stem), raw.get("description", ""), values, safety, per_controller)

@@ -110,6 +110,46 @@ def inertia_ratio(rest_mass_matrix: np.ndarray) -> np.ndarray:
     return np.where(np.abs(ratio - 1.0) < 1e-12, 1.0, ratio)
 
 
+def delay_limit(delay_ticks: int) -> float:
+    """The largest a = h D / m at which the delayed damping loop x[k+1] = x[k] - a x[k-d] is stable:
+    2 sin(pi / (2 (2d + 1))), i.e. 2 without delay, 1 with one tick, 0.618 with two (the roots of
+    z^(d+1) - z^d + a leave the unit circle there)."""
+    if isinstance(delay_ticks, bool) or not isinstance(delay_ticks, int) or delay_ticks < 0:
+        raise ConfigError(f"delay_ticks must be a non-negative integer, got {delay_ticks!r}")
+    return 2.0 * math.sin(math.pi / (2 * (2 * delay_ticks + 1)))
+
+
+def delay_tolerant(config: "ControllerConfig", rest_mass_matrix: np.ndarray, delay_ticks: int,
+                   margin: float = 0.5, dt: float = 1e-3) -> "ControllerConfig":
+    """The config scaled for a loop with `delay_ticks` ticks of delay (sensor plus actuator): the rule
+    of docs/claims.md ("A realisable device").
+
+    The damping that acts at once on the arm must keep the 1 kHz loop's margin
+    a = h max eig(M^-1 D) (`damping_margin`) below `margin` x `delay_limit(d)`. For HAIPC and HIPC
+    that is D = Kd + Di (series: 1.36 on the paper's arm); HIPC_SW applies Kd (admittance phase) and
+    Di (impedance phase) in turn, so each is held to the limit alone. Every bandwidth of a part is
+    scaled by its one factor s = min(1, margin delay_limit(d) / a): Kd or Di by s, Kp or Ki by s^2
+    (the same damping ratios, bandwidths s times lower); the observer keeps 6 w_c, so it is s times
+    slower with the PD (an explicit observer_bandwidth_rad_s is scaled by s). s = 1 where the margin
+    holds already.
+    """
+    m = np.asarray(rest_mass_matrix, dtype=float)
+    kp, kd = config.per_joint("kp", m), config.per_joint("kd", m)
+    scale = inertia_ratio(m) * coupling_scale(m) if config.impedance_scaling == "inertia" else np.ones(len(m))
+    di = config.impedance_damping * scale
+    limit = margin * delay_limit(delay_ticks)
+    if config.kind is ControllerKind.HIPC_SW:
+        s_pd = min(1.0, limit / damping_margin(m, kd, dt))
+        s_imp = min(1.0, limit / damping_margin(m, di, dt))
+    else:
+        s_pd = s_imp = min(1.0, limit / damping_margin(m, kd + di, dt))
+    w = config.observer_bandwidth_rad_s
+    return dataclasses.replace(
+        config, kp=tuple(float(v) for v in kp * s_pd * s_pd), kd=tuple(float(v) for v in kd * s_pd),
+        impedance_stiffness=config.impedance_stiffness * s_imp * s_imp,
+        observer_bandwidth_rad_s=None if w is None else tuple(float(v) * s_pd for v in w))
+
+
 @dataclasses.dataclass(frozen=True)
 class ControllerConfig:
     """One episode's HAIPC, HIPC or HIPC_SW. Per-joint fields take one value per joint (or None
