@@ -220,7 +220,7 @@ def plot_observer(records, joints, scenario, fit, path):
     fig.suptitle(f"{scenario}: HAIPC's control-MAV reduction against HIPC (paper: "
                  f"{', '.join(f'{v:g} %' for v in PAPER_REDUCTIONS[scenario]['hipc'])}; black contour)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=85)
     plt.close(fig)
 
 
@@ -261,7 +261,7 @@ def plot_switching(records, joints, scenario, haipc_mav, fit, path):
                  f"{', '.join(f'{v:.2f}' for v in haipc_mav)} Nm; black contour: the paper's HIPC_SW value)",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=85)
     plt.close(fig)
 
 
@@ -305,13 +305,17 @@ def main(argv=None) -> int:
         red = {j: [r[f"reduction_percent_{j}"] for r in recs] for j in joints}
         clean = [r for r in recs if r["velocity_noise_rad_s"] == 0 and r["sensor_delay_ticks"] == 0
                  and r["encoder_resolution_rad"] == 0]
-        noisy = [r for r in recs if r["velocity_noise_rad_s"] > 0]
+        noisy = [r for r in recs if r["velocity_noise_rad_s"] > 0 and r["sensor_delay_ticks"] == 0]
+        delayed = [r for r in recs if r["sensor_delay_ticks"] > 0]
+
+        def span(group):
+            return {j: [min(r[f"reduction_percent_{j}"] for r in group), max(r[f"reduction_percent_{j}"] for r in group)]
+                    for j in joints}
         summary["observer"][scenario] = {
             "reduction_range_percent": {j: [min(v), max(v)] for j, v in red.items()},
-            "clean_sensing_reduction_range_percent": {j: [min(r[f"reduction_percent_{j}"] for r in clean),
-                                                          max(r[f"reduction_percent_{j}"] for r in clean)] for j in joints},
-            "noisy_reduction_range_percent": {j: [min(r[f"reduction_percent_{j}"] for r in noisy),
-                                                  max(r[f"reduction_percent_{j}"] for r in noisy)] for j in joints},
+            "clean_sensing_reduction_range_percent": span(clean),
+            "noisy_reduction_range_percent": span(noisy),
+            "delayed_reduction_range_percent": span(delayed),
             "points": len(recs), "diverged": sum(r["diverged"] for r in recs)}
         srecs = [r for r in switching if r["scenario"] == scenario]
         summary["switching"][scenario] = {
@@ -327,7 +331,9 @@ def main(argv=None) -> int:
         print(f"{scenario}: HAIPC vs HIPC MAV reduction, clean sensing "
               + ", ".join(f"{j} {a:+.1f}..{b:+.1f} %" for j, (a, b) in o["clean_sensing_reduction_range_percent"].items())
               + "; with velocity noise "
-              + ", ".join(f"{j} {a:+.1f}..{b:+.1f} %" for j, (a, b) in o["noisy_reduction_range_percent"].items()))
+              + ", ".join(f"{j} {a:+.1f}..{b:+.1f} %" for j, (a, b) in o["noisy_reduction_range_percent"].items())
+              + "; with one tick of sensor delay "
+              + ", ".join(f"{j} {a:+.1f}..{b:+.1f} %" for j, (a, b) in o["delayed_reduction_range_percent"].items()))
         print(f"{scenario}: HIPC_SW MAV " + ", ".join(f"{j} {a:.2f}..{b:.2f} Nm" for j, (a, b) in s["mav_range_nm"].items())
               + "; HAIPC's reduction against it "
               + ", ".join(f"{j} {a:+.0f}..{b:+.0f} %" for j, (a, b) in s["haipc_reduction_range_percent"].items()))

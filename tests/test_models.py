@@ -237,9 +237,11 @@ def test_light_coupled_distal_joints_get_gains_inside_the_1khz_margin(tmp_path):
 
 def test_generated_arms_run_both_exercises_without_a_stop(tmp_path):
     """Issue 14's requirement for HAIPC and HIPC: generated 2- and 3-DOF arms of 1.50-1.95 m run
-    both exercises under the default supervisor without a protective stop. (HIPC_SW's start-up,
-    its impedance phase pulling on the raw reference step, is stopped on every arm, the paper's
-    too: a supervisor doing its job.)"""
+    both exercises under the default supervisor without a protective stop. HIPC_SW is not in it:
+    with the default reading ("reference", Ott's law about theta_r) its impedance phase pulls on the
+    raw reference step and is stopped at start-up on every arm, the paper's too (a supervisor doing
+    its job); with "desired" it runs, except Case II on the 1.50 m 3-DOF arm, whose elbow leaves its
+    range at 8.7 s (docs/claims.md)."""
     from exosim.safety import SafetyConfig
     eps = []
     for h, m in ((1.50, 50.0), (1.95, 84.0)):
