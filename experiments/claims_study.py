@@ -61,9 +61,10 @@ def _toml_list(values) -> str:
     return "[" + ", ".join(json.dumps(v) if not isinstance(v, list) else _toml_list(v) for v in values) + "]"
 
 
-def write_sweeps(out: pathlib.Path, arm) -> tuple[pathlib.Path, pathlib.Path]:
-    """The two sweep files of the study, in OUT."""
+def write_sweeps(out: pathlib.Path, arm, duration_s: float | None = None) -> tuple[pathlib.Path, pathlib.Path]:
+    """The two sweep files of the study, in OUT (duration_s: shorter exercises, for a quick check)."""
     bandwidths = [[b, b] if b is not None else default_bandwidth(arm) for b in BANDWIDTHS]
+    scenario = "" if duration_s is None else f"[scenario]\nduration_s = {duration_s}\n"
     observer = out / "observer.toml"
     observer.write_text(
         "# written by experiments/claims_study.py: HAIPC against HIPC over the sensing the paper leaves open\n"
@@ -71,7 +72,7 @@ def write_sweeps(out: pathlib.Path, arm) -> tuple[pathlib.Path, pathlib.Path]:
         f"scenarios = {_toml_list(list(SCENARIOS))}\n"
         'controllers = ["haipc", "hipc"]\nbatch_size = 128\n'
         '[safety]\nmode = "monitor"\n'
-        f"[faults]\nseed = {NOISE_SEED}\n"
+        f"[faults]\nseed = {NOISE_SEED}\n" + scenario +
         "[grid]\n"
         f"observer_bandwidth_rad_s = {_toml_list(bandwidths)}\n"
         f'"faults.velocity_noise_rad_s" = {_toml_list(list(VELOCITY_NOISE))}\n'
@@ -83,7 +84,7 @@ def write_sweeps(out: pathlib.Path, arm) -> tuple[pathlib.Path, pathlib.Path]:
         'name = "claims-switching"\n'
         f"scenarios = {_toml_list(list(SCENARIOS))}\n"
         'controllers = ["hipcsw"]\nbatch_size = 128\n'
-        '[safety]\nmode = "monitor"\n'
+        '[safety]\nmode = "monitor"\n' + scenario +
         "[grid]\n"
         f"switch_period_s = {_toml_list([p / 1000 for p in PERIODS_MS])}\n"
         f"switch_duty = {_toml_list(list(DUTIES))}\n"
@@ -268,12 +269,14 @@ def plot_switching(records, joints, scenario, haipc_mav, fit, path):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/claims"))
+    parser.add_argument("--quick", action="store_true",
+                        help="2 s exercises instead of 20 s (a check that the study runs, not its result)")
     args = parser.parse_args(argv)
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     arm = load_arm()
     joints = list(arm.joint_names)
-    observer_file, switching_file = write_sweeps(out, arm)
+    observer_file, switching_file = write_sweeps(out, arm, 2.0 if args.quick else None)
     observer = observer_table(_run(observer_file, out / "observer"), joints)
     rows = _run(switching_file, out / "switching")
     haipc = {s: [r[f"mav_haipc_{j}"] for j in joints] for r in observer
