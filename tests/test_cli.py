@@ -203,4 +203,4 @@ def test_plans_too_large_are_refused_before_any_work(tmp_path):
     big = tmp_path / "big.toml"
     big.write_text('scenarios = ["isotonic"]\n[random]\nsamples = 1000000000000\n[random.uniform]\nkp = [[100, 100], [200, 200]]\n')
     r = exosim("sweep", str(big), "--out", str(tmp_path / "o"))
-    assert r.returncode == 2 and "samples must be at most 1,000,000" in r.stderr
+    assert r.returncode == 2 and "samples must be at most 100,000,000" in r.stderr

@@ -158,3 +158,35 @@ def test_a_coupled_recording_shows_the_human_arm_and_the_cuff_forces(tmp_path):
     assert vectors.shape[1] == 2 and len(t) == 50  # two cuffs, every 10 ms
     t, force = _column(store, "/signals/cuff_force", "Scalars:scalars")
     np.testing.assert_allclose(force, np.linalg.norm(result.cuff_traces[0][:500, :2, :3], axis=2), rtol=1e-6)
+
+
+def test_a_streamed_recording_holds_the_same_data_as_a_held_one(recorded, tmp_path):
+    """record_episodes streams the traces window by window (memory: one window, issue 14): with a
+    window of 400 ticks the 1500-tick episode's recording has every signal, pose and event of the
+    one written from held traces, and the same metrics."""
+    from exosim.recording import record_episodes
+    ep, result, path = recorded
+    streamed_result = record_episodes([ep], [tmp_path / "s.rrd"], window=400)
+    assert streamed_result.traces is None
+    np.testing.assert_array_equal(streamed_result.metrics["control_mav_nm"], result.metrics["control_mav_nm"])
+    held, streamed = _store(path), _store(tmp_path / "s.rrd")
+    for entity, component in [(f"/signals/{name}", "Scalars:scalars") for name in SIGNALS] + [
+            ("/arm/forearm", "Transform3D:translation"), ("/events", "TextLog:text")]:
+        ta, va = _column(held, entity, component)
+        tb, vb = _column(streamed, entity, component)
+        np.testing.assert_array_equal(ta, tb, err_msg=entity)
+        np.testing.assert_array_equal(va, vb, err_msg=entity)
+    assert not list(tmp_path.glob("*.partial"))
+
+
+def test_a_long_recording_streams_in_bounded_memory(arm):
+    """The trace window, not the episode, sets the traces' memory."""
+    from exosim.simulate import Batch
+    scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=30.0)
+    ep = Episode(arm, scen, ControllerConfig(), "isotonic/haipc")
+    windows = []
+    with Batch([ep], record=True, trace_window=7000) as batch:
+        assert batch.traces.shape[1] == 7000
+        batch.stream(lambda b, k0, k1: windows.append((k0, k1, int(np.sum(~np.isnan(b.traces[0, :, 0, 0]))))))
+    assert windows == [(0, 7000, 7000), (7000, 14000, 7000), (14000, 21000, 7000), (21000, 28000, 7000),
+                       (28000, 30000, 2000)]

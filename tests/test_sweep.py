@@ -252,3 +252,33 @@ def test_a_second_sweep_into_the_same_directory_is_refused_at_once(tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(ConfigError, match="exists and is not a directory"):
         run_sweep(load_plan(sweep), tmp_path / "file")
+
+
+def test_planning_is_lazy_and_its_numbering_is_the_product_order(tmp_path):
+    """A 10^7-episode sweep plans in constant memory (issue 14: it took 6.5 GB); its episodes are
+    made from their numbers in the documented order, and a sample's draws do not depend on the grid
+    point, the controller or the number of samples."""
+    import itertools
+    import tracemalloc
+
+    text = ('seed = 5\nscenarios = ["isotonic"]\ncontrollers = ["haipc", "hipc"]\n[grid]\n'
+            f'rls_forgetting = {[0.99 + 0.00001 * i for i in range(500)]}\n'
+            'impedance_stiffness = [100.0, 200.0, 300.0, 400.0, 500.0]\n'
+            '[random]\nsamples = 2000\n[random.uniform]\nadmittance_stiffness = [5, 15]\n')
+    tracemalloc.start()
+    plan = load_plan(_write(tmp_path, text))
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert len(plan.episodes) == 2 * 500 * 5 * 2000 == 10_000_000
+    assert peak < 20e6, f"planning used {peak / 1e6:.0f} MB"
+    grid = list(itertools.product(["haipc", "hipc"], [0.99 + 0.00001 * i for i in range(500)],
+                                  [100.0, 200.0, 300.0, 400.0, 500.0]))
+    for i in (0, 1, 1999, 2000, 4_321_987, 9_999_999):
+        spec = plan.episodes[i]
+        controller, forgetting, stiffness = grid[i // 2000]
+        assert (spec.index, spec.controller, spec.sample) == (i, controller, i % 2000)
+        assert spec.values["rls_forgetting"] == forgetting and spec.values["impedance_stiffness"] == stiffness
+        assert spec.values["admittance_stiffness"] == plan.episodes[i % 2000].values["admittance_stiffness"]
+    fewer = load_plan(_write(tmp_path, text.replace("samples = 2000", "samples = 3"), "f.toml"))
+    assert fewer.episodes[2].values["admittance_stiffness"] == plan.episodes[2].values["admittance_stiffness"]
+    assert len({plan.episodes[s].values["admittance_stiffness"] for s in range(50)}) == 50

@@ -316,12 +316,13 @@ def cmd_run(args) -> int:
               "episode", file=sys.stderr)
     bar, update = _progress(scenario.nstep(1e-3), ep.name)
     t0 = time.perf_counter()
-    result = simulate([ep], record=args.rerun is not None, progress=update)
+    if args.rerun is not None:  # the traces stream into the recording: any episode length
+        from exosim.recording import record_episodes
+        result = record_episodes([ep], [args.rerun], progress=update)
+    else:
+        result = simulate([ep], record=False, progress=update)
     bar.close()
     wall = time.perf_counter() - t0
-    if args.rerun is not None:
-        from exosim.recording import write_recording
-        write_recording(result, 0, ep, args.rerun)
     data = result_json(result)
     _describe_run(data, args, safety)
     if safety.mode != PAPER_SAFETY_MODE:
@@ -385,7 +386,12 @@ def cmd_paper(args) -> int:
     nstep = max(e.scenario.nstep(1e-3) for e in episodes)
     bar, update = _progress(nstep, f"{len(episodes)} episodes")
     t0 = time.perf_counter()
-    result = simulate(episodes, record=want_figures or args.rerun is not None, progress=update)
+    paths = [] if args.rerun is None else [args.rerun / (ep.name.replace("/", "_") + ".rrd") for ep in episodes]
+    if paths and not want_figures:  # the traces stream into the recordings: any episode length
+        from exosim.recording import record_episodes
+        result = record_episodes(episodes, paths, progress=update)
+    else:  # the figures need every trace at once
+        result = simulate(episodes, record=want_figures, progress=update)
     bar.close()
     wall = time.perf_counter() - t0
     out = args.out
@@ -399,11 +405,11 @@ def cmd_paper(args) -> int:
     if want_figures:
         from exosim.figures import write_figures
         figures = write_figures(result, out)
-    recordings = []
-    if args.rerun is not None:
+    recordings = list(paths)
+    if paths and want_figures:
         from exosim.recording import write_recording
         for i, ep in enumerate(episodes):
-            recordings.append(write_recording(result, i, ep, args.rerun / (ep.name.replace("/", "_") + ".rrd")))
+            write_recording(result, i, ep, paths[i])
     if args.json:
         print(json.dumps(data, indent=2))
     else:

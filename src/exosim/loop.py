@@ -97,7 +97,7 @@ SAFETY_OFF, SAFETY_STOP = 0, 2  # exosim.safety.SafetyMode
 def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, cacc, hstate, cuff_traces,
               qpos_traces,
               ji, jf, ef, cparams, cstate, rparams, rtables, hparams, htables, state, scratch, noise,
-              uniform, sensor_hist, sensor_last, act_hist, acc, last, traces, record, sig_map, status, dt,
+              uniform, sensor_hist, sensor_last, act_hist, acc, last, traces, record, trace_k0, sig_map, status, dt,
               speed_limit, nv_max):
     """Advance episodes [e0, e1) through ticks [k0, k1) (see the module doc).
 
@@ -114,13 +114,14 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
         (nbatch, delay + 1, ndof): the fault delay lines, in place.
       acc: (nbatch, ndof, len(metrics.ACC)) metric sums, in place.
       last: (nbatch, ndof, len(LAST)) the last tick's values, in place.
-      traces: (nbatch, nstep, ndof, nsig) if `record`; sig_map (nbatch, nsig_controller_max):
-        the trace column of each of the controller's signals.
+      traces: (nbatch, window, ndof, nsig) if `record`: the episode's ticks [trace_k0, trace_k0 +
+        window) (a window of a long episode streamed to a recording, or all of it); sig_map
+        (nbatch, nsig_controller_max): the trace column of each of the controller's signals.
       status: (nbatch, len(STATUS)), in place.
       cuffs: (nbatch, MAX_CUFFS, len(CUFF)); cacc: (nbatch, MAX_CUFFS, len(CACC)) in place.
       hstate: (nbatch, ndof, n) the human plug-ins' state, in place.
-      cuff_traces (nbatch, nstep, MAX_CUFFS, 6), qpos_traces (nbatch, nstep, nq): recorded if
-        `record` (the cuffs' force and torque in their frames; every joint's angle).
+      cuff_traces (nbatch, window, MAX_CUFFS, 6), qpos_traces (nbatch, window, nq): recorded if
+        `record`, like `traces` (the cuffs' force and torque in their frames; every joint's angle).
     """
     ndof = ji.shape[1]
     # Every work array is a view into one buffer, made from its raw address: views without a
@@ -220,6 +221,8 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
             k = kb - start  # the episode's own tick
             if status[i, STATUS.diverged] != 0 or k >= episode_nstep or k < 0:
                 break
+            kt = k - trace_k0  # its row in the trace window
+            rec = record and 0 <= kt < traces.shape[1]
             mj_setState(m_ptr, d_ptr, row_addr, STATE_SPEC)
             if split:
                 mj_step1(m_ptr, d_ptr)
@@ -290,18 +293,18 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                            applied[j] - gravity[j], saturated[j], out[j, OUT.stable], breach[j], out[j, OUT.tau_hat],
                            out[j, OUT.tau_hat] - tau_int[j], tau_human[j], q[j] - ref[j, 0])
             for j in range(ndof):
-                if record:
-                    traces[i, k, j, T.q], traces[i, k, j, T.qd] = q[j], qd[j]
-                    traces[i, k, j, T.q_reference], traces[i, k, j, T.q_reference_dot] = ref[j, 0], ref[j, 1]
-                    traces[i, k, j, T.q_desired] = out[j, OUT.q_desired]
-                    traces[i, k, j, T.q_desired_dot] = out[j, OUT.q_desired_dot]
-                    traces[i, k, j, T.tau_human], traces[i, k, j, T.tau_hat] = tau_human[j], out[j, OUT.tau_hat]
-                    traces[i, k, j, T.tau], traces[i, k, j, T.tau_gravity] = applied[j], gravity[j]
-                    traces[i, k, j, T.tau_strap], traces[i, k, j, T.q_human] = tau_strap[j], qh[j]
-                    traces[i, k, j, T.tau_interaction] = tau_int[j]
+                if rec:
+                    traces[i, kt, j, T.q], traces[i, kt, j, T.qd] = q[j], qd[j]
+                    traces[i, kt, j, T.q_reference], traces[i, kt, j, T.q_reference_dot] = ref[j, 0], ref[j, 1]
+                    traces[i, kt, j, T.q_desired] = out[j, OUT.q_desired]
+                    traces[i, kt, j, T.q_desired_dot] = out[j, OUT.q_desired_dot]
+                    traces[i, kt, j, T.tau_human], traces[i, kt, j, T.tau_hat] = tau_human[j], out[j, OUT.tau_hat]
+                    traces[i, kt, j, T.tau], traces[i, kt, j, T.tau_gravity] = applied[j], gravity[j]
+                    traces[i, kt, j, T.tau_strap], traces[i, kt, j, T.q_human] = tau_strap[j], qh[j]
+                    traces[i, kt, j, T.tau_interaction] = tau_int[j]
                     for s in range(sig_i.shape[0]):
                         if sig_i[s] >= 0:
-                            traces[i, k, j, sig_i[s]] = sig[j, s]
+                            traces[i, kt, j, sig_i[s]] = sig[j, s]
                 final[j, LAST.tau_hat], final[j, LAST.q_reference] = out[j, OUT.tau_hat], ref[j, 0]
                 final[j, LAST.q_reference_dot], final[j, LAST.tau_human] = ref[j, 1], tau_human[j]
                 ctrl[ji_i[j, JI.actuator]] = applied[j] / jf_i[j, JF.gear]
@@ -323,12 +326,12 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                     cacc[i, c, CACC.force_peak] = max(cacc[i, c, CACC.force_peak], math.sqrt(f2))
                     cacc[i, c, CACC.parasitic_sq] += fx * fx
                     cacc[i, c, CACC.torque_sq] += tx * tx + ty * ty + tz * tz
-                if record:
-                    cuff_traces[i, k, c, 0], cuff_traces[i, k, c, 1], cuff_traces[i, k, c, 2] = fx, fy, fz
-                    cuff_traces[i, k, c, 3], cuff_traces[i, k, c, 4], cuff_traces[i, k, c, 5] = tx, ty, tz
-            if record:
+                if rec:
+                    cuff_traces[i, kt, c, 0], cuff_traces[i, kt, c, 1], cuff_traces[i, kt, c, 2] = fx, fy, fz
+                    cuff_traces[i, kt, c, 3], cuff_traces[i, kt, c, 4], cuff_traces[i, kt, c, 5] = tx, ty, tz
+            if rec:
                 for x in range(min(nq, qpos_traces.shape[2])):
-                    qpos_traces[i, k, x] = row[1 + x]
+                    qpos_traces[i, kt, x] = row[1 + x]
             if k + 1 == nan_state:  # exosim.faults: the injected numerical fault
                 new[1 + pq[0]] = np.nan
             bad, fast = False, False

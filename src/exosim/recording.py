@@ -165,124 +165,182 @@ def blueprint(joint_names) -> rrb.Blueprint:
         collapse_panels=True)
 
 
-def _events(result: BatchResult, i: int, valid: int, limits: np.ndarray):
-    """(tick, text, level) of the episode's phases, saturations and divergence."""
-    tr = result.traces
-    events = [(0, f"start: {result.names[i]}", "INFO")]
-    human = tr["tau_human"][i][:valid]
-    active = np.any(human != 0, axis=1).astype(int)
-    for k in np.flatnonzero(np.diff(active)) + 1:
-        if active[k]:
-            events.append((int(k), "active mode: human applies " + ", ".join(
-                f"{j} {v:g} Nm" for j, v in zip(result.joint_names, human[k])), "INFO"))
+class Recorder:
+    """One episode's recording, written as its traces arrive (`add`, window by window) and closed
+    with its results (`finish`): a recording of any length holds one window in memory."""
+
+    def __init__(self, episode: Episode, path: pathlib.Path, joint_names, dt: float):
+        self.episode, self.path, self.dt = episode, pathlib.Path(path), dt
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = self.path.with_name(self.path.name + ".partial")
+        self.joints = list(joint_names)
+        self.ns_per_tick = int(round(dt * 1e9))
+        self.valid = 0                # ticks recorded so far
+        self.active = None            # whether the human pushed at the last tick recorded
+        self.phases: list = []        # (tick, text, level) of the exercise's phases
+        self.saturation = {}          # joint -> [first tick, ticks at the limit]
+        model = episode.arm.model
+        rec = self.rec = rr.RecordingStream(APP_ID, recording_id=recording_id(episode))
+        rec.set_log_time_enabled(False)
+        rec.set_log_tick_enabled(False)
+        rec.save(str(self.tmp), default_blueprint=blueprint(self.joints))
+        units = "\n".join(f"* `/signals/{name}`: {unit}" for name, (_, unit) in SIGNALS.items())
+        rec.log("/run/units", rr.TextDocument(f"# Units\nOne series per joint ({', '.join(self.joints)}).\n\n{units}",
+                                              media_type="text/markdown"), static=True)
+        for name in SIGNALS:
+            rec.log(f"/signals/{name}", rr.SeriesLines(names=self.joints), static=True)
+        if episode.arm.cuffs:
+            names = [c.name for c in episode.arm.cuffs]
+            for entity in ("/signals/cuff_force", "/signals/cuff_parasitic_force"):
+                rec.log(entity, rr.SeriesLines(names=names), static=True)
+        # the arm: static geoms under their (flat) body entities; body poses arrive with the traces
+        for g in range(model.ngeom):
+            shape = _geom_archetype(model, g)
+            if shape is None:
+                continue
+            gname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+            entity = f"{body_entity(model, model.geom_bodyid[g])}/{gname}"
+            rec.log(entity, rr.Transform3D(translation=model.geom_pos[g], quaternion=model.geom_quat[g][[1, 2, 3, 0]]),
+                    static=True)
+            rec.log(entity, shape, static=True)
+
+    def _times(self, k):
+        return [rr.TimeColumn(TIMELINE, duration=(np.asarray(k, dtype=np.int64) * self.ns_per_tick).astype("timedelta64[ns]"))]
+
+    def add(self, traces: dict, k0: int, qpos: np.ndarray | None = None, cuff: np.ndarray | None = None) -> None:
+        """The episode's ticks [k0, k0 + n): traces name -> (n, ndof); qpos (n, nq) every joint's
+        angle; cuff (n, ncuff_max, 6) the straps' force and torque. Rows after a divergence (NaN)
+        end the recording's data."""
+        if self.valid < k0:  # the episode had already ended
+            return
+        q = traces["q"]
+        n = int(np.argmax(np.isnan(q[:, 0]))) if np.isnan(q[:, 0]).any() else len(q)
+        if n == 0:
+            return
+        ticks = np.arange(k0, k0 + n, dtype=np.int64)
+        rec = self.rec
+        for name, (key, _) in SIGNALS.items():
+            values = traces["q_desired"][:n] - q[:n] if key is None else traces[key][:n]
+            rec.send_columns(f"/signals/{name}", indexes=self._times(ticks), columns=rr.Scalars.columns(scalars=values))
+        # phases: where the human's torque turns on or off
+        human = traces["tau_human"][:n]
+        active = np.any(human != 0, axis=1)
+        prev = np.concatenate([[self.active if self.active is not None else False], active[:-1]])
+        for k in np.flatnonzero(active != prev):
+            if active[k]:
+                self.phases.append((int(k0 + k), "active mode: human applies " + ", ".join(
+                    f"{j} {v:g} Nm" for j, v in zip(self.joints, human[k])), "INFO"))
+            else:
+                self.phases.append((int(k0 + k), "passive mode: human torque off", "INFO"))
+        self.active = bool(active[-1])
+        limits = self.episode.arm.torque_limits
+        tau = traces["tau"][:n]
+        at_limit = (tau <= limits[:, 0]) | (tau >= limits[:, 1])
+        for j, joint in enumerate(self.joints):
+            hits = np.flatnonzero(at_limit[:, j])
+            if hits.size:
+                first, count = self.saturation.get(joint, [int(k0 + hits[0]), 0])
+                self.saturation[joint] = [first, count + int(hits.size)]
+        # the arm's body poses at 100 Hz (ticks that are multiples of POSE_EVERY_TICKS)
+        model = self.episode.arm.model
+        rows = np.flatnonzero(ticks % POSE_EVERY_TICKS == 0)
+        if qpos is not None and qpos.shape[1] >= model.nq:
+            poses = qpos[rows][:, :model.nq]
         else:
-            events.append((int(k), "passive mode: human torque off", "INFO"))
-    tau = tr["tau"][i][:valid]
-    at_limit = (tau <= limits[:, 0]) | (tau >= limits[:, 1])
-    for j, joint in enumerate(result.joint_names):
-        hits = np.flatnonzero(at_limit[:, j])
-        if hits.size:
-            events.append((int(hits[0]), f"torque saturation at {joint}: {hits.size} ticks at the motor limit "
-                           f"[{limits[j, 0]:g}, {limits[j, 1]:g}] Nm", "WARN"))
-    if result.diverged[i]:
-        events.append((valid, f"DIVERGED: {result.diverged_reason[i]}", "ERROR"))
-    if result.safety_stop[i]:
-        k = int(round(result.safety_stop_time_s[i] / result.dt))
-        events.append((k, f"SAFETY STOP: {result.safety_stop_reason[i]}; the motors hold the arm where it "
-                          "stopped (a compliant position hold)", "ERROR"))
-    return events
+            poses = np.tile(model.qpos0, (len(rows), 1))
+            poses[:, self.episode.arm.joints.qpos] = q[rows]
+        xpos, xquat, site_xpos, site_xmat = body_poses(model, poses)
+        for b in range(1, model.nbody):
+            rec.send_columns(body_entity(model, b), indexes=self._times(ticks[rows]),
+                             columns=rr.Transform3D.columns(translation=xpos[:, b], quaternion=xquat[:, b][:, [1, 2, 3, 0]]))
+        cuffs = self.episode.arm.cuffs
+        if cuffs and cuff is not None:
+            force = cuff[:n, :len(cuffs), :3]
+            for entity, values in (("/signals/cuff_force", np.linalg.norm(force, axis=2)),
+                                   ("/signals/cuff_parasitic_force", np.abs(force[..., 0]))):
+                rec.send_columns(entity, indexes=self._times(ticks), columns=rr.Scalars.columns(scalars=values))
+            # the force each strap transmits, as arrows at the cuffs (world frame), 5 mm per N
+            sites = [c.site for c in cuffs]
+            vectors = 0.005 * np.einsum("fcij,fcj->fci", site_xmat[:, sites], force[rows])
+            rec.send_columns("/arm/cuff_forces", indexes=self._times(ticks[rows]),
+                             columns=rr.Arrows3D.columns(origins=site_xpos[:, sites].reshape(-1, 3),
+                                                         vectors=vectors.reshape(-1, 3)).partition([len(cuffs)] * len(rows)))
+        self.valid = k0 + n
+
+    def finish(self, result: BatchResult, i: int) -> pathlib.Path:
+        """Log the episode's parameters, metrics and events (row i of `result`), close the file and
+        give it its name. Returns the path."""
+        episode, joints, rec = self.episode, self.joints, self.rec
+        params = {"episode": result.names[i], "model": str(episode.arm.path),
+                  "safety": _jsonable(dataclasses.asdict(episode.safety)),
+                  "controller": _jsonable(dataclasses.asdict(episode.controller)),
+                  "scenario": _jsonable(dataclasses.asdict(episode.scenario))}
+        metrics = {k: dict(zip(joints, map(float, v[i]))) for k, v in result.metrics.items()}
+        metrics["diverged"] = bool(result.diverged[i])
+        metrics["diverged_time_s"] = None if not result.diverged[i] else float(result.diverged_time_s[i])
+        metrics["diverged_reason"] = result.diverged_reason[i] or None
+        metrics["safety_stop"] = bool(result.safety_stop[i])
+        metrics["safety_stop_time_s"] = None if not result.safety_stop[i] else float(result.safety_stop_time_s[i])
+        metrics["safety_stop_reason"] = result.safety_stop_reason[i] or None
+        rec.log("/run/parameters", rr.TextDocument("```json\n" + json.dumps(params, indent=2) + "\n```",
+                                                   media_type="text/markdown"), static=True)
+        rec.log("/run/metrics", rr.TextDocument("```json\n" + json.dumps(metrics, indent=2) + "\n```",
+                                                media_type="text/markdown"), static=True)
+        limits = episode.arm.torque_limits
+        events = [(0, f"start: {result.names[i]}", "INFO")] + self.phases
+        for j, joint in enumerate(joints):
+            if joint in self.saturation:
+                first, count = self.saturation[joint]
+                events.append((first, f"torque saturation at {joint}: {count} ticks at the motor limit "
+                                      f"[{limits[j, 0]:g}, {limits[j, 1]:g}] Nm", "WARN"))
+        if result.diverged[i]:
+            events.append((self.valid, f"DIVERGED: {result.diverged_reason[i]}", "ERROR"))
+        if result.safety_stop[i]:
+            k = int(round(result.safety_stop_time_s[i] / result.dt))
+            events.append((k, f"SAFETY STOP: {result.safety_stop_reason[i]}; the motors hold the arm where it "
+                              "stopped (a compliant position hold)", "ERROR"))
+        events.sort(key=lambda e: e[0])
+        rec.send_columns("/events", indexes=self._times([e[0] for e in events]),
+                         columns=rr.TextLog.columns(text=[e[1] for e in events], level=[e[2] for e in events]))
+        rec.flush()
+        rec.disconnect()
+        self.tmp.replace(self.path)
+        return self.path
 
 
 def write_recording(result: BatchResult, i: int, episode: Episode, path: pathlib.Path) -> pathlib.Path:
-    """Write episode i of a recorded batch to `path` (atomically). Returns the path."""
+    """Write episode i of a batch run with its traces held (`simulate(record=True)`) to `path`
+    (atomically). Returns the path."""
     if result.traces is None:
         raise ValueError("recordings need a batch run with record=True")
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial")
-    model = episode.arm.model
-    joints = list(result.joint_names)
-    tr = result.traces
-    valid = result.nstep
-    if result.diverged[i]:
-        valid = int(round(result.diverged_time_s[i] / result.dt))
-    valid = min(valid, int(np.sum(~np.isnan(tr["q"][i][:, 0]))))
-    ticks = np.arange(valid, dtype=np.int64)
-    ns_per_tick = int(round(result.dt * 1e9))
+    recorder = Recorder(episode, path, result.joint_names, result.dt)
+    recorder.add({k: v[i] for k, v in result.traces.items()}, 0,
+                 None if result.qpos_traces is None else result.qpos_traces[i],
+                 None if result.cuff_traces is None else result.cuff_traces[i])
+    return recorder.finish(result, i)
 
-    def times(k):
-        return [rr.TimeColumn(TIMELINE, duration=(np.asarray(k, dtype=np.int64) * ns_per_tick).astype("timedelta64[ns]"))]
 
-    rec = rr.RecordingStream(APP_ID, recording_id=recording_id(episode))
-    rec.set_log_time_enabled(False)
-    rec.set_log_tick_enabled(False)
-    rec.save(str(tmp), default_blueprint=blueprint(joints))
+STREAM_WINDOW_TICKS = 20_000
+"""The trace window of `record_episodes`: 20 s of 1 ms ticks."""
 
-    units = "\n".join(f"* `/signals/{name}`: {unit}" for name, (_, unit) in SIGNALS.items())
-    rec.log("/run/units", rr.TextDocument(f"# Units\nOne series per joint ({', '.join(joints)}).\n\n{units}",
-                                          media_type="text/markdown"), static=True)
-    params = {"episode": result.names[i], "model": str(episode.arm.path),
-              "safety": _jsonable(dataclasses.asdict(episode.safety)),
-              "controller": _jsonable(dataclasses.asdict(episode.controller)),
-              "scenario": _jsonable(dataclasses.asdict(episode.scenario))}
-    metrics = {k: dict(zip(joints, map(float, v[i]))) for k, v in result.metrics.items()}
-    metrics["diverged"] = bool(result.diverged[i])
-    metrics["diverged_time_s"] = None if not result.diverged[i] else float(result.diverged_time_s[i])
-    metrics["diverged_reason"] = result.diverged_reason[i] or None
-    metrics["safety_stop"] = bool(result.safety_stop[i])
-    metrics["safety_stop_time_s"] = None if not result.safety_stop[i] else float(result.safety_stop_time_s[i])
-    metrics["safety_stop_reason"] = result.safety_stop_reason[i] or None
-    rec.log("/run/parameters", rr.TextDocument("```json\n" + json.dumps(params, indent=2) + "\n```",
-                                               media_type="text/markdown"), static=True)
-    rec.log("/run/metrics", rr.TextDocument("```json\n" + json.dumps(metrics, indent=2) + "\n```",
-                                            media_type="text/markdown"), static=True)
 
-    for name, (key, _) in SIGNALS.items():
-        values = tr["q_desired"][i][:valid] - tr["q"][i][:valid] if key is None else tr[key][i][:valid]
-        entity = f"/signals/{name}"
-        rec.log(entity, rr.SeriesLines(names=joints), static=True)
-        rec.send_columns(entity, indexes=times(ticks), columns=rr.Scalars.columns(scalars=values))
+def record_episodes(episodes, paths, *, nthread: int | None = None, progress=None,
+                    window: int = STREAM_WINDOW_TICKS) -> BatchResult:
+    """Simulate `episodes` as one batch and write each one's recording to its path, streaming the
+    traces window by window (memory: one window, whatever the episodes' length). Returns the
+    batch's results (without traces)."""
+    from exosim.simulate import Batch
 
-    ev = sorted(_events(result, i, valid, episode.arm.torque_limits), key=lambda e: e[0])
-    rec.send_columns("/events", indexes=times([e[0] for e in ev]),
-                     columns=rr.TextLog.columns(text=[e[1] for e in ev], level=[e[2] for e in ev]))
+    with Batch(episodes, record=True, nthread=nthread, trace_window=window) as batch:
+        recorders = [Recorder(e, p, episodes[0].arm.joint_names, batch.dt) for e, p in zip(episodes, paths)]
 
-    # the arm: static geoms under their (flat) body entities, body poses at 100 Hz
-    for g in range(model.ngeom):
-        shape = _geom_archetype(model, g)
-        if shape is None:
-            continue
-        gname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
-        entity = f"{body_entity(model, model.geom_bodyid[g])}/{gname}"
-        rec.log(entity, rr.Transform3D(translation=model.geom_pos[g], quaternion=model.geom_quat[g][[1, 2, 3, 0]]),
-                static=True)
-        rec.log(entity, shape, static=True)
-    frames = ticks[::POSE_EVERY_TICKS]
-    if result.qpos_traces is not None and result.qpos_traces.shape[2] >= model.nq:
-        qpos = result.qpos_traces[i][frames][:, :model.nq]
-    else:
-        qpos = np.tile(model.qpos0, (len(frames), 1))
-        qpos[:, episode.arm.joints.qpos] = tr["q"][i][frames]
-    xpos, xquat, site_xpos, site_xmat = body_poses(model, qpos)
-    for b in range(1, model.nbody):
-        rec.send_columns(body_entity(model, b), indexes=times(frames),
-                         columns=rr.Transform3D.columns(translation=xpos[:, b], quaternion=xquat[:, b][:, [1, 2, 3, 0]]))
-    cuffs = episode.arm.cuffs
-    if cuffs and result.cuff_traces is not None:
-        force = result.cuff_traces[i][:valid, :len(cuffs), :3]
-        names = [c.name for c in cuffs]
-        for entity, values in (("/signals/cuff_force", np.linalg.norm(force, axis=2)),
-                               ("/signals/cuff_parasitic_force", np.abs(force[..., 0]))):
-            rec.log(entity, rr.SeriesLines(names=names), static=True)
-            rec.send_columns(entity, indexes=times(ticks), columns=rr.Scalars.columns(scalars=values))
-        # the force each strap transmits, as arrows at the cuffs (world frame), 5 mm per N
-        sites = [c.site for c in cuffs]
-        origins = site_xpos[:, sites]
-        vectors = 0.005 * np.einsum("fcij,fcj->fci", site_xmat[:, sites], force[frames])
-        rec.send_columns("/arm/cuff_forces", indexes=times(frames),
-                         columns=rr.Arrows3D.columns(origins=origins.reshape(-1, 3), vectors=vectors.reshape(-1, 3))
-                         .partition([len(cuffs)] * len(frames)))
-    rec.flush()
-    rec.disconnect()
-    tmp.replace(path)
-    return path
+        def consume(b, k0, k1):
+            names = b.signal_names
+            for i, r in enumerate(recorders):
+                r.add({name: b.traces[i, :k1 - k0, :, c] for c, name in enumerate(names)}, k0,
+                      b.qpos_traces[i, :k1 - k0], b.cuff_traces[i, :k1 - k0])
+        batch.stream(consume, progress)
+        result = batch.result()
+    for i, r in enumerate(recorders):
+        r.finish(result, i)
+    return result

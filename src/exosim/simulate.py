@@ -49,7 +49,8 @@ DIVERGENCE_REASONS = ("", "non-finite motor torque from the controller", "non-fi
 """Why an episode diverged, by code (exosim.loop's R_NONE, R_TORQUE, R_STATE, R_SPEED)."""
 
 MAX_TRACE_BYTES = 4 * 2**30
-"""Traces are held in memory (figures, recordings): a batch that would need more is refused."""
+"""Traces held in memory (figures, `simulate(record=True)`): a batch that would need more is refused.
+A recording does not hold them: `Batch.stream` hands them over window by window (exosim.recording)."""
 
 BLOCK_TICKS = 1000
 """The loop returns to Python every this many ticks (progress, Ctrl-C)."""
@@ -265,7 +266,8 @@ class Batch:
     episode's length; signal_names, the trace columns.
     """
 
-    def __init__(self, episodes: Sequence[Episode], *, record: bool = False, nthread: int | None = None):
+    def __init__(self, episodes: Sequence[Episode], *, record: bool = False, nthread: int | None = None,
+                 trace_window: int | None = None):
         if not episodes:
             raise ConfigError("no episodes to simulate")
         ndof = episodes[0].arm.ndof
@@ -282,6 +284,9 @@ class Batch:
         nbatch = self.nbatch = len(prepared)
         self.nstep = max(p.nstep for p in prepared)
         self.k = 0
+        # traces: the ticks [trace_k0, trace_k0 + window), all of them unless streamed (`stream`)
+        self.window = self.nstep if trace_window is None else max(1, min(int(trace_window), self.nstep))
+        self.trace_k0 = 0
         self.rtables, rt_index = pool_tables([p.rtable for p in prepared], (ndof, 2))
         self.htables, ht_index = pool_tables([p.htable for p in prepared], (ndof,))
         self._table_index = (rt_index, ht_index)
@@ -315,20 +320,20 @@ class Batch:
         self.acc = np.zeros((nbatch, ndof, len(ACC)))
         self.last = np.zeros((nbatch, ndof, len(LAST)))
         self.status = np.zeros((nbatch, len(STATUS)), dtype=np.int64)
-        need = nbatch * self.nstep * (ndof * len(names) + 6 * MAX_CUFFS + max(p.episode.arm.model.nq for p in prepared)) * 8
+        need = nbatch * self.window * (ndof * len(names) + 6 * MAX_CUFFS + max(p.episode.arm.model.nq for p in prepared)) * 8
         if record and need > MAX_TRACE_BYTES:
             raise ConfigError(f"recording the traces of {nbatch} episodes x {self.nstep} ticks needs "
-                              f"{need / 2**30:.1f} GiB (at most {MAX_TRACE_BYTES / 2**30:.0f}): run without figures "
-                              "or recordings (--no-figures), or shorter or fewer episodes")
-        self.traces = (np.full((nbatch, self.nstep, ndof, len(names)), np.nan) if record
+                              f"{need / 2**30:.1f} GiB (at most {MAX_TRACE_BYTES / 2**30:.0f}) for the figures: run with "
+                              "--no-figures (recordings stream their traces), or shorter or fewer episodes")
+        self.traces = (np.full((nbatch, self.window, ndof, len(names)), np.nan) if record
                        else np.zeros((1, 1, 1, len(names))))
         self.cuffs = np.full((nbatch, MAX_CUFFS, len(CUFF)), -1, dtype=np.int64)
         self.cacc = np.zeros((nbatch, MAX_CUFFS, len(CACC)))
         self.hstate = _padded([p.hstate for p in prepared])
         nq_max = max(p.episode.arm.model.nq for p in prepared)
-        self.cuff_traces = (np.full((nbatch, self.nstep, MAX_CUFFS, 6), np.nan) if record
+        self.cuff_traces = (np.full((nbatch, self.window, MAX_CUFFS, 6), np.nan) if record
                             else np.zeros((1, 1, MAX_CUFFS, 6)))
-        self.qpos_traces = np.full((nbatch, self.nstep, nq_max), np.nan) if record else np.zeros((1, 1, 1))
+        self.qpos_traces = np.full((nbatch, self.window, nq_max), np.nan) if record else np.zeros((1, 1, 1))
         self._datas: list[dict] = []
         for c in range(nthread):
             self._datas.append({})
@@ -437,21 +442,37 @@ class Batch:
             if progress is not None:
                 progress(kb)
 
+    def stream(self, consume: Callable[["Batch", int, int], None],
+               progress: Callable[[int], None] | None = None) -> None:
+        """Run to the end with a trace window shorter than the episodes: after each window is
+        filled, consume(batch, k0, k1) reads rows [0, k1 - k0) of `traces`, `cuff_traces` and
+        `qpos_traces` (the ticks [k0, k1)), then the window is reused for the next ticks. Memory
+        is that of one window, whatever the episodes' length."""
+        if not self.record:
+            raise ConfigError("stream needs a batch made with record=True")
+        while self.k < self.nstep:
+            k1 = min(self.nstep, self.trace_k0 + self.window)
+            self.advance(k1, progress)
+            consume(self, self.trace_k0, k1)
+            self.trace_k0 = k1
+            for arr in (self.traces, self.cuff_traces, self.qpos_traces):
+                arr.fill(np.nan)
+
     def _run(self, c, k0, k1, noise, uniform):
         run_chunk(k0, k1, self.chunk_start[c], self.chunk_start[c + 1], self.fn, self.ep, self.ptr,
                   self.plant_addr, self.controller_addr, self.cuffs, self.cacc, self.hstate, self.cuff_traces,
                   self.qpos_traces, self.ji, self.jf, self.ef, self.cparams, self.cstate,
                   self.rparams, self.rtables, self.hparams, self.htables, self.state, self.scratch, noise, uniform,
                   self.sensor_hist, self.sensor_last, self.act_hist, self.acc, self.last, self.traces, self.record,
-                  self.sig_map, self.status, self.dt, DIVERGENCE_SPEED, self.nv_max)
+                  self.trace_k0, self.sig_map, self.status, self.dt, DIVERGENCE_SPEED, self.nv_max)
 
     def result(self) -> BatchResult:
         """The batch's results so far (metrics over the ticks each episode ran)."""
         status, dt, prepared = self.status, self.dt, self.prepared
         diverged = status[:, STATUS.diverged] != 0
         stop_step = status[:, STATUS.stop_step]
-        trace_dict = ({name: self.traces[..., c] for c, name in enumerate(self.signal_names)}
-                      if self.record else None)
+        held = self.record and self.window == self.nstep  # a streamed batch kept only its last window
+        trace_dict = {name: self.traces[..., c] for c, name in enumerate(self.signal_names)} if held else None
         stop_reason = tuple(
             f"{safety.BREACH_TEXT[safety.Breach(code)]} at {p.episode.arm.joint_names[j]}" if st >= 0 else ""
             for p, st, code, j in zip(prepared, stop_step, status[:, STATUS.stop_code], status[:, STATUS.stop_joint]))
@@ -466,8 +487,8 @@ class Batch:
         return BatchResult(
             metrics_until_s=self.acc[:, 0, ACC.count] * dt,
             cuffs=tuple(tuple(c.name for c in p.episode.arm.cuffs[:MAX_CUFFS]) for p in prepared),
-            cuff_metrics=cuff_metrics, cuff_traces=self.cuff_traces if self.record else None,
-            qpos_traces=self.qpos_traces if self.record else None,
+            cuff_metrics=cuff_metrics, cuff_traces=self.cuff_traces if held else None,
+            qpos_traces=self.qpos_traces if held else None,
             names=tuple(p.episode.name for p in prepared), joint_names=prepared[0].episode.arm.joint_names,
             dt=dt, nstep=self.nstep, metrics=metrics_from_acc(self.acc), diverged=diverged,
             diverged_time_s=np.where(diverged, status[:, STATUS.diverged_step] * dt, np.nan),

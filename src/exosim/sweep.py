@@ -37,14 +37,16 @@ The sweep file, key by key (every key optional unless said; unknown keys are err
 
     [random]
     samples = 50                        # draws per grid point, shared by every model, scenario
-                                        # and controller (paired comparisons)
+                                        # and controller (paired comparisons); sample s is drawn
+                                        # from its own generator seeded by (seed, s)
     [random.uniform]                    # key = [low, high]; per-joint keys [[lows], [highs]]
     impedance_stiffness = [100, 300]
     [random.loguniform]                 # key = [low, high], both > 0
     rls_regularization = [1e-6, 1e-2]
 
 Episodes are numbered in the order model, scenario, controller, grid point, sample; batch b holds
-episodes [b * batch_size, (b + 1) * batch_size). The output directory receives:
+episodes [b * batch_size, (b + 1) * batch_size). Planning is lazy: an episode is made from its number
+when its batch runs, so a sweep's memory does not grow with its size (at most `MAX_EPISODES`). The output directory receives:
 
     results.csv     one row per episode: its parameters, its per-joint metrics in columns named
                     METRIC_JOINT, its divergence flag, time and reason
@@ -68,7 +70,6 @@ import csv
 import dataclasses
 import hashlib
 import io
-import itertools
 import json
 import math
 import pathlib
@@ -91,9 +92,11 @@ from exosim.safety import SafetyConfig, safety_from_table
 from exosim.scenarios import ScenarioName, paper_scenario
 from exosim.simulate import Episode, simulate
 
-MAX_EPISODES = 1_000_000
-"""A sweep is planned in full before it runs (its episodes numbered, its draws made): more than
-this many is refused rather than let planning fill the memory."""
+MAX_EPISODES = 100_000_000
+"""Planning is lazy (`EpisodeSequence`: an episode and its draws are made from its number when its
+batch runs, so memory does not grow with the sweep), but the run keeps one part file per batch
+and a list of the batches to do: more episodes than this in one sweep file are refused (10^8
+20-s episodes would take about two months on a 2-core machine)."""
 
 TOP_KEYS = {"name", "seed", "batch_size", "scenarios", "controllers", "models", "controller",
             "scenario", "grid", "random", "recordings", "safety", "faults", "human"}
@@ -117,6 +120,68 @@ class EpisodeSpec:
 
 
 @dataclasses.dataclass(frozen=True)
+class EpisodeSequence:
+    """The sweep's episodes, numbered in the order model, scenario, controller, grid point (the
+    grid keys' product, the last key fastest), sample, and made from their number on demand: a
+    sweep of any size is planned in constant memory.
+
+    The random draws of sample s come from their own generator, seeded by (seed, s), one draw per
+    key in file order: the same for every model, scenario, controller and grid point (paired
+    comparisons), and independent of how many samples the sweep has."""
+
+    models: tuple[str, ...]
+    scenarios: tuple[str, ...]
+    controllers: tuple[str, ...]
+    grid: tuple[tuple[str, tuple], ...]       # (key, values) in file order
+    samples: int                               # 0: no [random]
+    draws: tuple = ()                          # (key, "uniform" | "loguniform", low, high)
+    seed: int = 0
+
+    @property
+    def npoint(self) -> int:
+        return math.prod(len(v) for _, v in self.grid)
+
+    def __len__(self) -> int:
+        return len(self.models) * len(self.scenarios) * len(self.controllers) * self.npoint * max(self.samples, 1)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        n = len(self)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError(f"episode {i} out of range [0, {n})")
+        rest, sample = divmod(i, max(self.samples, 1))
+        rest, point = divmod(rest, self.npoint)
+        rest, controller = divmod(rest, len(self.controllers))
+        model, scenario = divmod(rest, len(self.scenarios))
+        values = {}
+        for key, options in reversed(self.grid):
+            point, k = divmod(point, len(options))
+            values[key] = options[k]
+        values = {key: values[key] for key, _ in self.grid}
+        values.update(self.draw(sample))
+        return EpisodeSpec(i, self.models[model], self.scenarios[scenario], self.controllers[controller],
+                           sample, values)
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
+
+    def draw(self, sample: int) -> dict:
+        """The random keys' values of one sample."""
+        if not self.draws:
+            return {}
+        rng = np.random.default_rng([self.seed, sample])
+        out = {}
+        for key, dist, lo, hi in self.draws:
+            u = rng.random(lo.shape)
+            v = lo + u * (hi - lo) if dist == "uniform" else np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo)))
+            out[key] = v.tolist()
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
 class SweepPlan:
     path: pathlib.Path
     raw: dict
@@ -126,7 +191,7 @@ class SweepPlan:
     arms: dict            # model label -> Arm
     fixed: dict           # key -> value for every episode
     swept_keys: tuple     # grid keys then random keys
-    episodes: tuple       # EpisodeSpec
+    episodes: EpisodeSequence  # the EpisodeSpecs, made on demand
     recordings: tuple = ()  # episode indices to record
     safety: SafetyConfig = SafetyConfig()
     specs: dict = dataclasses.field(default_factory=dict)  # controller name -> ControllerSpec
@@ -278,42 +343,35 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
     if draws_spec and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ConfigError(f"{where}: seed must be a non-negative integer when [random] is used, got {seed!r}")
 
-    # seeded draws, shared by every model, scenario, controller and grid point
-    rng = np.random.default_rng(seed if seed is not None else 0)
-    draws = [dict() for _ in range(max(samples, 1))]
-    for key, dist, lo, hi in draws_spec:
-        u = rng.random((max(samples, 1),) + lo.shape)
-        vals = lo + u * (hi - lo) if dist == "uniform" else np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo)))
-        for s in range(max(samples, 1)):
-            draws[s][key] = vals[s].tolist()
-
     grid_keys = list(grid)
-    total = len(arms) * len(scenarios) * len(names) * max(samples, 1) * math.prod(len(grid[k]) for k in grid_keys)
+    episodes = EpisodeSequence(tuple(arms), tuple(scenarios), tuple(names), tuple((k, tuple(grid[k])) for k in grid_keys),
+                               samples, tuple(draws_spec), seed if seed is not None else 0)
+    total = len(episodes)
     if total > MAX_EPISODES:
         raise ConfigError(f"{where}: the sweep has {total:,} episodes; at most {MAX_EPISODES:,} in one sweep file "
                           "(split it)")
-    points = [dict(zip(grid_keys, combo)) for combo in itertools.product(*(grid[k] for k in grid_keys))]
     ndof = ndofs.pop()
-    episodes = []
-    for model, scenario, controller in itertools.product(arms, scenarios, names):
-        for point in points:
-            for s, draw in enumerate(draws):
-                values = {**point, **draw}
-                episodes.append(EpisodeSpec(len(episodes), model, scenario, controller, s, values))
     safety = safety_from_table(table("safety"), where, [arm.joint_ranges for arm in arms.values()])
     recordings = raw.get("recordings", [])
     if (not isinstance(recordings, list) or any(isinstance(r, bool) or not isinstance(r, int) for r in recordings)
             or any(not 0 <= r < len(episodes) for r in recordings)):
         raise ConfigError(f"{where}: recordings must be a list of episode numbers in [0, {len(episodes)})")
-    plan = SweepPlan(path=path, recordings=tuple(sorted(set(recordings))), safety=safety, raw=raw, sha256=hashlib.sha256(text).hexdigest(), batch_size=batch_size,
-                     seed=seed, arms=arms, fixed=fixed,
-                     swept_keys=tuple(grid_keys) + tuple(k for k, *_ in draws_spec), episodes=tuple(episodes),
+    plan = SweepPlan(path=path, recordings=tuple(sorted(set(recordings))), safety=safety, raw=raw,
+                     sha256=hashlib.sha256(text).hexdigest(), batch_size=batch_size, seed=seed, arms=arms, fixed=fixed,
+                     swept_keys=tuple(grid_keys) + tuple(k for k, *_ in draws_spec), episodes=episodes,
                      specs=specs, gains=pathlib.Path(gains) if gains is not None else None)
-    # validate every distinct value once per controller, before anything runs
-    per_controller = len(points) * len(draws)
-    for c in range(len(names)):
-        for spec in episodes[c * per_controller:(c + 1) * per_controller]:
-            _episode(plan, spec, ndof)
+    # validate, before anything runs, every model and scenario with every controller, every grid
+    # value (the other keys at their first) and both ends of every random range: each distinct
+    # value once, in time linear in the lengths of the lists, not in the number of episodes
+    first = {key: values[0] for key, values in grid.items()}
+    ends = [{key: lo.tolist() for key, _, lo, _ in draws_spec}, {key: hi.tolist() for key, _, _, hi in draws_spec}]
+    variants = [{**first, **ends[0]}, {**first, **ends[1]}]
+    variants += [{**first, **ends[0], key: v} for key, values in grid.items() for v in values[1:]]
+    for model in arms:
+        for scenario in scenarios:
+            for controller in names:
+                for values in variants:
+                    _episode(plan, EpisodeSpec(-1, model, scenario, controller, 0, values), ndof)
     return plan
 
 
@@ -580,13 +638,20 @@ def _run_locked(plan, out, parts, manifest_path, inputs, progress, nthread, back
         return sorted(int(p.stem.split("-")[1]) for p in parts.glob("batch-*.csv"))
 
     def write_results(status):
+        """results.csv: the finished parts in order, streamed (one part in memory at a time)."""
         done = finished()
-        rows = []
-        for b in done:
-            with open(parts / f"batch-{b:06d}.csv", newline="") as f:
-                rows += list(csv.reader(f))[1:]
-        write_atomic(out / "results.csv", _csv(header, rows))
-        manifest.update(status=status, batches_done=len(done), episodes_done=len(rows))
+        tmp = out / "results.csv.partial"
+        count = 0
+        with open(tmp, "w", newline="") as dst:
+            w = csv.writer(dst, lineterminator="\n")
+            w.writerow(header)
+            for b in done:
+                with open(parts / f"batch-{b:06d}.csv", newline="") as f:
+                    rows = list(csv.reader(f))[1:]
+                w.writerows(rows)
+                count += len(rows)
+        tmp.replace(out / "results.csv")
+        manifest.update(status=status, batches_done=len(done), episodes_done=count)
         write_atomic(manifest_path, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
 
     write_results("running")
@@ -619,15 +684,12 @@ def _run_locked(plan, out, parts, manifest_path, inputs, progress, nthread, back
 def _write_recordings(plan: SweepPlan, folder: pathlib.Path, ndof: int, nthread) -> None:
     """Re-run the chosen episodes with traces (identical to their batch run: episodes of a batch
     are independent) and write one recording each."""
-    from exosim.recording import write_recording
+    from exosim.recording import record_episodes
 
     todo = [i for i in plan.recordings if not (folder / f"episode-{i:06d}.rrd").exists()]
-    if not todo:
-        return
-    episodes = [_episode(plan, plan.episodes[i], ndof) for i in todo]
-    result = simulate(episodes, record=True, nthread=nthread)
-    for n, (i, ep) in enumerate(zip(todo, episodes)):
-        write_recording(result, n, ep, folder / f"episode-{i:06d}.rrd")
+    if todo:
+        record_episodes([_episode(plan, plan.episodes[i], ndof) for i in todo],
+                        [folder / f"episode-{i:06d}.rrd" for i in todo], nthread=nthread)
 
 
 def _batch_task(plan: SweepPlan, b: int) -> str:
