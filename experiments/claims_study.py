@@ -180,8 +180,8 @@ def _heat(ax, grid, xlabels, ylabels, title, contour=None, cmap="RdBu_r", center
 
 
 def _mark(ax, x, y, label, color):
-    ax.add_patch(__import__("matplotlib.patches", fromlist=["Rectangle"]).Rectangle(
-        (x - 0.5, y - 0.5), 1, 1, fill=False, edgecolor=color, linewidth=2.2))
+    from matplotlib.patches import Rectangle
+    ax.add_patch(Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, edgecolor=color, linewidth=2.2))
     ax.text(x, y + 0.32, label, ha="center", va="center", fontsize=6, color=color, fontweight="bold")
 
 
@@ -226,7 +226,8 @@ def plot_observer(records, joints, scenario, fit, path):
 
 
 def _fit_cell(fit, res, delay) -> bool:
-    return (abs(fit.get("res", 0.0) - res) < 1e-12 or (res > 0 and fit.get("res", 0.0) > 0)) and fit.get("delay", 0) == delay
+    """Whether the fitted profile's encoder (exact or not) and sensor delay are this panel's."""
+    return (fit.get("res", 0.0) > 0) == (res > 0) and fit.get("delay", 0) == delay
 
 
 def plot_switching(records, joints, scenario, haipc_mav, fit, path):

@@ -16,6 +16,7 @@ device.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import pathlib
@@ -84,7 +85,6 @@ def profile_text(arm, settings: dict, faults: FaultConfig = DEVICE, margin: floa
 
 def comparison(arm, settings: dict | None, faults: FaultConfig = DEVICE):
     """Both exercises x three controllers on the device, with the paper's (None) or the rule's gains."""
-    import dataclasses
     eps = []
     for scenario in ScenarioName:
         for kind in ControllerKind:
