@@ -1,5 +1,8 @@
 """A realisable device: the paper's comparison with a 2 ms loop delay and a 16-bit encoder (issue 13).
 
+The encoder is the only sensor: the joint speed is its angle's backward difference, through a 100 Hz
+first-order low-pass.
+
     .venv/bin/python experiments/device_profile.py [--model FILE.xml] [--profile experiments/device.toml]
 
 The paper's gains put the elbow's 1 kHz damping margin h max eig(M^-1 (Kd + Di)) at 1.36, beyond the
@@ -33,8 +36,11 @@ from exosim.scenarios import ScenarioName, paper_scenario
 from exosim.simulate import Episode, simulate
 
 HERE = pathlib.Path(__file__).resolve().parent
-DEVICE = FaultConfig(sensor_delay_ticks=1, actuator_delay_ticks=1, encoder_resolution_rad=2 * math.pi / 2**16)
-"""1 ms to read the encoders and 1 ms to apply the torque (a 2 ms loop delay), a 16-bit encoder."""
+DEVICE = FaultConfig(sensor_delay_ticks=1, actuator_delay_ticks=1, encoder_resolution_rad=2 * math.pi / 2**16,
+                     velocity_from_encoder=True, velocity_filter_hz=100.0)
+"""1 ms to read the encoders and 1 ms to apply the torque (a 2 ms loop delay), a 16-bit encoder, and
+the joint speed from the encoder alone: its backward difference through a 100 Hz first-order
+low-pass (1.6 ms more lag, within the rule's margin: tests/test_device.py)."""
 MARGIN = 0.5
 
 
@@ -62,7 +68,8 @@ def profile_text(arm, settings: dict, faults: FaultConfig = DEVICE, margin: floa
         di = 2 * 0.7 * math.sqrt(st["impedance_stiffness"]) * scale
         return damping_margin(arm.rest_mass_matrix, sum({"kd": np.array(st["kd"]), "di": di}[p] for p in parts))
     lines = [
-        "# A realisable device: 1 ms sensor + 1 ms actuator delay, a 16-bit encoder, and the gains of the rule",
+        "# A realisable device: 1 ms sensor + 1 ms actuator delay, a 16-bit encoder differentiated for the speed",
+        "# (100 Hz low-pass), and the gains of the rule",
         "# controllers.hybrid.delay_tolerant (docs/claims.md, \"A realisable device\") for "
         f"{pathlib.Path(arm.path).name}.",
         "# Written by: .venv/bin/python experiments/device_profile.py; tests/test_device.py checks it is current.",
@@ -71,7 +78,7 @@ def profile_text(arm, settings: dict, faults: FaultConfig = DEVICE, margin: floa
         f"HIPC_SW Kd {margin_of('hipcsw', ('kd',)):.3f}, Di {margin_of('hipcsw', ('di',)):.3f}.",
         "# Run: exosim paper --profile experiments/device.toml",
         'name = "device"',
-        f'description = "{delay} ms loop delay, 16-bit encoder; gains and observer scaled by the delay rule"',
+        f'description = "{delay} ms loop delay, 16-bit encoder differentiated for the speed; gains and observer scaled by the delay rule"',
         "", "[controller]                     # HAIPC and HIPC"]
     lines += [f"{k} = {json.dumps(v)}" for k, v in settings["haipc"].items()]
     lines += ["", "[controller.hipcsw]              # HIPC_SW: its PD and its impedance act in turn"]
@@ -79,6 +86,8 @@ def profile_text(arm, settings: dict, faults: FaultConfig = DEVICE, margin: floa
     lines += ["", "[faults]", f"sensor_delay_ticks = {faults.sensor_delay_ticks}",
               f"actuator_delay_ticks = {faults.actuator_delay_ticks}",
               f"encoder_resolution_rad = {json.dumps(faults.encoder_resolution_rad)}   # 2 pi / 2^16",
+              f"velocity_from_encoder = {json.dumps(faults.velocity_from_encoder)}   # the speed: the angle's backward difference",
+              f"velocity_filter_hz = {json.dumps(faults.velocity_filter_hz)}   # through a first-order low-pass",
               "", "[safety]", 'mode = "monitor"   # as the paper: see what the controllers do', ""]
     return "\n".join(lines)
 

@@ -104,3 +104,32 @@ def test_bad_faults(arm, fault, needle):
     with pytest.raises(ConfigError) as info:
         simulate([Episode(arm, _scen(0.1), ControllerConfig(), "x", MONITOR, fault)])
     assert needle in str(info.value)
+
+
+def test_velocity_from_the_encoder_is_its_filtered_backward_difference():
+    """faults.velocity_from_encoder: the measured speed is (theta_k - theta_k-1) / h of the
+    quantized angle, through the first-order low-pass of faults.velocity_filter_hz."""
+    from exosim.faults import SENSING, SENSOR, SP, sense
+    dt, q = 1e-3, 2 * np.pi / 2**16
+    for hz in (0.0, 100.0):
+        alpha = FaultConfig(velocity_from_encoder=True, velocity_filter_hz=hz).velocity_filter_alpha(dt)
+        params = np.zeros((1, len(SENSING)))
+        params[0, SP.resolution], params[0, SP.velocity_from_angle], params[0, SP.velocity_alpha] = q, 1.0, alpha
+        history, last, meas = np.zeros((1, 1, 2)), np.zeros((1, len(SENSOR))), np.zeros((1, 2))
+        noise = np.zeros((1, 1, 2))
+        theta = 0.3 * np.sin(np.arange(200) * dt * 5.0)
+        speeds, want, filtered, prev = [], [], 0.0, 0.0
+        for k, th in enumerate(theta):
+            sense(k, 0, np.array([th]), np.array([99.0]), params, 0, dt, noise, False, 0, history, last, meas)
+            quantized = np.floor(th / q + 0.5) * q
+            filtered += alpha * ((quantized - prev) / dt - filtered)
+            prev = quantized
+            speeds.append(meas[0, 1])
+            want.append(filtered)
+            assert meas[0, 0] == quantized
+        np.testing.assert_allclose(speeds, want, rtol=0, atol=1e-12)
+        assert alpha == (1.0 if hz == 0 else pytest.approx(1 - np.exp(-2 * np.pi * hz * dt)))
+    with pytest.raises(ConfigError, match="needs faults.velocity_from_encoder = true"):
+        FaultConfig(velocity_filter_hz=50.0).validate()
+    with pytest.raises(ConfigError, match=r"faults.velocity_filter_hz must be a number in \[0, 500\]"):
+        FaultConfig(velocity_from_encoder=True, velocity_filter_hz=600.0).validate()

@@ -6,6 +6,11 @@ the two, never the physics:
   encoder_noise_rad        Gaussian noise (std) on each measured angle
   velocity_noise_rad_s     Gaussian noise (std) on each measured joint speed
   encoder_resolution_rad   quantization of the measured angle (0: none)
+  velocity_from_encoder    the measured speed is the backward difference of consecutive measured
+                           angles (after their noise and quantization), as a device with only an
+                           encoder computes it, instead of the simulator's joint speed
+  velocity_filter_hz       a first-order low-pass on that difference, Hz (0: none; at most 500,
+                           the 1 kHz loop's Nyquist frequency)
   sensor_delay_ticks       the controller sees the measurement of that many 1 ms ticks ago
   dropout_probability      per tick, the measurement is lost and the last one delivered is reused
   actuator_delay_ticks     the motors apply the command of that many ticks ago (0 Nm before)
@@ -41,6 +46,8 @@ class FaultConfig:
     encoder_noise_rad: float = 0.0
     velocity_noise_rad_s: float = 0.0
     encoder_resolution_rad: float = 0.0
+    velocity_from_encoder: bool = False
+    velocity_filter_hz: float = 0.0
     sensor_delay_ticks: int = 0
     dropout_probability: float = 0.0
     actuator_delay_ticks: int = 0
@@ -53,7 +60,11 @@ class FaultConfig:
     def exact_measurement(self) -> bool:
         """Whether the controller measures the true state (no noise, quantization, delay, dropout)."""
         return (self.encoder_noise_rad == 0 and self.velocity_noise_rad_s == 0 and self.encoder_resolution_rad == 0
-                and self.sensor_delay_ticks == 0 and self.dropout_probability == 0)
+                and self.sensor_delay_ticks == 0 and self.dropout_probability == 0 and not self.velocity_from_encoder)
+
+    def velocity_filter_alpha(self, dt: float) -> float:
+        """The discrete low-pass's coefficient: 1 - exp(-2 pi f dt), 1 without a filter."""
+        return 1.0 - math.exp(-2.0 * math.pi * self.velocity_filter_hz * dt) if self.velocity_filter_hz > 0 else 1.0
 
     @property
     def random(self) -> bool:
@@ -69,6 +80,12 @@ class FaultConfig:
         for name in ("encoder_noise_rad", "velocity_noise_rad_s", "encoder_resolution_rad"):
             number(name)
         number("dropout_probability", 0.0, 1.0)
+        number("velocity_filter_hz", 0.0, 500.0)
+        if not isinstance(self.velocity_from_encoder, bool):
+            raise ConfigError(f"faults.velocity_from_encoder must be true or false, got {self.velocity_from_encoder!r}")
+        if self.velocity_filter_hz > 0 and not self.velocity_from_encoder:
+            raise ConfigError("faults.velocity_filter_hz filters the encoder's differentiated angle: it needs "
+                              "faults.velocity_from_encoder = true")
         number("torque_limit_scale", 0.0, 1.0, lo_open=True)
         number("mass_error_fraction", -0.9, 10.0)
         for name in ("sensor_delay_ticks", "actuator_delay_ticks", "seed"):
@@ -113,30 +130,42 @@ class FaultNoise:
         return noise, uniform
 
 
-SENSOR = fields("theta", "theta_dot")
-"""Columns of the sensing delay line and of the last delivered measurement."""
+SENSOR = fields("theta", "theta_dot", "raw_theta", "speed")
+"""Columns of the last delivered measurement (the delay line has the first two): the angle and
+speed delivered, the last angle read (before the delay: what the encoder differentiator holds)
+and the differentiator's filtered speed."""
+SENSING = ("encoder_noise", "velocity_noise", "resolution", "velocity_from_angle", "velocity_alpha")
+"""The per-joint sensing parameters, consecutive columns of the loop's per-joint floats (loop.JF)."""
+SP = fields(*SENSING)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def sense(k, n, theta, theta_dot, encoder_noise, velocity_noise, resolution, noise, dropped, delay, history,
-          last, meas):
-    """The measurement the controller receives at tick k (noise, quantization, delay, dropout).
+def sense(k, n, theta, theta_dot, params, base, dt, noise, dropped, delay, history, last, meas):
+    """The measurement the controller receives at tick k (noise, quantization, a differentiated
+    encoder, delay, dropout).
 
     Args:
       theta, theta_dot: (ndof,) the true joint state.
-      encoder_noise, velocity_noise, resolution: (ndof,) the fault sizes (0: none).
+      params: (ndof, ncol) per-joint floats whose columns base + SP.* are the fault sizes (`SENSING`).
       noise: (nblock, ndof, 2) this block's standard normal draws, n: this tick's row;
         dropped: the measurement is lost.
-      delay: the sensor delay in ticks; history: (delay + 1, ndof, 2) delay line; last: (ndof, 2)
-        the last measurement delivered (updated).
+      delay: the sensor delay in ticks; history: (delay + 1, ndof, 2) delay line; last:
+        (ndof, len(SENSOR)) the last measurement delivered and the differentiator (updated).
       meas: (ndof, 2) output [theta, theta'] (controllers.spec.MEAS).
     """
     write, read = k % (delay + 1), (k + 1) % (delay + 1) if delay > 0 else 0
     for j in range(theta.shape[0]):
-        th = theta[j] + encoder_noise[j] * noise[n, j, 0]
-        thd = theta_dot[j] + velocity_noise[j] * noise[n, j, 1]
-        if resolution[j] > 0.0:
-            th = math.floor(th / resolution[j] + 0.5) * resolution[j]
+        th = theta[j] + params[j, base + SP.encoder_noise] * noise[n, j, 0]
+        resolution = params[j, base + SP.resolution]
+        if resolution > 0.0:
+            th = math.floor(th / resolution + 0.5) * resolution
+        if params[j, base + SP.velocity_from_angle] != 0.0:  # the encoder's backward difference, filtered
+            speed = last[j, SENSOR.speed] + params[j, base + SP.velocity_alpha] * (
+                (th - last[j, SENSOR.raw_theta]) / dt - last[j, SENSOR.speed])
+            last[j, SENSOR.speed], last[j, SENSOR.raw_theta] = speed, th
+        else:
+            speed = theta_dot[j]
+        thd = speed + params[j, base + SP.velocity_noise] * noise[n, j, 1]
         history[write, j, SENSOR.theta], history[write, j, SENSOR.theta_dot] = th, thd
         if not dropped:
             last[j, SENSOR.theta] = history[read, j, SENSOR.theta]

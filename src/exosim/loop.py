@@ -34,7 +34,7 @@ import numpy as np
 
 from exosim import humans, references
 from exosim.controllers.spec import COMMIT_SIGNATURE, OUT, STEP_SIGNATURE
-from exosim.faults import actuate, sense
+from exosim.faults import SENSING, actuate, sense
 from exosim.layout import fields
 from exosim.metrics import accumulate
 from exosim.mj import STATE_SPEC, f64, f64_view, i64_view, mj_getState, mj_setState, mj_step, mj_step1, mj_step2
@@ -74,7 +74,7 @@ CACC = fields("force_sq", "force_peak", "parasitic_sq", "torque_sq")
 """Per-cuff sums (nbatch, MAX_CUFFS, len(CACC)): |F|^2, max |F|, F_x^2 (along the segment: the part
 that pushes the segment along itself, which misalignment causes), |T|^2; N, N m."""
 JF = fields("gear", "tau_lo", "tau_hi", "rom_lo", "rom_hi", "speed_max", "interaction_max",
-            "encoder_noise", "velocity_noise", "resolution", "hold_damping", "hold_stiffness", "hold")
+            *SENSING, "hold_damping", "hold_stiffness", "hold")
 """Per-joint floats (nbatch, ndof, len(JF)): motor gear and torque limits (Nm), the supervisor's
 limits, the sensing faults, the protective hold's damping and stiffness, and (set when a stop
 latches) the pose it holds."""
@@ -129,7 +129,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
     # increments (measured: ~0.5 us a tick with ordinary arrays).
     nsig = max(1, sig_map.shape[1])
     sizes = (2 * ndof, 2 * ndof, ndof, ndof * ndof, ndof * ndof, ndof * len(OUT), ndof * nsig, ndof, ndof, ndof,
-             ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, 3, 3,
+             ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, 3, 3,
              nv_max * nv_max, ndof * nv_max, ndof * nv_max)
     buf = np.zeros(sum(sizes))
     at = np.cumsum(np.array((0,) + sizes[:-1])) * 8 + buf.ctypes.data
@@ -141,9 +141,8 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                                    f64_view(at[13], (ndof,)))
     g_exo = f64_view(at[14], (ndof,))
     tau_human, tau, applied = f64_view(at[15], (ndof,)), f64_view(at[16], (ndof,)), f64_view(at[17], (ndof,))
-    enc, vel, res = f64_view(at[18], (ndof,)), f64_view(at[19], (ndof,)), f64_view(at[20], (ndof,))
-    g_plant, g_ctrl = f64_view(at[21], (3,)), f64_view(at[22], (3,))
-    full, unit, solved = f64_view(at[23], (nv_max * nv_max,)), f64_view(at[24], (ndof * nv_max,)), f64_view(at[25], (ndof * nv_max,))
+    g_plant, g_ctrl = f64_view(at[18], (3,)), f64_view(at[19], (3,))
+    full, unit, solved = f64_view(at[20], (nv_max * nv_max,)), f64_view(at[21], (ndof * nv_max,)), f64_view(at[22], (ndof * nv_max,))
     ibuf = np.zeros(8 * ndof, dtype=np.int64)
     ia = ibuf.ctypes.data
     pj, pb, pq, pdof = (i64_view(ia, (ndof,)), i64_view(ia + 8 * ndof, (ndof,)), i64_view(ia + 16 * ndof, (ndof,)),
@@ -191,7 +190,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
         noise_i = f64_view(a_noise + i * noise.strides[0], (noise.shape[1], ndof, 2))
         uniform_i = f64_view(a_uniform + i * uniform.strides[0], (uniform.shape[1],))
         hist_i = f64_view(a_hist + i * sensor_hist.strides[0], (sensor_hist.shape[1], ndof, 2))
-        last_i = f64_view(a_slast + i * sensor_last.strides[0], (ndof, 2))
+        last_i = f64_view(a_slast + i * sensor_last.strides[0], (ndof, sensor_last.shape[2]))
         act_i = f64_view(a_act + i * act_hist.strides[0], (act_hist.shape[1], ndof))
         acc_i = f64_view(a_acc + i * acc.strides[0], (ndof, acc.shape[2]))
         final = f64_view(a_last + i * last.strides[0], (ndof, last.shape[2]))
@@ -209,8 +208,6 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
         sensordata = f64(ptr[i, PTR.sensordata], 1 + max(0, cuffs[i].max()) + 3)
         ji_i = i64_view(a_ji + i * ji.strides[0], (ndof, ji.shape[2]))
         sig_i = i64_view(a_sig + i * sig_map.strides[0], (sig_map.shape[1],))
-        for j in range(ndof):
-            enc[j], vel[j], res[j] = jf_i[j, JF.encoder_noise], jf_i[j, JF.velocity_noise], jf_i[j, JF.resolution]
         start = ep[i, EP.start]
         ncuff = ep[i, EP.ncuff]
         dropout = ef[i, EF.dropout]
@@ -233,8 +230,8 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                 qdh[j] = row[1 + nq + ji_i[j, JI.human_dof]]
                 # the passive force at the exoskeleton's joints after mj_step1: the straps' torque
                 tau_strap[j] = passive[pdof[j]] if split else 0.0
-            sense(k, kb - k0, q, qd, enc, vel, res, noise_i, uniform_i[kb - k0] < dropout, sdelay, hist_i,
-                  last_i, meas)
+            sense(k, kb - k0, q, qd, jf_i, JF.encoder_noise, dt, noise_i, uniform_i[kb - k0] < dropout, sdelay,
+                  hist_i, last_i, meas)
             for j in range(ndof):
                 q_measured[j] = meas[j, 0]
             if own:

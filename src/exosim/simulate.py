@@ -32,7 +32,7 @@ from exosim import controllers, humans, references, safety, terms
 from exosim.arm import CONTROL_TIMESTEP_S, Arm, JointMap
 from exosim.controllers import COMMIT_SIGNATURE, STEP_SIGNATURE, ControllerConfig, PackContext
 from exosim.errors import ConfigError
-from exosim.faults import FaultConfig, FaultNoise
+from exosim.faults import SENSOR, FaultConfig, FaultNoise
 from exosim.humans import HumanConfig
 from exosim.loop import CACC, CUFF, EF, EP, FN, JF, JI, LAST, MAX_CUFFS, PLATFORM_SIGNALS, PTR, STATUS, run_chunk
 from exosim.metrics import ACC, metrics_from_acc
@@ -315,7 +315,7 @@ class Batch:
         faults = [p.episode.faults for p in prepared]
         self.noise_source = FaultNoise(faults, ndof)
         self.sensor_hist = np.zeros((nbatch, max(f.sensor_delay_ticks for f in faults) + 1, ndof, 2))
-        self.sensor_last = np.zeros((nbatch, ndof, 2))
+        self.sensor_last = np.zeros((nbatch, ndof, len(SENSOR)))
         self.act_hist = np.zeros((nbatch, max(f.actuator_delay_ticks for f in faults) + 1, ndof))
         self.acc = np.zeros((nbatch, ndof, len(ACC)))
         self.last = np.zeros((nbatch, ndof, len(LAST)))
@@ -390,6 +390,7 @@ class Batch:
         self.jf[i] = np.stack([arm.gear, p.limits[:, 0], p.limits[:, 1], rom[:, 0], rom[:, 1],
                                np.full(ndof, speed), np.full(ndof, interaction), np.full(ndof, f.encoder_noise_rad),
                                np.full(ndof, f.velocity_noise_rad_s), np.full(ndof, f.encoder_resolution_rad),
+                               np.full(ndof, float(f.velocity_from_encoder)), np.full(ndof, f.velocity_filter_alpha(dt)),
                                p.packed.hold_damping, p.packed.hold_stiffness, np.zeros(ndof)], axis=1)
         self.ef[i] = [f.dropout_probability, *arm.model.opt.gravity, *carm.model.opt.gravity]
         self.state[i] = 0.0
@@ -407,7 +408,9 @@ class Batch:
         self.sensor_hist[i] = 0.0
         self.sensor_hist[i, :, :, 0] = theta0  # before any measurement: the initial (resting) state
         self.sensor_last[i] = 0.0
-        self.sensor_last[i, :, 0] = theta0
+        self.sensor_last[i, :, SENSOR.theta] = theta0
+        q0 = theta0 if f.encoder_resolution_rad <= 0 else np.floor(theta0 / f.encoder_resolution_rad + 0.5) * f.encoder_resolution_rad
+        self.sensor_last[i, :, SENSOR.raw_theta] = q0  # the encoder's differentiator starts at rest
         self.act_hist[i] = 0.0
         self.acc[i] = 0.0
         self.last[i] = 0.0
