@@ -187,7 +187,7 @@ def test_the_keys_page_is_current_and_every_option_has_help():
     root = pathlib.Path(__file__).resolve().parents[1]
     assert (root / "docs" / "keys.md").read_text() == keys_markdown(), "regenerate docs/keys.md"
     import exosim.sweep
-    assert exosim.sweep.__doc__.strip()[:200] in (root / "docs" / "sweeps.md").read_text()
+    assert exosim.sweep.__doc__.strip() in (root / "docs" / "sweeps.md").read_text(), "regenerate docs/sweeps.md"
     parser = build_parser()
     for name, sub in parser._subparsers._group_actions[0].choices.items():
         for action in sub._actions:
