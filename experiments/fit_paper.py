@@ -21,7 +21,8 @@ log ratio mean (ln(sim / paper))^2 (scale-free: a position MAE of 0.1 deg and a 
 alike). Every candidate is the whole comparison (6 episodes of 20 s, the supervisor monitoring, the
 noise seed fixed: common random numbers). Writes the best fit as a profile (default
 experiments/paper_fit.toml, runnable with `exosim paper --profile experiments/paper_fit.toml`),
-and OUT/residuals.csv (per cell: paper, fit, clean exosim, log ratio) and OUT/fit.json. The fit is
+and OUT/residuals.csv (per cell: paper, fit, clean exosim, log ratio), OUT/residuals.png (the
+same as bars) and OUT/fit.json. The fit is
 a reading of the tables, never exosim's default.
 """
 
@@ -134,6 +135,31 @@ def _profile_text(settings: dict, cost: float, clean_cost: float, args) -> str:
     return "\n".join(lines)
 
 
+def plot_residuals(fit: np.ndarray, clean: np.ndarray, path: pathlib.Path, cost: float, clean_cost: float) -> None:
+    """ln(sim / paper) per cell, the fit beside exosim's clean defaults (0: the paper's value)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    y = np.arange(len(CELL_NAMES))
+    fig, ax = plt.subplots(figsize=(8, 9))
+    ax.barh(y + 0.2, np.log(np.maximum(clean, 1e-9) / PAPER_CELLS), height=0.4, color="0.7",
+            label=f"exosim, clean defaults (cost {clean_cost:.2f})")
+    ax.barh(y - 0.2, np.log(np.maximum(fit, 1e-9) / PAPER_CELLS), height=0.4, color="tab:blue",
+            label=f"fitted profile (cost {cost:.3f})")
+    ax.axvline(0, color="k", linewidth=0.8)
+    for x in (np.log(2), -np.log(2)):
+        ax.axvline(x, color="k", linewidth=0.5, linestyle=":")
+    ax.set_yticks(y, [n.replace("active-assistive", "II").replace("isotonic", "I").replace("_mae_deg", " MAE")
+                      .replace("_mae_nm", " MAE").replace("_mav_nm", " MAV") for n in CELL_NAMES], fontsize=6)
+    ax.invert_yaxis()
+    ax.set_xlabel("ln(simulated / paper)   (dotted: a factor of 2)")
+    ax.set_title("Tables 3-4, cell by cell: exosim against the paper", fontsize=9)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/paper_fit"))
@@ -183,6 +209,7 @@ def main(argv=None) -> int:
                "generations": args.generations, "seed": args.seed,
                "parameters": [dict(zip(("name", "low", "high", "kind"), p)) for p in PARAMETERS]}
     (args.out / "fit.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot_residuals(fit, clean, args.out / "residuals.png", cost, clean_cost)
     args.profile.write_text(_profile_text(settings, cost, clean_cost, args))
     print(json.dumps(settings))
     print(f"cost {cost:.4f} (clean exosim {clean_cost:.4f}, start {start_cost:.4f}); "
