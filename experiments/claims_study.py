@@ -35,7 +35,6 @@ import numpy as np
 
 from exosim.arm import load_arm
 from exosim.controllers import ControllerConfig
-from exosim.controllers.hybrid import PAPER_KP
 from exosim.paper import PAPER_REDUCTIONS, PAPER_TABLES
 from exosim.sweep import load_plan, run_sweep
 
@@ -53,8 +52,7 @@ NOISE_SEED = 1
 
 def default_bandwidth(arm) -> list[float]:
     """exosim's default observer bandwidth, 6 w_c with w_c = sqrt(Kp / M_ii(q0)), rad/s."""
-    m = np.diagonal(arm.rest_mass_matrix)
-    return [float(v) for v in ControllerConfig().observer_bandwidth_factor * np.sqrt(np.array(PAPER_KP) / m)]
+    return [float(v) for v in ControllerConfig().observer_bandwidth(arm.rest_mass_matrix)]
 
 
 def _toml_list(values) -> str:

@@ -29,11 +29,11 @@ import numpy as np
 
 from exosim.arm import PAPER_MODEL, load_arm
 from exosim.controllers import ControllerConfig, ControllerKind
-from exosim.controllers.hybrid import damping_margin, delay_limit, delay_tolerant, inertia_ratio, coupling_scale
+from exosim.config import apply_overrides
+from exosim.controllers.hybrid import damping_margin, delay_limit, delay_tolerant
 from exosim.faults import FaultConfig
-from exosim.safety import SafetyConfig
-from exosim.scenarios import ScenarioName, paper_scenario
-from exosim.simulate import Episode, simulate
+from exosim.paper import comparison_episodes
+from exosim.simulate import simulate
 
 HERE = pathlib.Path(__file__).resolve().parent
 DEVICE = FaultConfig(sensor_delay_ticks=1, actuator_delay_ticks=1, encoder_resolution_rad=2 * math.pi / 2**16,
@@ -50,9 +50,8 @@ def device_settings(arm, faults: FaultConfig = DEVICE, margin: float = MARGIN) -
     out = {}
     for kind in ControllerKind:
         cfg = delay_tolerant(ControllerConfig(kind=kind), arm.rest_mass_matrix, delay, margin)
-        w_obs = cfg.observer_bandwidth_factor * np.sqrt(np.array(cfg.kp) / np.diagonal(arm.rest_mass_matrix))
         out[kind.value] = {"kp": list(cfg.kp), "kd": list(cfg.kd), "impedance_stiffness": cfg.impedance_stiffness,
-                           "observer_bandwidth_rad_s": [float(v) for v in w_obs]}
+                           "observer_bandwidth_rad_s": [float(v) for v in cfg.observer_bandwidth(arm.rest_mass_matrix)]}
     return out
 
 
@@ -61,12 +60,11 @@ def profile_text(arm, settings: dict, faults: FaultConfig = DEVICE, margin: floa
     delay = faults.sensor_delay_ticks + faults.actuator_delay_ticks
     if settings["haipc"] != settings["hipc"]:
         raise ValueError("the rule gives HAIPC and HIPC the same design")
-    scale = inertia_ratio(arm.rest_mass_matrix) * coupling_scale(arm.rest_mass_matrix)
 
     def margin_of(kind, parts):
-        st = settings[kind]
-        di = 2 * 0.7 * math.sqrt(st["impedance_stiffness"]) * scale
-        return damping_margin(arm.rest_mass_matrix, sum({"kd": np.array(st["kd"]), "di": di}[p] for p in parts))
+        cfg = ControllerConfig(kind=ControllerKind(kind), impedance_stiffness=settings[kind]["impedance_stiffness"])
+        damping = {"kd": np.array(settings[kind]["kd"]), "di": cfg.impedance_damping * cfg.impedance_scale(arm.rest_mass_matrix)}
+        return damping_margin(arm.rest_mass_matrix, sum(damping[p] for p in parts))
     lines = [
         "# A realisable device: 1 ms sensor + 1 ms actuator delay, a 16-bit encoder differentiated for the speed",
         "# (100 Hz low-pass), and the gains of the rule",
@@ -95,14 +93,10 @@ def profile_text(arm, settings: dict, faults: FaultConfig = DEVICE, margin: floa
 def comparison(arm, settings: dict | None, faults: FaultConfig = DEVICE):
     """Both exercises x three controllers on the device, with the paper's (None) or the rule's gains."""
     eps = []
-    for scenario in ScenarioName:
-        for kind in ControllerKind:
-            cfg = ControllerConfig(kind=kind)
-            if settings:
-                cfg = dataclasses.replace(cfg, **{k: tuple(v) if isinstance(v, list) else v
-                                                  for k, v in settings[kind.value].items()})
-            eps.append(Episode(arm, paper_scenario(scenario, arm.ndof), cfg, f"{scenario.value}/{kind.value}",
-                               SafetyConfig(mode="monitor"), faults))
+    for e in comparison_episodes(arm):  # the supervisor monitoring, as the paper
+        cfg, scenario, _ = apply_overrides(e.controller, e.scenario, settings[e.controller.kind.value] if settings else {},
+                                           "device")
+        eps.append(dataclasses.replace(e, controller=cfg, scenario=scenario, faults=faults))
     return simulate(eps, record=False)
 
 

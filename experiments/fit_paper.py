@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import pathlib
@@ -39,12 +40,10 @@ import numpy as np
 
 from exosim.arm import load_arm
 from exosim.config import apply_overrides
-from exosim.controllers import ControllerConfig, ControllerKind
-from exosim.faults import FaultConfig
+from exosim.controllers import ControllerKind
 from exosim.metrics import reduction_percent
-from exosim.paper import METRICS, PAPER_TABLES
-from exosim.safety import SafetyConfig
-from exosim.scenarios import ScenarioName, paper_scenario
+from exosim.paper import METRICS, PAPER_TABLES, comparison_episodes
+from exosim.scenarios import ScenarioName
 from exosim.simulate import Episode, simulate
 from exosim.tune import evolve
 
@@ -81,13 +80,12 @@ def decode(x) -> dict:
 
 
 def episodes(arm, settings: dict) -> list[Episode]:
-    """The paper's comparison (both exercises x three controllers) under `settings`."""
+    """The paper's comparison (both exercises x three controllers, the supervisor monitoring) under
+    `settings`."""
     out = []
-    for scenario in ScenarioName:
-        for kind in ControllerKind:
-            cfg, scen, faults = apply_overrides(ControllerConfig(kind=kind), paper_scenario(scenario), settings,
-                                                "fit", FaultConfig())
-            out.append(Episode(arm, scen, cfg, f"{scenario.value}/{kind.value}", SafetyConfig(mode="monitor"), faults))
+    for e in comparison_episodes(arm):
+        cfg, scen, faults = apply_overrides(e.controller, e.scenario, settings, "fit")
+        out.append(dataclasses.replace(e, controller=cfg, scenario=scen, faults=faults))
     return out
 
 

@@ -15,7 +15,7 @@ from exosim.arm import load_arm
 from exosim.controllers import ControllerConfig, ControllerKind
 from exosim.errors import ConfigError
 from exosim.humans import HumanConfig
-from exosim.paper import comparison_episodes, result_json
+from exosim.paper import comparison_episodes
 from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
 from exosim.simulate import Episode, simulate

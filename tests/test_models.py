@@ -1,7 +1,6 @@
 """Model swap: generated arms, the 3-DOF model, gravity compensation on any arm, refused models."""
 
 import dataclasses
-import pathlib
 
 import mujoco
 import numpy as np

@@ -37,6 +37,20 @@ FAULT_KEYS = tuple("faults." + f.name for f in dataclasses.fields(FaultConfig))
 HUMAN_KEYS = tuple("human." + f.name for f in dataclasses.fields(HumanConfig))
 
 
+def read_toml(path, what: str) -> tuple[dict, bytes]:
+    """A TOML file's table and its bytes (for hashing); ConfigError naming `what` ("sweep file",
+    "gains file", ...) if it is missing, and the file if it is not valid TOML."""
+    import pathlib
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{what} not found: {path}")
+    data = path.read_bytes()
+    try:
+        return tomllib.loads(data.decode()), data
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
 def controller_keys(config_type) -> tuple[str, ...]:
     """The `--set` keys of a controller config type: its fields ("kind" excepted)."""
     return tuple(f.name for f in dataclasses.fields(config_type) if f.name != "kind")
@@ -217,8 +231,6 @@ def parse_cli_value(key: str, text: str) -> Any:
 def keys_markdown() -> str:
     """docs/keys.md: every `--set` / sweep key of the paper's controllers, the exercise, the person
     and the faults, with its type and default (generated; tests/test_cli.py checks it is current)."""
-    import typing as _t
-
     from exosim.controllers import ControllerConfig
 
     def rows(cls, prefix):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import pathlib
-import tomllib
 
 import tomli_w
 
@@ -18,13 +17,10 @@ def write_gains(path: pathlib.Path, summary: dict) -> None:
 
 def read_gains(path: pathlib.Path, ndof: int, joint_names=None) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The kp, kd of a gains file (`exosim tune --out`), checked against the arm's joint count."""
+    from exosim.config import read_toml
+
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise ConfigError(f"gains file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    data, _ = read_toml(path, "gains file")
     gains = data.get("gains")
     if not isinstance(gains, dict):
         raise ConfigError(f"{path}: missing [gains] table")

@@ -312,7 +312,7 @@ def run_chunk(k0, k1, e0, e1, fn, ep, ptr, plant_addr, controller_addr, cuffs, c
                 mj_step(m_ptr, d_ptr)
             mj_getState(m_ptr, d_ptr, new_addr, STATE_SPEC)
             for c in range(ncuff):  # the straps' force sensors (computed inside this step)
-                if stopped and not record:
+                if stopped and not rec:
                     break
                 fa, ta = cuffs[i, c, CUFF.force_adr], cuffs[i, c, CUFF.torque_adr]
                 fx, fy, fz = sensordata[fa], sensordata[fa + 1], sensordata[fa + 2]

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
-import tomllib
 from typing import Any
 
 from exosim.errors import ConfigError
@@ -61,13 +60,10 @@ class Profile:
 
 def load_profile(path: pathlib.Path | str) -> Profile:
     """Read and check a profile file's structure (its keys are checked when applied)."""
+    from exosim.config import read_toml
+
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise ConfigError(f"profile file not found: {path}")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    raw, _ = read_toml(path, "profile file")
     for key in raw:
         if key not in TOP_KEYS:
             raise ConfigError(f"{path}: unknown key '{key}' (known: {', '.join(TOP_KEYS)})")

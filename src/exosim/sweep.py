@@ -76,14 +76,13 @@ import pathlib
 import platform
 import signal
 import sys
-import tomllib
 from typing import Any, Callable
 
 import numpy as np
 
 from exosim import controllers
-from exosim.arm import PAPER_MODEL, Arm, load_arm
-from exosim.config import apply_overrides, check_key, controller_keys, is_per_joint, key_annotation
+from exosim.arm import PAPER_MODEL, load_arm
+from exosim.config import apply_overrides, check_key, controller_keys, is_per_joint, key_annotation, read_toml
 from exosim.controllers import ControllerConfig
 from exosim.errors import ConfigError, ExosimError
 from exosim.humans import HumanConfig
@@ -223,13 +222,7 @@ def load_plan(path: pathlib.Path, gains: pathlib.Path | None = None) -> SweepPla
     `gains`: a gains file (`exosim tune --out`) whose kp, kd apply to every episode unless the
     sweep file sets them ([controller], [grid] or [random])."""
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise ConfigError(f"sweep file not found: {path}")
-    text = path.read_bytes()
-    try:
-        raw = tomllib.loads(text.decode())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    raw, text = read_toml(path, "sweep file")
     where = str(path)
     for key in raw:
         if key not in TOP_KEYS:

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import pathlib
 from typing import Callable
 
 import numpy as np

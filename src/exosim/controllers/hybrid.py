@@ -135,8 +135,7 @@ def delay_tolerant(config: "ControllerConfig", rest_mass_matrix: np.ndarray, del
     """
     m = np.asarray(rest_mass_matrix, dtype=float)
     kp, kd = config.per_joint("kp", m), config.per_joint("kd", m)
-    scale = inertia_ratio(m) * coupling_scale(m) if config.impedance_scaling == "inertia" else np.ones(len(m))
-    di = config.impedance_damping * scale
+    di = config.impedance_damping * config.impedance_scale(m)
     limit = margin * delay_limit(delay_ticks)
     if config.kind is ControllerKind.HIPC_SW:
         s_pd = min(1.0, limit / damping_margin(m, kd, dt))
@@ -206,6 +205,23 @@ class ControllerConfig:
     @property
     def spec(self) -> ControllerSpec:
         return SPECS[self.kind]
+
+    def impedance_scale(self, rest_mass_matrix: np.ndarray) -> np.ndarray:
+        """The per-joint factor on Ki, Di and the RLS bounds and rate limits: like `default_gains`
+        for impedance_scaling "inertia" (1 on the paper's arm), 1 for "none"."""
+        m = np.asarray(rest_mass_matrix, dtype=float)
+        return inertia_ratio(m) * coupling_scale(m) if self.impedance_scaling == "inertia" else np.ones(len(m))
+
+    def observer_bandwidth(self, rest_mass_matrix: np.ndarray) -> np.ndarray:
+        """w_obs per joint, rad/s: observer_bandwidth_rad_s, else the factor x w_c with
+        w_c = sqrt(Kp / M_ii(q0))."""
+        m = np.asarray(rest_mass_matrix, dtype=float)
+        if self.observer_bandwidth_rad_s is None:
+            return self.observer_bandwidth_factor * np.sqrt(self.per_joint("kp", m) / np.diagonal(m))
+        if len(self.observer_bandwidth_rad_s) != len(m):
+            raise ConfigError(f"observer_bandwidth_rad_s must have {len(m)} values (one per joint), "
+                              f"got {len(self.observer_bandwidth_rad_s)}")
+        return np.asarray(self.observer_bandwidth_rad_s, dtype=float)
 
     def per_joint(self, field: str, rest_mass_matrix: np.ndarray) -> np.ndarray:
         """A per-joint gain (kp or kd) as a (ndof,) array, validated; None gives `default_gains`."""
@@ -280,16 +296,8 @@ def pack(c: ControllerConfig, ctx: PackContext) -> Packed:
     da = c.admittance_damping if c.admittance_damping is not None else 2.0 * math.sqrt(c.admittance_mass * c.admittance_stiffness)
     one = np.ones(ndof)
     adm = zoh_transition(c.admittance_mass * one, da * one, c.admittance_stiffness * one, ctx.dt)
-    omega_c = np.sqrt(kp / np.diagonal(m0))
-    if c.observer_bandwidth_rad_s is not None:
-        if len(c.observer_bandwidth_rad_s) != ndof:
-            raise ConfigError(f"observer_bandwidth_rad_s must have {ndof} values (one per joint), "
-                              f"got {len(c.observer_bandwidth_rad_s)}")
-        omega_obs = np.asarray(c.observer_bandwidth_rad_s, dtype=float)
-    else:
-        omega_obs = c.observer_bandwidth_factor * omega_c
-    l1, l2, l3 = eso_gains(omega_obs, ctx.dt)
-    scale = inertia_ratio(m0) * coupling_scale(m0) if c.impedance_scaling == "inertia" else one
+    l1, l2, l3 = eso_gains(c.observer_bandwidth(m0), ctx.dt)
+    scale = c.impedance_scale(m0)
     period = max(1, round(c.switch_period_s / ctx.dt))
     p = np.zeros((ndof, len(P)))
     columns = {
