@@ -342,7 +342,7 @@ def coupled_links(height_m, mass_kg, sex="male", dof=2, exo_link_mass_kg=DEFAULT
     return exo, human
 
 
-def _spring_layout(cuffs: CuffConfig, link: Link, position: float):
+def cuff_layout(cuffs: CuffConfig, link: Link, position: float):
     """The springs of one cuff: [(point on the cuff, direction, stiffness, damping)] in the cuff's
     frame, and the half-spacings (a, b). Raises ConfigError if the cuff does not fit on the segment."""
     values = {"--cuff-stiffness": cuffs.stiffness_n_per_m, "--cuff-stiffness-along": cuffs.stiffness_along_n_per_m,
@@ -413,7 +413,7 @@ def build_coupled_spec(exo: list[Link], human: list[Link], cuffs: CuffConfig, do
                       fromto=[0.02, 0, 0, max(0.021, link.length_m - 0.02), 0, 0],
                       size=[radius[link.name], 0, 0], material="limb", **geom)
         if j < len(cuffs.positions):
-            springs, (a, b) = _spring_layout(cuffs, link, cuffs.positions[j])
+            springs, (a, b) = cuff_layout(cuffs, link, cuffs.positions[j])
             cuff_name = f"{link.name}_cuff"
             cuff = body.add_body(name=cuff_name, pos=[cuffs.positions[j] * link.length_m, 0.0, 0.0])
             cuff.add_site(name=cuff_name, pos=[0, 0, 0])
@@ -423,7 +423,15 @@ def build_coupled_spec(exo: list[Link], human: list[Link], cuffs: CuffConfig, do
                 cuff.add_site(name=f"{cuff_name}_{s}", pos=list(point))
             layouts.append((link, cuff_name, springs))
         parent, pos = body, [link.length_m, 0.0, 0.0]
-    # the donning pose: place the exoskeleton's ends of the springs where the lines start, force-free
+    close_cuffs(spec, exo, layouts, donning)
+    return spec
+
+
+def close_cuffs(spec: mujoco.MjSpec, exo: list[Link], layouts, donning: Donning) -> None:
+    """Close the cuffs at the donning pose: each spring's exoskeleton end is placed on its line, at
+    its rest length (force-free), and each cuff gets its force and torque sensors; the pose becomes
+    the keyframe `donning`. `layouts`: [(segment, cuff name, springs (cuff_layout))], the cuff bodies
+    (frame x along the segment) already in `spec`."""
     model = spec.compile()
     key = _donning_qpos(model, donning)
     data = mujoco.MjData(model)
@@ -451,7 +459,6 @@ def build_coupled_spec(exo: list[Link], human: list[Link], cuffs: CuffConfig, do
         spec.add_sensor(name=f"{cuff_name}_torque", type=mujoco.mjtSensor.mjSENS_TORQUE,
                         objtype=mujoco.mjtObj.mjOBJ_SITE, objname=cuff_name)
     spec.add_key(name="donning", qpos=list(key))
-    return spec
 
 
 def _donning_qpos(model: mujoco.MjModel, donning: Donning) -> np.ndarray:

@@ -121,6 +121,9 @@ class Arm:
     controller_model_path: pathlib.Path | None = None
     drive: np.ndarray | None = None  # (ndof, len(exosim.drive.DRIVE_COLUMNS)): the model's drive train, if any
     rotor_joints: "JointMap | None" = None  # a compliant drive's motor-side joints (exosim.drive), per joint
+    muscles: tuple = ()  # the person's muscle actuators (exosim.muscles): a muscle-driven person
+    reaction_sensors: np.ndarray | None = None  # (ndof,) sensordata address of the force sensor at each
+    #                                            human joint's centre (`human_<joint>_reaction`), -1: none
 
     @property
     def ndof(self) -> int:
@@ -199,6 +202,8 @@ def _motors(model: mujoco.MjModel, path) -> dict[int, int]:
     out: dict[int, int] = {}
     for a in range(model.nu):
         aname = _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+        if a in _muscles(model):  # the person's (exosim.muscles), driven by the muscle stage
+            continue
         if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
             raise ModelError(f"{path}: actuator '{aname}' does not act on a joint")
         # a current loop of finite bandwidth is a first-order filter on the torque (exosim.drive)
@@ -229,6 +234,12 @@ def _motors(model: mujoco.MjModel, path) -> dict[int, int]:
     if not out:
         raise ModelError(f"{path}: the model has no torque motor; exosim controls the joints its motors drive")
     return out
+
+
+def _muscles(model: mujoco.MjModel) -> tuple[int, ...]:
+    """The ids of the model's muscle actuators (MuJoCo's <muscle>: the person's, exosim.muscles)."""
+    return tuple(a for a in range(model.nu) if model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_MUSCLE
+                 and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_MUSCLE)
 
 
 def _links_of_rotors(model: mujoco.MjModel, motors: dict[int, int]) -> tuple[dict[int, int], dict[int, int]]:
@@ -339,8 +350,18 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
                  if rotors else None)
     if rotors and len(rotors) != len(driven):
         raise ModelError(f"{path}: either every motorized joint has a compliant drive (a NAME_rotor joint) or none")
+    muscles = _muscles(model)
+    if muscles and human is None:
+        raise ModelError(f"{path}: the model has muscles but no human joints human_<joint> (exosim's muscle-driven "
+                         "person: exosim model --human myoelbow)")
+    reaction = np.full(len(names), -1, dtype=np.int64)
+    for n, jname in enumerate(names):
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"human_{jname}_reaction")
+        if sid >= 0 and model.sensor_type[sid] == mujoco.mjtSensor.mjSENS_FORCE:
+            reaction[n] = model.sensor_adr[sid]
     arm = dataclasses.replace(arm, human_joints=human, cuffs=tuple(cuffs), human_offset=offset,
-                              controller_model_path=nominal_path, drive=drive, rotor_joints=rotor_map)
+                              controller_model_path=nominal_path, drive=drive, rotor_joints=rotor_map,
+                              muscles=muscles, reaction_sensors=reaction)
     rest = arm.terms(model.qpos0[joints.qpos][None])[1][0]
     cond = np.linalg.cond(rest) if np.all(np.isfinite(rest)) else np.inf
     if np.isfinite(cond) and np.any(np.linalg.eigvalsh(0.5 * (rest + rest.T)) <= 0):

@@ -168,9 +168,12 @@ def build_parser() -> argparse.ArgumentParser:
     model.add_argument("--exo-mass", default="0.25,0.20,0.10",
                        help="exoskeleton link masses, upper arm, forearm, hand, kg")
     model.add_argument("-o", "--output", type=pathlib.Path, required=True, help="the MJCF file to write")
-    model.add_argument("--human", action="store_true",
+    model.add_argument("--human", nargs="?", const="torque", default=None, metavar="KIND",
                        help="write the coupled model: the exoskeleton's links strapped by two cuffs to a human "
-                            "arm of its own (and FILE.controller.xml, the controller's nominal model)")
+                            "arm of its own (and FILE.controller.xml, the controller's nominal model). KIND: "
+                            "torque (the default: a rigid arm from --height/--mass driven by joint torques) or "
+                            "myoelbow (MyoSuite's musculoskeletal arm, 6 muscles, the 'muscle' extra; it is its own "
+                            "subject: --height/--mass are refused; docs/muscles.md)")
     model.add_argument("--cuff-stiffness", type=float, default=3700.0, metavar="N_PER_M",
                        help="each cuff's translational stiffness across the segment (default 3700 N/m: Schiebl et "
                             "al. 2025, caudo-cranial 3.2/4.2 N/mm)")
@@ -533,6 +536,8 @@ def cmd_tune(args) -> int:
 
 def cmd_model(args) -> int:
     _check_output(args.output, "file", "-o")
+    if args.human is not None and args.human != "torque":
+        return _muscle_model(args)
     if args.base is not None and args.drive is None:
         raise ConfigError("--base names the model a --drive goes on: give --drive too")
     generate = args.height is not None or args.mass is not None
@@ -555,6 +560,48 @@ def cmd_model(args) -> int:
     print(f"wrote {args.output}: {base.name} with the drive '{drive.name}' ({drive.description or 'no description'}); "
           f"the controller's nominal model: {base.name}")
     print(table(drive, joints))
+    return 0
+
+
+def _muscle_model(args) -> int:
+    """`exosim model --human myoelbow`: the musculoskeletal arm in the straps (exosim.muscles.model)."""
+    from exosim.anthropometry import EXO_ARMATURE_KG_M2, CuffConfig
+    from exosim.muscles.model import myo_sim_path, write_muscle_model
+    myo_sim_path(args.human)  # an unknown kind, or the extra missing: say so first
+    for flag, value in (("--height", args.height), ("--mass", args.mass), ("--drive", args.drive),
+                        ("--exo-link-lengths", args.exo_link_lengths), ("--elbow-misalignment-mm", args.elbow_misalignment_mm)):
+        if value is not None:
+            raise ConfigError(f"--human {args.human} is its own subject (its segments set the device's links): {flag} "
+                              "is refused with it")
+    if args.dof != 2:
+        raise ConfigError(f"--human {args.human} has a shoulder and an elbow: --dof must be 2, got {args.dof}")
+    mis = tuple(_parse_number_list(args.misalignment_mm, "--misalignment-mm"))
+    if len(mis) != 3:
+        raise ConfigError(f"--misalignment-mm must be X,Y,Z (three numbers), got '{args.misalignment_mm}'")
+    armature = _parse_number_list(args.exo_armature, "--exo-armature") if args.exo_armature else EXO_ARMATURE_KG_M2
+    donning = (tuple(math.radians(v) for v in _parse_number_list(args.donning_deg, "--donning-deg"))
+               if args.donning_deg else None)
+    cuffs = CuffConfig(stiffness_n_per_m=args.cuff_stiffness, stiffness_along_n_per_m=args.cuff_stiffness_along,
+                       rotational_stiffness_nm_per_rad=args.cuff_rotational_stiffness,
+                       damping_ratio=args.cuff_damping_ratio,
+                       positions=tuple(_parse_number_list(args.cuff_positions, "--cuff-positions")), misalignment_mm=mis)
+    exo, segments, omega, fit = write_muscle_model(args.output, args.human, cuffs, donning, armature)
+    from exosim.arm import load_arm
+    from exosim.muscles import muscle_driven
+    arm = load_arm(args.output, notify=lambda msg: None)
+    driven = muscle_driven(arm)
+    print(f"wrote {args.output}: MyoSuite's {args.human} ({len(arm.muscles)} muscles: "
+          f"{', '.join(n.removeprefix('human_') for n in (arm.model.actuator(a).name for a in arm.muscles))}) strapped "
+          f"to the exoskeleton by 2 cuffs (highest frequency {omega:.0f} rad/s)")
+    print("donning (keyframe 'donning', straps force-free): exoskeleton "
+          + ", ".join(f"{math.degrees(a):.2f}" for a in fit.exo_angles) + " deg, person "
+          + ", ".join(f"{math.degrees(a):.2f}" for a in fit.human_angles) + " deg")
+    for j, name in enumerate(arm.joint_names):
+        print(f"  {name:8s} device link {fit.exo_lengths[j]:.4f} m (the segment's); "
+              + ("driven by its muscles" if driven[j] else "no muscle of its own: what the muscles cannot make is "
+                 "applied as a torque (muscle_residual_nm)"))
+    print(f"wrote {args.output.with_name(args.output.stem + '.controller.xml')}: the controller's nominal model "
+          "(the exoskeleton and the segments' masses on its links), named by the first")
     return 0
 
 

@@ -35,7 +35,8 @@ from exosim.loop.columns import CUFF_SENSOR, CUFF_SUM, OBSERVED
 
 ACC = fields("position", "torque", "control", "saturated", "stable", "count", "range", "speed", "interaction",
              "estimate", "strap", "effort_sq", "reference", "no_impedance", "current_sq", "electrical_energy",
-             "friction_work", "deflection_sq", "backlash_crossings")
+             "friction_work", "deflection_sq", "backlash_crossings", "co_contraction", "joint_reaction",
+             "muscle_residual_sq")
 """Columns of the running sums (nbatch, ndof, len(ACC)) the loop accumulates."""
 
 

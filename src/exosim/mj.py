@@ -36,6 +36,15 @@ mj_solveM = types.ExternalFunction("mj_solveM", types.void(types.intp, types.int
 mj_fullM = types.ExternalFunction("mj_fullM", types.void(types.intp, types.intp, types.intp))
 mj_setState = types.ExternalFunction("mj_setState", types.void(types.intp, types.intp, types.intp, types.int32))
 mj_getState = types.ExternalFunction("mj_getState", types.void(types.intp, types.intp, types.intp, types.int32))
+# the muscle stage's (exosim.muscles): MuJoCo's own muscle model and box-constrained QP
+# mju_muscleGain(len, vel, lengthrange[2], acc0, prm[9]), mju_muscleBias(len, lengthrange[2], acc0, prm[9])
+mju_muscleGain = types.ExternalFunction("mju_muscleGain", types.float64(types.float64, types.float64, types.intp,
+                                                                        types.float64, types.intp))
+mju_muscleBias = types.ExternalFunction("mju_muscleBias", types.float64(types.float64, types.intp, types.float64,
+                                                                        types.intp))
+# mju_boxQP(res, R, index, H, g, n, lower, upper) -> rank of the free subspace, -1 if it failed
+mju_boxQP = types.ExternalFunction("mju_boxQP", types.int32(types.intp, types.intp, types.intp, types.intp, types.intp,
+                                                            types.int32, types.intp, types.intp))
 
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART)
 """What the loop saves between ticks: the full physics state and the solver's warm start, so that
@@ -60,6 +69,7 @@ def _pointer_intrinsic(element):
 
 _f64_pointer = _pointer_intrinsic(types.float64)
 _i64_pointer = _pointer_intrinsic(types.int64)
+_i32_pointer = _pointer_intrinsic(types.int32)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -79,6 +89,12 @@ def f64_view(address, shape):
 def i64_view(address, shape):
     """A C-contiguous int64 array of `shape` at `address`, without a reference count."""
     return numba.carray(_i64_pointer(address), shape)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def i32_view(address, shape):
+    """A C-contiguous int32 array of `shape` at `address` (MuJoCo's int fields), without a reference count."""
+    return numba.carray(_i32_pointer(address), shape)
 
 
 def address(array: np.ndarray) -> int:

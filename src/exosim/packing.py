@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import mujoco
 import numpy as np
 
-from exosim import controllers, humans, references, safety, terms
+from exosim import controllers, humans, muscles, references, safety, terms
 from exosim.arm import Arm, JointMap
 from exosim.controllers import ACT_SIGNATURE, COMMIT_SIGNATURE, STEP_SIGNATURE, PackContext
 from exosim.errors import ConfigError
@@ -24,6 +24,7 @@ from exosim.drive import DRIVE_COLUMNS
 from exosim.loop.columns import (ADDRESS, CUFF_SENSOR, CUFF_SUM, DRIVE_COMPLIANT, DRIVE_NONE, DRIVE_RIGID, DRIVE_SIGNALS,
                                  EPISODE_FLOAT, EPISODE_INT, JOINT_FLOAT, JOINT_INT, MAX_CUFFS, OBSERVED,
                                  PLATFORM_SIGNALS, PLUGIN, STATUS)
+from exosim.muscles.stage import MUSCLE_FLOAT, MUSCLE_INT, MUSCLE_SIGNALS, MUSCLE_SUM
 from exosim.loop.records import DeviceData, Layout, Outputs, PluginData
 from exosim.metrics import ACC
 from exosim.mj import STATE_SPEC
@@ -106,6 +107,7 @@ class Prepared:
     limits: np.ndarray
     safety: tuple
     port: Any = None  # the episode's controllers.ActionPort, None: no agent acts on the controller
+    muscles: Any = None  # a muscle-driven person's exosim.muscles.MusclePack
 
 
 class _Memo(dict):
@@ -140,6 +142,14 @@ def prepare(episodes: Sequence["Episode"], dt: float) -> list[Prepared]:
         memo.get_or(("valid", e.faults, e.safety, e.scenario, e.human, id(arm)), lambda: (
             e.faults.validate(), e.safety.validate(), e.scenario.validate(arm.ndof, arm.joint_names, arm.joint_ranges),
             e.human.validate(arm.ndof, arm.joint_ranges)))
+        person, muscle_pack = e.human, None
+        if arm.muscles:  # a muscle-driven person: weakness in the muscles' force, the reflex in theirs
+            if e.human.weakness != 1.0:
+                base = arm
+                arm = memo.get_or(("weak", id(base), e.human.weakness), lambda: muscles.weakened(base, e.human.weakness))
+                e = dataclasses.replace(e, arm=arm)
+            person = memo.get_or(("person", e.human, arm.ndof), lambda: muscles.person_for_muscles(e.human, arm.ndof))
+            muscle_pack = memo.get_or(("muscles", id(arm), e.human), lambda: muscles.pack_muscles(arm, e.human, dt))
         spec = controllers.spec_of(e.controller)
         nstep = e.scenario.nstep(dt)
         if nstep < 1:
@@ -165,22 +175,22 @@ def prepare(episodes: Sequence["Episode"], dt: float) -> list[Prepared]:
                                  lambda: spec.pack_checked(e.controller, ctx))
         except ConfigError as exc:
             raise ConfigError(f"episode '{e.name}': {exc}") from None
-        ref_plugin, human_plugin = references.plugin_for(e.scenario), humans.plugin_for(e.human, e.scenario)
+        ref_plugin, human_plugin = references.plugin_for(e.scenario), humans.plugin_for(person, e.scenario)
         # a table read from a file is packed once and shared by the episodes that read it over
         # the same ticks (one copy in the batch's table pool); other packs are shared per scenario
         sc = e.scenario
         rkey = ("ref", sc.reference_csv, nstep, arm.joint_names) if sc.reference_csv else ("ref", sc, arm.joint_names)
-        hkey = (("human", e.human, sc.human_torque_csv, sc.human_torque_scale, nstep, arm.joint_names, id(arm))
-                if sc.human_torque_csv else ("human", e.human, sc, arm.joint_names, id(arm)))
+        hkey = (("human", person, sc.human_torque_csv, sc.human_torque_scale, nstep, arm.joint_names, id(arm))
+                if sc.human_torque_csv else ("human", person, sc, arm.joint_names, id(arm)))
         rparams, rtable = memo.get_or(rkey, lambda: ref_plugin.pack(sc, arm.joint_names, nstep, dt))
-        hparams, htable, hstate = memo.get_or(hkey, lambda: human_plugin.pack(e.human, sc, arm.joint_names, nstep, dt,
+        hparams, htable, hstate = memo.get_or(hkey, lambda: human_plugin.pack(person, sc, arm.joint_names, nstep, dt,
                                                                              arm.human_offset))
         rom = memo.get_or(("rom", e.safety, id(arm)), lambda: e.safety.limits(arm.joint_ranges))
         out.append(Prepared(e, spec, nominal, cjoints, own_terms, nstep, state, packed, ref_plugin.fn, rparams, rtable,
                              human_plugin.fn, hparams, htable, hstate, limits,
                              (rom, e.safety.speed_limit_rad_s, e.safety.interaction_limit_nm,
                               int(safety.SafetyMode.parse(e.safety.mode))),
-                             spec.action_port(e.action_port) if e.action_port else None))
+                             spec.action_port(e.action_port) if e.action_port else None, muscle_pack))
     return out
 
 
@@ -195,7 +205,8 @@ def _packs_alike(p: Prepared) -> tuple:
     """What an episode's rows are made from: episodes with equal keys (alive together: ids are
     unique) have equal rows in a chunk."""
     return (tuple(id(x) for x in (p.episode.arm, p.controller_arm, p.spec, p.packed, p.state, p.rparams, p.rtable,
-                                   p.hparams, p.htable, p.hstate, p.reference, p.human, p.port, p.safety[0]))
+                                   p.hparams, p.htable, p.hstate, p.reference, p.human, p.port, p.safety[0],
+                                   p.muscles))
             + (p.nstep, p.own_terms, p.episode.faults, p.limits.tobytes(), p.safety[1:],
                p.episode.scenario.initial_angle_rad))
 
@@ -232,12 +243,16 @@ class PackedBatch:
         names = list(PLATFORM_SIGNALS)  # then a drive's, then every controller's own, by name
         if any(p.episode.arm.drive is not None for p in prepared):
             names += list(DRIVE_SIGNALS)
+        if any(p.muscles is not None for p in prepared):
+            names += list(MUSCLE_SIGNALS)
         for p in prepared:
             names += [x for x in p.spec.signals if x not in names]
         self.signal_names = names
         nsig = max(len(p.spec.signals) for p in prepared)
         ncuff = max(1, max(min(len(p.episode.arm.cuffs), MAX_CUFFS) for p in prepared))
         nq_max = max(p.episode.arm.model.nq for p in prepared)
+        nmus = max(1, max(len(p.muscles.names) if p.muscles is not None else 0 for p in prepared))
+        reflex = max(p.muscles.reflex_delay if p.muscles is not None else 0 for p in prepared)
         need = nbatch * window * (ndof * len(names) + 6 * ncuff + nq_max) * 8
         if record and need > MAX_TRACE_BYTES:
             raise ConfigError(f"recording the traces of {nbatch} episodes x {self.nstep} ticks needs "
@@ -253,7 +268,9 @@ class PackedBatch:
             cuff_sensor=np.full((nbatch, ncuff, len(CUFF_SENSOR)), -1, **i64),
             plant_terms=np.zeros((nbatch, len(terms.ADDR)), **i64),
             controller_terms=np.zeros((nbatch, len(terms.ADDR)), **i64),
-            signal_column=np.full((nbatch, nsig), -1, **i64))
+            signal_column=np.full((nbatch, nsig), -1, **i64),
+            muscle_int=np.zeros((nbatch, nmus, len(MUSCLE_INT)), **i64),
+            muscle_float=np.zeros((nbatch, nmus, len(MUSCLE_FLOAT))))
         self.plugins = PluginData(
             cparams=_padded([p.packed.params for p in prepared]), cstate=_padded([p.packed.state for p in prepared]),
             rparams=_padded([p.rparams for p in prepared]), rtables=rtables,
@@ -266,14 +283,16 @@ class PackedBatch:
             uniform=np.zeros((nbatch, 1)),
             sensor_hist=np.zeros((nbatch, max(f.sensor_delay_ticks for f in faults) + 1, ndof, 2)),
             measured=np.zeros((nbatch, ndof, len(SENSOR))),
-            act_hist=np.zeros((nbatch, max(f.actuator_delay_ticks for f in faults) + 1, ndof)))
+            act_hist=np.zeros((nbatch, max(f.actuator_delay_ticks for f in faults) + 1, ndof)),
+            muscle_hist=np.zeros((nbatch, reflex + 1, nmus, 2)))
         held = (nbatch, window) if record else (1, 1)
         self.outputs = Outputs(
             acc=np.zeros((nbatch, ndof, len(ACC))), cuff_sum=np.zeros((nbatch, ncuff, len(CUFF_SUM))),
             observed=np.zeros((nbatch, ndof, len(OBSERVED))), observed_signals=np.zeros((nbatch, ndof, max(1, nsig))),
             status=np.zeros((nbatch, len(STATUS)), **i64),
             traces=np.full(held + (ndof, len(names)), np.nan), cuff_traces=np.full(held + (ncuff, 6), np.nan),
-            qpos_traces=np.full(held + (nq_max if record else 1,), np.nan))
+            qpos_traces=np.full(held + (nq_max if record else 1,), np.nan),
+            muscle_sum=np.zeros((nbatch, len(MUSCLE_SUM))), muscle_traces=np.full(held + (nmus,), np.nan))
         self.nv_max = max(max(p.episode.arm.model.nv, p.controller_arm.model.nv) for p in prepared)
         self.write_rows(range(nbatch), prepared, start=0)
 
@@ -306,8 +325,9 @@ class PackedBatch:
                 rest = np.asarray(members[1:])
                 pl, dev, out = self.plugins, self.device, self.outputs
                 for arr in (*self.layout, pl.cparams, pl.cstate, pl.rparams, pl.hparams, pl.hstate, pl.action,
-                            pl.torque_action, dev.state, dev.sensor_hist, dev.measured, dev.act_hist, out.acc,
-                            out.cuff_sum, out.observed, out.observed_signals, out.status):
+                            pl.torque_action, dev.state, dev.sensor_hist, dev.measured, dev.act_hist,
+                            dev.muscle_hist, out.acc, out.cuff_sum, out.observed, out.observed_signals, out.status,
+                            out.muscle_sum):
                     arr[rest] = arr[i0]
 
     def _write_models(self, i: int, p: Prepared, start: int) -> None:
@@ -323,7 +343,9 @@ class PackedBatch:
                           d.qfrc_applied.ctypes.data, d.qfrc_passive.ctypes.data,
                           d.sensordata.ctypes.data if m.nsensordata else d.qfrc_passive.ctypes.data,
                           d.qpos.ctypes.data, d.qvel.ctypes.data, d.act.ctypes.data if m.na else d.qpos.ctypes.data,
-                          d.qacc_warmstart.ctypes.data, d.actuator_force.ctypes.data]
+                          d.qacc_warmstart.ctypes.data, d.actuator_force.ctypes.data, d.actuator_length.ctypes.data,
+                          d.actuator_velocity.ctypes.data, d.actuator_moment.ctypes.data, d.moment_rownnz.ctypes.data,
+                          d.moment_rowadr.ctypes.data, d.moment_colind.ctypes.data]
         lay.plant_terms[i] = terms.addresses(m, d)
         lay.controller_terms[i] = terms.addresses(carm.model, cd)
         act = p.port.apply if p.port is not None else controllers.no_action
@@ -337,7 +359,10 @@ class PackedBatch:
                               -1 if f.nan_state_at_s is None else round(f.nan_state_at_s / dt),
                               m.nq, m.nv, m.na, len(p.state), carm.model.nv, start, min(len(arm.cuffs), MAX_CUFFS), m.nu,
                               _drive_kind(arm),
-                              self.signal_names.index(DRIVE_SIGNALS[0]) if arm.drive is not None else -1]
+                              self.signal_names.index(DRIVE_SIGNALS[0]) if arm.drive is not None else -1,
+                              len(p.muscles.names) if p.muscles is not None else 0,
+                              self.signal_names.index(MUSCLE_SIGNALS[0]) if p.muscles is not None else -1,
+                              p.muscles.reflex_delay if p.muscles is not None else 0, d.actuator_moment.shape[0]]
         lay.episode_float[i] = [f.dropout_probability, *m.opt.gravity, *carm.model.opt.gravity]
         self.device.state[i] = 0.0
         self.device.state[i, :len(p.state)] = p.state
@@ -348,8 +373,16 @@ class PackedBatch:
         j, cj = arm.joints, p.controller_joints
         h = arm.human_joints or arm.joints  # a lumped arm: the human acts at the controller's joints
         r = arm.rotor_joints or arm.joints  # a compliant drive's rotor, else the link itself
+        driven = p.muscles.driven if p.muscles is not None else np.zeros(ndof, dtype=bool)
+        reaction = arm.reaction_sensors if arm.reaction_sensors is not None else np.full(ndof, -1)
         lay.joint_int[i] = np.stack([j.joint, j.body, j.qpos, j.dof, cj.joint, cj.body, cj.qpos, cj.dof,
-                                     arm.actuator_of_joint, h.qpos, h.dof, r.qpos, r.dof], axis=1)
+                                     arm.actuator_of_joint, h.qpos, h.dof, r.qpos, r.dof, driven.astype(np.int64),
+                                     reaction], axis=1)
+        lay.muscle_int[i], lay.muscle_float[i] = 0, 0.0
+        if p.muscles is not None:
+            nm = len(p.muscles.names)
+            lay.muscle_int[i, :nm], lay.muscle_float[i, :nm] = p.muscles.ints, p.muscles.floats
+        self.device.muscle_hist[i] = 0.0
         lay.cuff_sensor[i] = -1
         for c, cuff in enumerate(arm.cuffs[:MAX_CUFFS]):
             lay.cuff_sensor[i, c] = [cuff.force_adr, cuff.torque_adr]
@@ -393,6 +426,7 @@ class PackedBatch:
     def _write_outputs(self, i: int, p: Prepared) -> None:
         out = self.outputs
         out.acc[i], out.cuff_sum[i], out.observed[i], out.observed_signals[i] = 0.0, 0.0, 0.0, 0.0
+        out.muscle_sum[i] = 0.0
         out.status[i] = 0
         out.status[i, STATUS.diverged_step] = -1
         out.status[i, STATUS.stop_step] = -1

@@ -70,7 +70,8 @@ def result_json(result: BatchResult) -> dict:
         for key, values in result.metrics.items():
             if key == "strap_torque_mae_nm" and not coupled:
                 continue  # no straps: nothing to compare the estimate with
-            entry[key] = [_finite_or_none(v) for v in values[i]]
+            # per joint, or one value per episode (a muscle-driven person's effort and metabolic power)
+            entry[key] = _finite_or_none(values[i]) if np.ndim(values[i]) == 0 else [_finite_or_none(v) for v in values[i]]
         entry["diverged"] = bool(result.diverged[i])
         entry["diverged_time_s"] = _ms(result.diverged_time_s[i])
         entry["diverged_reason"] = result.diverged_reason[i] or None

@@ -37,6 +37,7 @@ from exosim.humans import HumanConfig
 from exosim.loop.columns import MAX_CUFFS, OBSERVED, STATUS
 from exosim.loop.run import run_chunk
 from exosim.metrics import ACC, cuff_metrics_from_sums, drive_metrics_from_acc, metrics_from_acc
+from exosim.muscles import metrics_from_sums as muscle_metrics_from_sums
 from exosim.packing import MAX_TRACE_BYTES, PackedBatch, prepare
 from exosim.safety import SafetyConfig
 from exosim.scenarios import Scenario
@@ -341,6 +342,10 @@ class Batch:
         if any(p.episode.arm.drive is not None for p in prepared):  # exosim.drive's, NaN for an ideal one
             has = np.array([p.episode.arm.drive is not None for p in prepared])[:, None]
             metrics.update({k: np.where(has, v, np.nan) for k, v in drive_metrics_from_acc(out.acc).items()})
+        if any(p.muscles is not None for p in prepared):  # a muscle-driven person's (exosim.muscles)
+            has = np.array([p.muscles is not None for p in prepared])
+            for k, v in muscle_metrics_from_sums(out.muscle_sum, out.acc, count, dt).items():
+                metrics[k] = np.where(has.reshape((-1,) + (1,) * (v.ndim - 1)), v, np.nan)
         return BatchResult(
             metrics_until_s=count * dt,
             cuffs=tuple(tuple(c.name for c in p.episode.arm.cuffs[:MAX_CUFFS]) for p in prepared),

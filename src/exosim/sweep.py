@@ -422,6 +422,9 @@ def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
 
 DRIVE_METRIC_COLUMNS = DRIVE_METRICS
 """Per joint, for a sweep with a model that has a drive train (exosim.drive; NaN for one without)."""
+MUSCLE_EPISODE_COLUMNS = ("muscle_effort", "metabolic_proxy_w")
+MUSCLE_JOINT_COLUMNS = ("co_contraction_index", "joint_reaction_force_n", "muscle_residual_nm")
+"""For a sweep with a muscle-driven person (exosim.muscles; NaN for the others): per episode, and per joint."""
 CUFF_METRIC_COLUMNS = ("cuff_force_rms_n", "cuff_force_peak_n", "cuff_parasitic_rms_n", "cuff_torque_rms_nm")
 
 
@@ -437,6 +440,10 @@ def _has_drive(plan: SweepPlan) -> bool:
     return any(a.drive is not None for a in plan.arms.values())
 
 
+def _has_muscles(plan: SweepPlan) -> bool:
+    return any(a.muscles for a in plan.arms.values())
+
+
 def _columns(plan: SweepPlan, joints) -> list[str]:
     cols = ["episode", "model", "scenario", "controller", "sample"]
     for key in plan.swept_keys:
@@ -444,6 +451,8 @@ def _columns(plan: SweepPlan, joints) -> list[str]:
     cols += [f"{m}_{j}" for m in METRIC_COLUMNS for j in joints]
     if _has_drive(plan):
         cols += [f"{m}_{j}" for m in DRIVE_METRIC_COLUMNS for j in joints]
+    if _has_muscles(plan):
+        cols += list(MUSCLE_EPISODE_COLUMNS) + [f"{m}_{j}" for m in MUSCLE_JOINT_COLUMNS for j in joints]
     cuffs = _cuff_names(plan)
     if cuffs:  # coupled models: the straps, and the estimate against what they deliver
         cols += [f"strap_torque_mae_nm_{j}" for j in joints]
@@ -455,7 +464,7 @@ def _columns(plan: SweepPlan, joints) -> list[str]:
 def _rows(plan, specs, result) -> list[list]:
     rows = []
     per_joint = {key: _is_per_joint(key, list(plan.specs.values())) for key in plan.swept_keys}
-    ncuff, drive = len(_cuff_names(plan)), _has_drive(plan)
+    ncuff, drive, muscles = len(_cuff_names(plan)), _has_drive(plan), _has_muscles(plan)
     for n, spec in enumerate(specs):
         row: list[Any] = [spec.index, spec.model, spec.scenario, spec.controller, spec.sample]
         for key in plan.swept_keys:
@@ -475,6 +484,10 @@ def _rows(plan, specs, result) -> list[list]:
             for m in DRIVE_METRIC_COLUMNS:  # a batch of models without a drive has none: NaN
                 values = result.metrics[m][n] if m in result.metrics else [math.nan] * len(result.joint_names)
                 row += [repr(float(x)) for x in values]
+        if muscles:  # every episode of such a sweep is on a muscle model: the sums exist
+            row += [repr(float(result.metrics[m][n])) for m in MUSCLE_EPISODE_COLUMNS]
+            for m in MUSCLE_JOINT_COLUMNS:
+                row += [repr(float(x)) for x in result.metrics[m][n]]
         if ncuff:
             row += [repr(float(x)) for x in result.metrics["strap_torque_mae_nm"][n]]
             for m in CUFF_METRIC_COLUMNS:

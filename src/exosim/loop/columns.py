@@ -15,12 +15,16 @@ PLUGIN = fields("step", "step_jit", "commit", "commit_jit", "reference", "refere
 
 EPISODE_INT = fields("reference_table", "human_table", "nstep", "own_terms", "split_step", "safety",
                      "sensor_delay", "actuator_delay", "nan_control", "nan_state", "nq", "nv", "na", "nstate",
-                     "controller_nv", "start", "ncuff", "nu", "drive", "drive_trace")
+                     "controller_nv", "start", "ncuff", "nu", "drive", "drive_trace", "nmuscle", "muscle_trace",
+                     "reflex_delay", "nmoment")
 """Per-episode integers (nbatch, len(EPISODE_INT)): table indices (-1: none), the episode's length in
 ticks, flags, fault ticks (-1: none), the model's sizes, and the batch tick at which the episode
 started (its own tick is the batch's minus `start`: an environment restarts episodes); `drive`: the
 model's drive train (exosim.drive: 0 none, 1 rigid, 2 compliant: a rotor joint), `drive_trace` the
-trace column of its first signal (-1: none)."""
+trace column of its first signal (-1: none); `nmuscle`: the person's muscles (0: a torque-driven
+person; exosim.muscles), `muscle_trace` the trace column of the first of their signals (-1: none),
+`reflex_delay` the stretch reflex's latency in ticks, `nmoment` MuJoCo's nJmom (the actuators'
+sparse moment arms)."""
 DRIVE_NONE, DRIVE_RIGID, DRIVE_COMPLIANT = 0, 1, 2
 
 EPISODE_FLOAT = fields("dropout", "gravity_x", "gravity_y", "gravity_z", "controller_gravity_x",
@@ -28,16 +32,20 @@ EPISODE_FLOAT = fields("dropout", "gravity_x", "gravity_y", "gravity_z", "contro
 """Per-episode floats (nbatch, len(EPISODE_FLOAT))."""
 
 ADDRESS = fields("model", "data", "controller_model", "controller_data", "ctrl", "qfrc_applied", "qfrc_passive",
-                 "sensordata", "qpos", "qvel", "act", "qacc_warmstart", "actuator_force")
+                 "sensordata", "qpos", "qvel", "act", "qacc_warmstart", "actuator_force", "actuator_length",
+                 "actuator_velocity", "actuator_moment", "moment_rownnz", "moment_rowadr", "moment_colind")
 """Per-episode addresses (nbatch, len(ADDRESS)): the plant's mjModel and its chunk's mjData, the
 controller's, and fields of the plant's data."""
 
 JOINT_INT = fields("joint", "body", "qpos", "dof", "controller_joint", "controller_body", "controller_qpos",
-                   "controller_dof", "actuator", "human_qpos", "human_dof", "rotor_qpos", "rotor_dof")
+                   "controller_dof", "actuator", "human_qpos", "human_dof", "rotor_qpos", "rotor_dof", "muscle_driven",
+                   "reaction_adr")
 """Per-joint integers (nbatch, ndof, len(JOINT_INT)): the controller's joints in the plant and in the
 controller's model, the motor driving each, the human's joint (qpos and dof: where the human's
 torque enters; the controller's own joint in a lumped arm), a compliant drive's rotor (the link's own
-without one)."""
+without one), whether the person's muscles drive the human joint (exosim.muscles: else what they
+cannot make there is applied as a torque), the sensordata address of its reaction-force sensor (-1:
+none)."""
 
 JOINT_FLOAT = fields(*SENSING, "gear", "tau_lo", "tau_hi", "rom_lo", "rom_hi", "speed_max", "interaction_max",
                      "hold_damping", "hold_stiffness", "hold", "drive_ratio", "drive_kt", "drive_resistance",

@@ -19,13 +19,15 @@ import numpy as np
 
 from exosim.controllers.spec import MEAS, OUT
 from exosim.loop.columns import ADDRESS, EPISODE_FLOAT, EPISODE_INT, JOINT_INT
-from exosim.mj import f64, f64_view, i64_view
+from exosim.mj import f64, f64_view, i32_view, i64_view
 
 Layout = collections.namedtuple("Layout", "plugin episode_int episode_float address joint_int joint_float "
-                                          "cuff_sensor plant_terms controller_terms signal_column")
+                                          "cuff_sensor plant_terms controller_terms signal_column muscle_int "
+                                          "muscle_float")
 """What packing wrote and the loop only reads (exosim.loop.columns: PLUGIN, EPISODE_INT, ...;
 plant_terms, controller_terms: exosim.terms.ADDR vectors; signal_column (nbatch, nsig): the trace
-column of each of the controller's own signals, -1: none)."""
+column of each of the controller's own signals, -1: none); muscle_int, muscle_float (nbatch,
+nmuscle_max, n): a muscle-driven person's muscles (exosim.muscles.stage: MUSCLE_INT, MUSCLE_FLOAT)."""
 
 PluginData = collections.namedtuple("PluginData", "cparams cstate rparams rtables hparams htables hstate action "
                                                   "torque_action")
@@ -34,21 +36,25 @@ PluginData = collections.namedtuple("PluginData", "cparams cstate rparams rtable
 port (nbatch, ndof, n: exosim.controllers.ActionPort) and the platform's additive motor torque
 (nbatch, ndof), Nm."""
 
-DeviceData = collections.namedtuple("DeviceData", "state noise uniform sensor_hist measured act_hist")
+DeviceData = collections.namedtuple("DeviceData", "state noise uniform sensor_hist measured act_hist muscle_hist")
 """MuJoCo states (nbatch, nstate_max: exosim.mj.STATE_SPEC) and the fault model's draws and delay
 lines: noise (nbatch, nblock, ndof, 2), uniform (nbatch, nblock), sensor_hist (nbatch, delay + 1,
-ndof, 2), measured (nbatch, ndof, len(faults.SENSOR)), act_hist (nbatch, delay + 1, ndof)."""
+ndof, 2), measured (nbatch, ndof, len(faults.SENSOR)), act_hist (nbatch, delay + 1, ndof), and the
+muscles' lengths and speeds for the stretch reflex, muscle_hist (nbatch, reflex delay + 1, nmuscle, 2)."""
 
 Outputs = collections.namedtuple("Outputs", "acc cuff_sum observed observed_signals status traces cuff_traces "
-                                            "qpos_traces")
+                                            "qpos_traces muscle_sum muscle_traces")
 """What the loop writes: metric sums (metrics.ACC), cuff sums (CUFF_SUM), the last tick's values
 (OBSERVED) and controller signals (nbatch, ndof, nsig), STATUS, and, when recording, the trace window (nbatch, window, ndof, nsig), the cuffs'
-(nbatch, window, MAX_CUFFS, 6) and every joint's angle (nbatch, window, nq_max)."""
+(nbatch, window, MAX_CUFFS, 6) and every joint's angle (nbatch, window, nq_max); a muscle-driven
+person's sums (nbatch, len(MUSCLE_SUM)) and activations (nbatch, window, nmuscle)."""
 
 EpisodeRows = collections.namedtuple("EpisodeRows", (
     "ep ef jf ji cp cs rp rtab hp htab hs action torque_action noise uniform hist measured act_hist acc cuff_sum "
     "observed observed_signals status traces cuff_traces qpos_traces cuffs signals state paddr caddr "
-    "m_ptr d_ptr cm_ptr cd_ptr ctrl qfrc passive sensordata qpos qvel act warm actuator_force"))
+    "m_ptr d_ptr cm_ptr cd_ptr ctrl qfrc passive sensordata qpos qvel act warm actuator_force "
+    "mi mf muscle_sum muscle_hist muscle_traces actuator_length actuator_velocity moment moment_rownnz moment_rowadr "
+    "moment_colind"))
 """One episode's rows of the batch records (views) and its MuJoCo data's fields."""
 
 Tick = collections.namedtuple("Tick", (
@@ -144,4 +150,13 @@ def episode_rows(i, layout, plugins, device, outputs, record):
         f64(ptr[i, ADDRESS.sensordata], 1 + max(0, cuffs[i].max()) + 3),
         f64(ptr[i, ADDRESS.qpos], ep[i, EPISODE_INT.nq]), f64(ptr[i, ADDRESS.qvel], nv),
         f64(ptr[i, ADDRESS.act], max(1, ep[i, EPISODE_INT.na])), f64(ptr[i, ADDRESS.qacc_warmstart], nv),
-        f64(ptr[i, ADDRESS.actuator_force], nu))
+        f64(ptr[i, ADDRESS.actuator_force], nu),
+        _irow(layout.muscle_int, i, (layout.muscle_int.shape[1], layout.muscle_int.shape[2])),
+        _row(layout.muscle_float, i, (layout.muscle_float.shape[1], layout.muscle_float.shape[2])),
+        _row(o.muscle_sum, i, (o.muscle_sum.shape[1],)),
+        _row(d.muscle_hist, i, (d.muscle_hist.shape[1], d.muscle_hist.shape[2], 2)),
+        _row(o.muscle_traces, t, (o.muscle_traces.shape[1], o.muscle_traces.shape[2])),
+        f64(ptr[i, ADDRESS.actuator_length], nu), f64(ptr[i, ADDRESS.actuator_velocity], nu),
+        f64(ptr[i, ADDRESS.actuator_moment], max(1, ep[i, EPISODE_INT.nmoment])),
+        i32_view(ptr[i, ADDRESS.moment_rownnz], (nu,)), i32_view(ptr[i, ADDRESS.moment_rowadr], (nu,)),
+        i32_view(ptr[i, ADDRESS.moment_colind], (max(1, ep[i, EPISODE_INT.nmoment]),)))

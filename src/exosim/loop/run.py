@@ -19,6 +19,9 @@ from exosim.loop.columns import (DRIVE_COMPLIANT, EPISODE_FLOAT, EPISODE_INT, JO
 from exosim.loop.record import record_cuff, record_tick
 from exosim.loop.records import episode_rows, tick_buffers, tick_record
 from exosim.metrics import account, accumulate_cuff, cuff_reading
+from exosim.muscles.stage import account as muscle_account
+from exosim.muscles.stage import drive as muscle_drive
+from exosim.muscles.stage import muscle_buffers, muscle_tick
 from exosim.mj import STATE_SPEC, mj_getState, mj_setState, mj_step, mj_step1, mj_step2
 from exosim.plugins import as_function, run_plugins
 from exosim.safety import supervise
@@ -55,7 +58,7 @@ def _read_state(e, w, split):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _tick(k, n, kt, rec, dt, speed_limit, e, w, step, commit, reference, human):
+def _tick(k, n, kt, rec, dt, speed_limit, e, w, mt, step, commit, reference, human):
     """One 1 ms tick of one episode, stage by stage (exosim.loop). Returns R_NONE, or why the
     episode ends here (exosim.loop.columns: R_OUTPUT, R_TORQUE before anything is applied;
     R_STATE, R_SPEED after the step)."""
@@ -76,6 +79,8 @@ def _tick(k, n, kt, rec, dt, speed_limit, e, w, step, commit, reference, human):
         return R_TORQUE
     if ep[EPISODE_INT.drive] != 0:
         stribeck(e, w)
+    if ep[EPISODE_INT.nmuscle] > 0:
+        muscle_drive(k, e, w, mt, dt)
     account(e, w, stopped)
     if rec:
         record_tick(kt, e, w)
@@ -93,11 +98,13 @@ def _tick(k, n, kt, rec, dt, speed_limit, e, w, step, commit, reference, human):
             record_cuff(kt, e, c, reading)
     if ep[EPISODE_INT.drive] != 0:
         drive_account(e, w, kt, rec, stopped, dt)
+    if ep[EPISODE_INT.nmuscle] > 0:
+        muscle_account(e, w, mt, kt, rec, stopped, dt)
     return check_state(k, e, w, speed_limit)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, step, commit, reference, human):
+def _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt, step, commit, reference, human):
     """Episode e through the batch ticks [k0, k1) (its own ticks: minus its start), its state in
     the chunk's mjData from the first tick to the last: set once, read back once."""
     ep, status = e.ep, e.status
@@ -118,7 +125,7 @@ def _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, step, commit, 
         if k >= nstep:
             break
         kt = k - trace_k0  # its row in the trace window
-        reason = _tick(k, tick - k0, kt, record and 0 <= kt < e.traces.shape[0], dt, speed_limit, e, w,
+        reason = _tick(k, tick - k0, kt, record and 0 <= kt < e.traces.shape[0], dt, speed_limit, e, w, mt,
                        step, commit, reference, human)
         if reason != R_NONE:
             status[STATUS.diverged], status[STATUS.reason] = 1, reason
@@ -142,16 +149,19 @@ def run_chunk(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout,
     nsig = max(1, layout.signal_column.shape[1])
     floats, ints = tick_buffers(ndof, nsig, nv_max)
     w = tick_record(floats, ints, ndof, nsig, nv_max)
+    nm = layout.muscle_int.shape[1]
+    mfloats, mints = muscle_buffers(ndof, nm)
+    mt = muscle_tick(mfloats, mints, ndof, nm)
     for i in range(e0, e1):
         e = episode_rows(i, layout, plugins, device, outputs, record)
         if e.status[STATUS.action_pending] != 0:
             _act(fn[i, PLUGIN.act], fn[i, PLUGIN.act_jit])(e.action, e.cp, e.cs)
             e.status[STATUS.action_pending] = 0
-        _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w,
+        _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt,
                      _step(fn[i, PLUGIN.step], fn[i, PLUGIN.step_jit]),
                      _commit(fn[i, PLUGIN.commit], fn[i, PLUGIN.commit_jit]),
                      _reference(fn[i, PLUGIN.reference], fn[i, PLUGIN.reference_jit]),
                      _human(fn[i, PLUGIN.human], fn[i, PLUGIN.human_jit]))
     # the work buffers are used through raw views only: this last use keeps numba from freeing
     # them while the views are live
-    floats[0] = floats[0] + float(ints[0])
+    floats[0] = floats[0] + float(ints[0]) + mfloats[0] + float(mints[0])

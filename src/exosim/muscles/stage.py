@@ -1,0 +1,300 @@
+"""Stage `muscles` of the loop (exosim.loop): the torque the person wants, made by their muscles.
+
+Before the step (`drive`, after `actuate` wrote the person's wanted torque w.tau_human): static
+optimisation. With MuJoCo's current muscle lengths, velocities and moment arms (after mj_step1),
+each muscle's force is F_i = g_i a_i + b_i (MuJoCo's `mju_muscleGain`, `mju_muscleBias`, pulling:
+negative), its torque at human joint j A_ji F_i. The activations solve, with MuJoCo's `mju_boxQP`,
+
+    min  W sum_j in driven (sum_i A_ji (g_i a_i + b_i) - tau_want_j)^2 + sum_i a_i^2
+    s.t. lo_i <= a_i <= hi_i
+
+over the joints the muscles drive (`JOINT_INT.muscle_driven`: a joint with a one-joint muscle
+each way), lo, hi the activations reachable within this tick from the current one through
+MuJoCo's activation dynamics (Millard et al. 2013's, MuJoCo's muscle `dynprm`), and W = 1e6 /Nm^2
+(the wanted torque first, then the least sum of squares). The activation is inverted to the
+excitation that reaches it in one tick (`excitation_for`), written as the muscle's `ctrl` (the
+muscles act early: MuJoCo computes their force from this tick's new activation). The spastic
+stretch reflex adds its excitation on top (`reflex`). What the muscles cannot make is the residual
+tau_want - sum_i A_ji F_i: at a joint they drive it is reported only (a weak or saturated person
+falls short), at a joint they do not (MyoSuite's elbow model has no deltoid) it is applied as a
+torque there, and reported.
+
+After the step (`account`): the sums of the metrics (exosim.muscles.metrics_from_sums): effort
+sum a^2, the metabolic power of Umberger, Gerritsen & Martin 2003 (`metabolic_power`), the
+co-contraction index per joint, the force each human joint transmits (MuJoCo's force sensor at
+the joint's centre), the residual; and the traces.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+
+import numba
+import numpy as np
+
+from exosim.layout import fields
+from exosim.loop.columns import EPISODE_INT, JOINT_INT
+from exosim.metrics import ACC
+from exosim.mj import f64_view, i32_view, mju_boxQP, mju_muscleBias, mju_muscleGain
+
+MUSCLE_INT = fields("actuator", "act", "spastic_joint")
+"""Per-muscle integers (nbatch, nmuscle_max, len(MUSCLE_INT)): the actuator, its activation's index
+in mjData.act, the human joint whose stretch the muscle's spastic reflex reads (-1: none)."""
+GAIN = 0
+"""MUSCLE_FLOAT's first 9 columns: MuJoCo's gainprm (range, force, scale, lmin, lmax, vmax, fpmax,
+fvmax: the active force, a weakened person's F0 already scaled), then the 9 of biasprm (passive)."""
+MUSCLE_FLOAT = fields(*(f"gain{c}" for c in range(9)), *(f"bias{c}" for c in range(9)), "length_lo", "length_hi",
+                      "acc0", "tau_act", "tau_deact", "ctrl_lo", "ctrl_hi", "reflex_gain", "reflex_length",
+                      "reflex_mu", "mass_kg", "optimal_length", "slow_twitch")
+"""Per-muscle floats: the muscle model (MuJoCo's prm, lengthrange, acc0, activation time constants
+and ctrlrange), the stretch reflex (excitation per metre past the threshold length, the threshold
+length, its speed coefficient mu in s), the muscle's mass (kg) and optimal fibre length (m) and
+slow-twitch fraction for the metabolic model."""
+MUSCLE_SUM = fields("effort", "metabolic_energy", "qp_failures", "reflex_excitation")
+"""Per-episode sums (nbatch, len(MUSCLE_SUM)): sum over ticks of sum_i a_i^2; the metabolic energy, J;
+ticks at which mju_boxQP failed (its start, the current activations, is used); sum of the reflex
+excitations."""
+MUSCLE_SIGNALS = ("tau_muscle", "muscle_residual", "joint_reaction", "co_contraction")
+"""Per-joint trace signals of a muscle-driven person: the muscles' torque at the human joint, Nm,
+what they could not make, Nm, the force the joint transmits, N, the co-contraction index (their
+columns: EPISODE_INT.muscle_trace and the next three)."""
+
+TORQUE_WEIGHT = 1e6
+"""W, 1/Nm^2: the wanted torque's weight against the sum of squared activations."""
+SPECIFIC_TENSION_PA = 0.25e6
+MUSCLE_DENSITY_KG_M3 = 1059.7
+"""Muscle mass = F0 / sigma * rho * l_opt (Umberger et al. 2003's sigma = 0.25 MPa; rho = 1059.7
+kg/m^3, Mendez & Keys 1960, as OpenSim's metabolic probes use)."""
+AEROBIC_SCALE = 1.5
+"""Umberger 2003's S: 1.5 for aerobic (sustained) activity."""
+MIN_HEAT_RATE_W_KG = 1.0
+"""The heat rate's floor, W/kg (Umberger 2003; OpenSim's probe clamps the same way)."""
+
+MuscleTick = collections.namedtuple("MuscleTick", (
+    "moment gain bias lo hi res chol hess grad excitation reflex tau_muscle residual index"))
+"""One tick's muscle values (views into one buffer): moment arms (ndof, nm), gains, biases, the
+reachable activations [lo, hi], the QP's solution, its work arrays, the excitations, the reflex's,
+the muscles' torque and the residual per joint, boxQP's free-set index (int32)."""
+
+
+@numba.njit(cache=True, nogil=True)
+def muscle_buffers(ndof, nm):
+    """The work buffers a `MuscleTick` views (floats, int32s): keep both alive while it is used."""
+    return np.zeros(ndof * nm + 8 * nm + nm * (nm + 7) + nm * nm + 2 * ndof + 1), np.zeros(max(1, nm), dtype=np.int32)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def muscle_tick(floats, ints, ndof, nm):
+    """A `MuscleTick` of views into `floats` and `ints` (muscle_buffers)."""
+    a = floats.ctypes.data
+    at = [a]
+    for size in (ndof * nm, nm, nm, nm, nm, nm, nm * (nm + 7), nm * nm, nm, nm, nm, ndof):
+        at.append(at[-1] + 8 * size)
+    return MuscleTick(f64_view(at[0], (ndof, nm)), f64_view(at[1], (nm,)), f64_view(at[2], (nm,)),
+                      f64_view(at[3], (nm,)), f64_view(at[4], (nm,)), f64_view(at[5], (nm,)),
+                      f64_view(at[6], (nm * (nm + 7),)), f64_view(at[7], (nm * nm,)), f64_view(at[8], (nm,)),
+                      f64_view(at[9], (nm,)), f64_view(at[10], (nm,)), f64_view(at[11], (ndof,)),
+                      f64_view(at[12], (ndof,)), i32_view(ints.ctypes.data, (max(1, nm),)))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _tau(mf, i, ctrl, act):
+    """MuJoCo's muscle activation time constant (mju_muscleDynamics without smoothing)."""
+    a = min(max(act, 0.0), 1.0)
+    if ctrl > act:
+        return mf[i, MUSCLE_FLOAT.tau_act] * (0.5 + 1.5 * a)
+    return mf[i, MUSCLE_FLOAT.tau_deact] / (0.5 + 1.5 * a)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def next_activation(mf, i, ctrl, act, dt):
+    """The activation one Euler tick after `act` under excitation `ctrl` (clamped to [0, 1])."""
+    u = min(max(ctrl, 0.0), 1.0)
+    return act + dt * (u - act) / _tau(mf, i, u, act)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def excitation_for(mf, i, target, act, dt):
+    """The excitation that takes `act` to `target` in one tick (next_activation inverted)."""
+    if target == act:
+        return act
+    guess = 1.0 if target > act else 0.0  # which branch of the time constant applies
+    return act + (target - act) * _tau(mf, i, guess, act) / dt
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _prm(e, i, column):
+    return e.mf.ctypes.data + (i * e.mf.shape[1] + column) * 8
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _moments(e, mt, nm):
+    """Each muscle's moment arm at the human joints from MuJoCo's sparse actuator_moment."""
+    for j in range(mt.moment.shape[0]):
+        for i in range(nm):
+            mt.moment[j, i] = 0.0
+    for i in range(nm):
+        a = e.mi[i, MUSCLE_INT.actuator]
+        start = e.moment_rowadr[a]
+        for x in range(e.moment_rownnz[a]):
+            col = e.moment_colind[start + x]
+            for j in range(mt.moment.shape[0]):
+                if col == e.ji[j, JOINT_INT.human_dof]:
+                    mt.moment[j, i] = e.moment[start + x]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def reflex(k, e, i, length, velocity):
+    """The stretch reflex's excitation of muscle i (Feldman's threshold in muscle space): the
+    muscle's length and speed seen `reflex_delay` ticks late (spinal latency; its ring in
+    e.muscle_hist), past the threshold length lambda - mu v, times the gain; 0 for a muscle
+    without a reflex."""
+    if e.mi[i, MUSCLE_INT.spastic_joint] < 0:
+        return 0.0
+    n = e.muscle_hist.shape[0]
+    e.muscle_hist[k % n, i, 0], e.muscle_hist[k % n, i, 1] = length, velocity
+    late = e.ep[EPISODE_INT.reflex_delay]
+    row = (k - late) % n if k >= late else 0
+    l, v = e.muscle_hist[row, i, 0], e.muscle_hist[row, i, 1]
+    mf = e.mf
+    depth = l + mf[i, MUSCLE_FLOAT.reflex_mu] * v - mf[i, MUSCLE_FLOAT.reflex_length]
+    return mf[i, MUSCLE_FLOAT.reflex_gain] * depth if depth > 0.0 else 0.0
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def drive(k, e, w, mt, dt):
+    """The muscles' excitations for the wanted torque w.tau_human; the residual at the joints the
+    muscles do not drive into e.qfrc (the module doc). e: EpisodeRows; w: Tick; mt: MuscleTick."""
+    nm, ndof, mf = e.ep[EPISODE_INT.nmuscle], w.q.shape[0], e.mf
+    _moments(e, mt, nm)
+    for i in range(nm):
+        a = e.mi[i, MUSCLE_INT.actuator]
+        length, velocity = e.actuator_length[a], e.actuator_velocity[a]
+        mt.gain[i] = mju_muscleGain(length, velocity, _prm(e, i, MUSCLE_FLOAT.length_lo), mf[i, MUSCLE_FLOAT.acc0],
+                                    _prm(e, i, GAIN))
+        mt.bias[i] = mju_muscleBias(length, _prm(e, i, MUSCLE_FLOAT.length_lo), mf[i, MUSCLE_FLOAT.acc0],
+                                    _prm(e, i, GAIN + 9))
+        act = e.act[e.mi[i, MUSCLE_INT.act]]
+        mt.lo[i] = next_activation(mf, i, mf[i, MUSCLE_FLOAT.ctrl_lo], act, dt)
+        mt.hi[i] = next_activation(mf, i, mf[i, MUSCLE_FLOAT.ctrl_hi], act, dt)
+        mt.res[i] = min(max(act, mt.lo[i]), mt.hi[i])  # the warm start: where the activation is
+        mt.reflex[i] = reflex(k, e, i, length, velocity)
+    # the QP: H = 2 (W sum_j c_j c_j^T + I), grad = 2 W sum_j c_j (passive_j - want_j), c_ji = A_ji g_i
+    for x in range(nm * nm):
+        mt.hess[x] = 0.0
+    for i in range(nm):
+        mt.hess[i * nm + i] = 2.0
+        mt.grad[i] = 0.0
+    for j in range(ndof):
+        if e.ji[j, JOINT_INT.muscle_driven] == 0:
+            continue
+        passive = 0.0
+        for i in range(nm):
+            passive += mt.moment[j, i] * mt.bias[i]
+        offset = passive - w.tau_human[j]
+        for i in range(nm):
+            ci = mt.moment[j, i] * mt.gain[i]
+            mt.grad[i] += 2.0 * TORQUE_WEIGHT * ci * offset
+            for c in range(nm):
+                mt.hess[i * nm + c] += 2.0 * TORQUE_WEIGHT * ci * mt.moment[j, c] * mt.gain[c]
+    rank = mju_boxQP(mt.res.ctypes.data, mt.chol.ctypes.data, mt.index.ctypes.data, mt.hess.ctypes.data,
+                     mt.grad.ctypes.data, nm, mt.lo.ctypes.data, mt.hi.ctypes.data)
+    if rank < 0:
+        e.muscle_sum[MUSCLE_SUM.qp_failures] += 1.0
+        for i in range(nm):
+            mt.res[i] = min(max(e.act[e.mi[i, MUSCLE_INT.act]], mt.lo[i]), mt.hi[i])
+    for i in range(nm):
+        act = e.act[e.mi[i, MUSCLE_INT.act]]
+        u = excitation_for(mf, i, mt.res[i], act, dt)
+        u = min(max(u + mt.reflex[i], mf[i, MUSCLE_FLOAT.ctrl_lo]), mf[i, MUSCLE_FLOAT.ctrl_hi])
+        mt.excitation[i] = u
+        e.ctrl[e.mi[i, MUSCLE_INT.actuator]] = u
+    for j in range(ndof):  # what the muscles make at the new activations, and what they do not
+        tau = 0.0
+        for i in range(nm):
+            tau += mt.moment[j, i] * (mt.gain[i] * next_activation(mf, i, mt.excitation[i],
+                                                                    e.act[e.mi[i, MUSCLE_INT.act]], dt) + mt.bias[i])
+        mt.tau_muscle[j] = tau
+        mt.residual[j] = w.tau_human[j] - tau
+        e.qfrc[e.ji[j, JOINT_INT.human_dof]] = 0.0 if e.ji[j, JOINT_INT.muscle_driven] != 0 else mt.residual[j]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def metabolic_power(mf, i, excitation, act, norm_length, fiso, velocity, active_force):
+    """Muscle i's metabolic power, W (Umberger, Gerritsen & Martin 2003, in the form of Falisse et
+    al.'s 3dpredictsim getMetabolicEnergySmooth2003all.m without its smoothing; basal rate not
+    included): per kg, the activation-maintenance heat (128 f_FT + 25) A^0.6 S, reduced on the
+    descending limb (0.4 + 0.6 F_iso); the shortening heat -(100 / (v_max / 2.5) f_ST + 153 / v_max f_FT) v
+    A^2 S, the lengthening heat 4 (100 / (v_max / 2.5)) v A S (times F_iso on the descending limb),
+    v in optimal lengths per s (positive lengthening), v_max the muscle's; the total heat at least
+    1 W/kg; plus the contractile element's work rate -F v (negative work included)."""
+    slow = mf[i, MUSCLE_FLOAT.slow_twitch]
+    fast = 1.0 - slow
+    a = excitation if excitation > act else 0.5 * (excitation + act)
+    a = min(max(a, 0.0), 1.0)
+    descending = norm_length > 1.0
+    h_am = 128.0 * fast + 25.0
+    if descending:
+        h_am *= 0.4 + 0.6 * fiso
+    heat = h_am * a ** 0.6 * AEROBIC_SCALE
+    lopt = mf[i, MUSCLE_FLOAT.optimal_length]
+    v = velocity / lopt
+    vmax = mf[i, GAIN + 6]
+    short_st, short_ft = 100.0 / (vmax / 2.5), 153.0 / vmax
+    if v > 0.0:
+        h_sl = 4.0 * short_st * v * a * AEROBIC_SCALE
+    else:
+        h_sl = -(short_st * slow + short_ft * fast) * v * a * a * AEROBIC_SCALE
+    if descending:
+        h_sl *= fiso
+    mass = mf[i, MUSCLE_FLOAT.mass_kg]
+    return mass * max(heat + h_sl, MIN_HEAT_RATE_W_KG) - active_force * velocity
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def account(e, w, mt, kt, rec, stopped, dt):
+    """After the step: the metric sums (none once a protective stop holds) and the traces."""
+    nm, mf = e.ep[EPISODE_INT.nmuscle], e.mf
+    effort, power = 0.0, 0.0
+    for i in range(nm):
+        a_id = e.mi[i, MUSCLE_INT.actuator]
+        act = e.act[e.mi[i, MUSCLE_INT.act]]
+        effort += act * act
+        length, velocity = e.actuator_length[a_id], e.actuator_velocity[a_id]
+        lr0, lr1 = mf[i, MUSCLE_FLOAT.length_lo], mf[i, MUSCLE_FLOAT.length_hi]
+        r0, r1 = mf[i, GAIN + 0], mf[i, GAIN + 1]
+        norm_length = r0 + (length - lr0) / ((lr1 - lr0) / (r1 - r0))
+        fiso = -mju_muscleGain(length, 0.0, _prm(e, i, MUSCLE_FLOAT.length_lo), mf[i, MUSCLE_FLOAT.acc0],
+                               _prm(e, i, GAIN)) / mf[i, GAIN + 2]
+        power += metabolic_power(mf, i, mt.excitation[i], act, norm_length, fiso, velocity, -mt.gain[i] * act)
+        if rec:
+            e.muscle_traces[kt, i] = act
+    column = e.ep[EPISODE_INT.muscle_trace]
+    for j in range(w.q.shape[0]):
+        flex, ext = 0.0, 0.0
+        for i in range(nm):
+            tau = mt.moment[j, i] * e.actuator_force[e.mi[i, MUSCLE_INT.actuator]]
+            if tau > 0.0:
+                flex += tau
+            else:
+                ext -= tau
+        cci = 2.0 * min(flex, ext) / (flex + ext) if flex + ext > 1e-9 else 0.0
+        adr = e.ji[j, JOINT_INT.reaction_adr]
+        reaction = 0.0
+        if adr >= 0:
+            fx, fy, fz = e.sensordata[adr], e.sensordata[adr + 1], e.sensordata[adr + 2]
+            reaction = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if not stopped:
+            e.acc[j, ACC.co_contraction] += cci
+            e.acc[j, ACC.joint_reaction] += reaction
+            e.acc[j, ACC.muscle_residual_sq] += mt.residual[j] * mt.residual[j]
+        if rec and column >= 0:
+            e.traces[kt, j, column], e.traces[kt, j, column + 1] = mt.tau_muscle[j], mt.residual[j]
+            e.traces[kt, j, column + 2], e.traces[kt, j, column + 3] = reaction, cci
+    if not stopped:
+        e.muscle_sum[MUSCLE_SUM.effort] += effort
+        e.muscle_sum[MUSCLE_SUM.metabolic_energy] += power * dt
+        for i in range(nm):
+            e.muscle_sum[MUSCLE_SUM.reflex_excitation] += mt.reflex[i]
+
