@@ -174,6 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "torque (the default: a rigid arm from --height/--mass driven by joint torques) or "
                             "myoelbow (MyoSuite's musculoskeletal arm, 6 muscles, the 'muscle' extra; it is its own "
                             "subject: --height/--mass are refused; docs/muscles.md)")
+    model.add_argument("--unstrapped", action="store_true",
+                       help="with --human myoelbow: the cuffs left open, the person beside the device and not in it "
+                            "(a baseline: the person exercising alone, human.own_weight=1)")
     model.add_argument("--cuff-stiffness", type=float, default=3700.0, metavar="N_PER_M",
                        help="each cuff's translational stiffness across the segment (default 3700 N/m: Schiebl et "
                             "al. 2025, caudo-cranial 3.2/4.2 N/mm)")
@@ -538,6 +541,8 @@ def cmd_model(args) -> int:
     _check_output(args.output, "file", "-o")
     if args.human is not None and args.human != "torque":
         return _muscle_model(args)
+    if args.unstrapped:
+        raise ConfigError("--unstrapped leaves a musculoskeletal arm's cuffs open: give --human myoelbow")
     if args.base is not None and args.drive is None:
         raise ConfigError("--base names the model a --drive goes on: give --drive too")
     generate = args.height is not None or args.mass is not None
@@ -585,14 +590,16 @@ def _muscle_model(args) -> int:
                        rotational_stiffness_nm_per_rad=args.cuff_rotational_stiffness,
                        damping_ratio=args.cuff_damping_ratio,
                        positions=tuple(_parse_number_list(args.cuff_positions, "--cuff-positions")), misalignment_mm=mis)
-    exo, segments, omega, fit = write_muscle_model(args.output, args.human, cuffs, donning, armature)
+    exo, segments, omega, fit = write_muscle_model(args.output, args.human, cuffs, donning, armature,
+                                                   strapped=not args.unstrapped)
     from exosim.arm import load_arm
     from exosim.muscles import muscle_driven
     arm = load_arm(args.output, notify=lambda msg: None)
     driven = muscle_driven(arm)
     print(f"wrote {args.output}: MyoSuite's {args.human} ({len(arm.muscles)} muscles: "
-          f"{', '.join(n.removeprefix('human_') for n in (arm.model.actuator(a).name for a in arm.muscles))}) strapped "
-          f"to the exoskeleton by 2 cuffs (highest frequency {omega:.0f} rad/s)")
+          f"{', '.join(n.removeprefix('human_') for n in (arm.model.actuator(a).name for a in arm.muscles))}) "
+          + ("beside the exoskeleton, unstrapped" if args.unstrapped else "strapped to the exoskeleton by 2 cuffs")
+          + f" (highest frequency {omega:.0f} rad/s)")
     print("donning (keyframe 'donning', straps force-free): exoskeleton "
           + ", ".join(f"{math.degrees(a):.2f}" for a in fit.exo_angles) + " deg, person "
           + ", ".join(f"{math.degrees(a):.2f}" for a in fit.human_angles) + " deg")

@@ -18,6 +18,10 @@ the exoskeleton only through the cuffs. The torque enters MuJoCo as `qfrc_applie
               through first-order activation dynamics (`activation_ms` rising, `deactivation_ms`
               falling; Thelen 2003), times the strength and the force-velocity factor
 
+Every model can carry a share of the arm's own weight, `own_weight` (MuJoCo's gravity and velocity
+terms at the person's joints, added by the loop: exosim.plugins.run_plugins): 0 by default, where
+the device carries the arm (the paper's premise); 1 for a person exercising alone.
+
 Involuntary torques act in every model (each off by default except the volitional person's passive
 tissue): weakness scales the voluntary torque; passive stiffness and damping act about the relaxed
 neutral pose `neutral_deg`; spasticity is a stretch reflex of one muscle group (`spasticity_muscles`,
@@ -110,6 +114,8 @@ class HumanConfig:
     rigidity_torque_nm: float = bounded(0.0, unit="Nm", low=0, high=20)  # R: the resistance throughout the range
     contracture_range_deg: tuple[float, ...] | None = bounded(None, unit="deg")  # [low_1, high_1, low_2, ...]
     contracture_stiffness_nm_per_rad: float = bounded(50.0, unit="Nm/rad", low=0, high=1e4)
+    own_weight: float = bounded(0.0, low=0, high=1)  # the share of their arm's weight the person carries
+                                                     # (0: the device carries it; 1: alone)
 
     def validate(self, ndof: int, joint_ranges=None) -> None:
         """Raise ConfigError naming the key and its limit (`joint_ranges` (ndof, 2) rad: angles
@@ -145,7 +151,7 @@ class HumanConfig:
 HUMAN_PARAM = fields("involuntary", "rows", "strength", "weakness", "spring_k", "spring_d", "intent", "shift", "offset", "kp", "kd",
            "tau_act", "tau_deact", "delay", "max_speed", "passive_k", "passive_d", "neutral", "spas_k", "spas_lambda",
            "spas_mu", "spas_sign", "reflex", "tremor_amp", "tremor_omega", "tremor_phase", "tremor_rest", "rigidity",
-           "contract_lo", "contract_hi", "contract_k", "ring_length")
+           "contract_lo", "contract_hi", "contract_k", "ring_length", "own_weight")
 """Parameter columns per joint; the windows follow, three columns each (WINDOW)."""
 WINDOW = fields("start", "end", "torque")
 HUMAN_STATE = fields("activation", "ring")
@@ -273,6 +279,17 @@ def volitional_torque(k, dt, q, qd, ref, params, table, state, out):
             k, dt, q, qd, params, state, j)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def carry_own_weight(e, w, human_dof):
+    """Add the share of the arm's own weight the person carries (`own_weight`) to w.tau_human: that
+    share of MuJoCo's gravity and velocity terms at their joints, e.bias (qfrc_bias after mj_step1).
+    e: the loop's EpisodeRows; w: its Tick; human_dof: JOINT_INT.human_dof."""
+    for j in range(w.tau_human.shape[0]):
+        carried = e.hp[j, HUMAN_PARAM.own_weight]
+        if carried != 0.0:
+            w.tau_human[j] += carried * e.bias[e.ji[j, human_dof]]
+
+
 def _window_params(s: Scenario, ndof: int, dt: float) -> np.ndarray:
     p = np.zeros((ndof, len(HUMAN_PARAM) + len(WINDOW) * len(s.human_torque)))
     for w, win in enumerate(s.human_torque):
@@ -325,6 +342,7 @@ def pack(human: HumanConfig, s: Scenario, joint_names, nstep: int, dt: float, of
     else:
         p[:, HUMAN_PARAM.contract_lo], p[:, HUMAN_PARAM.contract_hi] = -np.inf, np.inf
     p[:, HUMAN_PARAM.contract_k] = human.contracture_stiffness_nm_per_rad
+    p[:, HUMAN_PARAM.own_weight] = human.own_weight
     p[:, HUMAN_PARAM.involuntary] = float(passive_k > 0 or passive_d > 0 or human.rigidity_torque_nm > 0
                                 or human.spasticity_reflex_stiffness_nm_per_rad > 0 or human.tremor_amplitude_nm > 0
                                 or human.contracture_range_deg is not None)

@@ -49,7 +49,7 @@ def _initial_state(arm: Arm, q0: np.ndarray, size: int) -> np.ndarray:
         d.qpos[arm.rotor_joints.qpos] = q0
     if arm.human_joints is not None:
         d.qpos[arm.human_joints.qpos] = q0 + arm.human_offset
-        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "donning") >= 0 and m.neq == 0:
+        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "donning") >= 0 and m.neq == 0 and arm.cuffs:
             _settle_person(arm, d)  # an exosim coupled model: the straps are springs, nothing else
     mujoco.mj_forward(m, d)
     out = np.zeros(size)
@@ -345,7 +345,7 @@ class PackedBatch:
                           d.qpos.ctypes.data, d.qvel.ctypes.data, d.act.ctypes.data if m.na else d.qpos.ctypes.data,
                           d.qacc_warmstart.ctypes.data, d.actuator_force.ctypes.data, d.actuator_length.ctypes.data,
                           d.actuator_velocity.ctypes.data, d.actuator_moment.ctypes.data, d.moment_rownnz.ctypes.data,
-                          d.moment_rowadr.ctypes.data, d.moment_colind.ctypes.data]
+                          d.moment_rowadr.ctypes.data, d.moment_colind.ctypes.data, d.qfrc_bias.ctypes.data]
         lay.plant_terms[i] = terms.addresses(m, d)
         lay.controller_terms[i] = terms.addresses(carm.model, cd)
         act = p.port.apply if p.port is not None else controllers.no_action

@@ -33,7 +33,7 @@ EPISODE_FLOAT = fields("dropout", "gravity_x", "gravity_y", "gravity_z", "contro
 
 ADDRESS = fields("model", "data", "controller_model", "controller_data", "ctrl", "qfrc_applied", "qfrc_passive",
                  "sensordata", "qpos", "qvel", "act", "qacc_warmstart", "actuator_force", "actuator_length",
-                 "actuator_velocity", "actuator_moment", "moment_rownnz", "moment_rowadr", "moment_colind")
+                 "actuator_velocity", "actuator_moment", "moment_rownnz", "moment_rowadr", "moment_colind", "qfrc_bias")
 """Per-episode addresses (nbatch, len(ADDRESS)): the plant's mjModel and its chunk's mjData, the
 controller's, and fields of the plant's data."""
 

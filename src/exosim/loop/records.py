@@ -54,7 +54,7 @@ EpisodeRows = collections.namedtuple("EpisodeRows", (
     "observed observed_signals status traces cuff_traces qpos_traces cuffs signals state paddr caddr "
     "m_ptr d_ptr cm_ptr cd_ptr ctrl qfrc passive sensordata qpos qvel act warm actuator_force "
     "mi mf muscle_sum muscle_hist muscle_traces actuator_length actuator_velocity moment moment_rownnz moment_rowadr "
-    "moment_colind"))
+    "moment_colind bias"))
 """One episode's rows of the batch records (views) and its MuJoCo data's fields."""
 
 Tick = collections.namedtuple("Tick", (
@@ -159,4 +159,5 @@ def episode_rows(i, layout, plugins, device, outputs, record):
         f64(ptr[i, ADDRESS.actuator_length], nu), f64(ptr[i, ADDRESS.actuator_velocity], nu),
         f64(ptr[i, ADDRESS.actuator_moment], max(1, ep[i, EPISODE_INT.nmoment])),
         i32_view(ptr[i, ADDRESS.moment_rownnz], (nu,)), i32_view(ptr[i, ADDRESS.moment_rowadr], (nu,)),
-        i32_view(ptr[i, ADDRESS.moment_colind], (max(1, ep[i, EPISODE_INT.nmoment]),)))
+        i32_view(ptr[i, ADDRESS.moment_colind], (max(1, ep[i, EPISODE_INT.nmoment]),)),
+        f64(ptr[i, ADDRESS.qfrc_bias], nv))

@@ -74,6 +74,7 @@ def _tick(k, n, kt, rec, dt, speed_limit, e, w, mt, step, commit, reference, hum
     controller_terms(e, w, ep[EPISODE_INT.own_terms] != 0, split, ep[EPISODE_INT.nv], ep[EPISODE_INT.controller_nv])
     if not run_plugins(k, dt, e, w, reference, human, step):
         return R_OUTPUT
+    humans.carry_own_weight(e, w, JOINT_INT.human_dof)
     stopped = supervise(k, e, w, ep[EPISODE_INT.safety], commit)
     if not actuate(k, e, w):
         return R_TORQUE

@@ -126,9 +126,12 @@ def pack_muscles(arm, human, dt: float) -> MusclePack:
         sign = 1.0 if human.spasticity_muscles == "flexors" else -1.0
         lam = human.spasticity_threshold_angle_deg or tuple(DEFAULT_SPASTIC_THRESHOLD_DEG[min(j, 2)]
                                                             for j in range(arm.ndof))
-        home = np.argmax(np.abs(r), axis=1)  # each muscle's joint: where its moment arm is largest
+        # each muscle's joint: of those it pulls the group's way (MuJoCo's moment arm is d(length)/dq:
+        # a flexor shortens as its joint flexes, r < 0), the one with its largest moment arm
+        pulls = -sign * r > 0
+        home = np.where(np.any(pulls, axis=1), np.argmax(np.where(pulls, np.abs(r), -1.0), axis=1), -1)
         for j in range(arm.ndof):
-            group = [i for i in range(nm) if home[i] == j and sign * r[i, j] > 0]
+            group = [i for i in range(nm) if home[i] == j]
             if not group:
                 continue
             probe = mujoco.MjData(m)
@@ -150,7 +153,8 @@ def pack_muscles(arm, human, dt: float) -> MusclePack:
 def metrics_from_sums(sums: np.ndarray, acc: np.ndarray, count: np.ndarray, dt: float) -> dict:
     """The metrics from the loop's sums: muscle_effort, mean over ticks of sum_i a_i^2;
     metabolic_proxy_w, the mean metabolic power of Umberger et al. 2003 (W, basal excluded);
-    co_contraction_index per joint, mean of 2 min(flexor, extensor torque) / their sum;
+    co_contraction_index per joint, mean of 2 min(flexor, extensor torque) / their sum of the
+    muscles' active torques (0 when none is active);
     joint_reaction_force_n per joint, mean |F| the joint transmits; muscle_residual_nm per joint,
     RMS of what the muscles could not make. `sums` (nbatch, len(MUSCLE_SUM)), `acc` the loop's
     ACC sums, `count` (nbatch,) ticks."""

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from exosim.anthropometry import (DEFAULT_EXO_LINK_MASS_KG, EXO_ARMATURE_KG_M2, JOINTS, MAX_OMEGA_H, CuffConfig,
-                                  Link, _combine, build_spec, close_cuffs, cuff_layout, fit_device,
+                                  Link, _combine, _donning_qpos, build_spec, close_cuffs, cuff_layout, fit_device,
                                   highest_frequency_rad_s)
 from exosim.errors import ConfigError
 from exosim.files import write_atomic
@@ -175,8 +175,10 @@ def _donning_angles(model: mujoco.MjModel, name: str, segments, targets) -> tupl
     return tuple(angles)
 
 
-def build_muscle_spec(name: str, cuffs: CuffConfig, donning_rad, armature=EXO_ARMATURE_KG_M2):
-    """(spec, exo links, segments, donning): the coupled model of the musculoskeletal arm `name`."""
+def build_muscle_spec(name: str, cuffs: CuffConfig, donning_rad, armature=EXO_ARMATURE_KG_M2, strapped: bool = True):
+    """(spec, exo links, segments, donning): the coupled model of the musculoskeletal arm `name`;
+    `strapped` False: the cuffs left open (the person beside the device, not in it: a baseline of
+    the person exercising alone)."""
     child, plain = _myo_spec(name), _myo_spec(name).compile()
     segments = _segments(name, plain)
     human = [s.link for s in segments]
@@ -203,6 +205,8 @@ def build_muscle_spec(name: str, cuffs: CuffConfig, donning_rad, armature=EXO_AR
         spec.add_sensor(name=f"human_{JOINTS[j]}_reaction", type=mujoco.mjtSensor.mjSENS_FORCE,
                         objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"human_{JOINTS[j]}_centre")
         springs, (a, _) = cuff_layout(cuffs, seg.link, cuffs.positions[j])
+        if not strapped:
+            continue
         cuff_name = f"{seg.link.name}_cuff"
         cuff = body.add_body(name=cuff_name, pos=list(cuffs.positions[j] * seg.end), quat=list(_frame_of(seg.end, seg.axis)))
         cuff.add_site(name=cuff_name, pos=[0, 0, 0])
@@ -214,17 +218,20 @@ def build_muscle_spec(name: str, cuffs: CuffConfig, donning_rad, armature=EXO_AR
     model = spec.compile()
     targets = (donning.exo_angles[0], donning.exo_angles[0] + donning.exo_angles[1])
     donning = dataclasses.replace(donning, human_angles=_donning_angles(model, name, segments, targets))
-    close_cuffs(spec, exo, layouts, donning)
+    if strapped:
+        close_cuffs(spec, exo, layouts, donning)
+    else:
+        spec.add_key(name="donning", qpos=list(_donning_qpos(model, donning)))
     return spec, exo, segments, donning
 
 
 def write_muscle_model(path: pathlib.Path, name: str, cuffs: CuffConfig = CuffConfig(), donning_rad=None,
-                       armature=EXO_ARMATURE_KG_M2):
+                       armature=EXO_ARMATURE_KG_M2, strapped: bool = True):
     """Write the coupled model FILE.xml and FILE.controller.xml (the exoskeleton and the model's
     segments lumped on the device's links: what the controller knows), which FILE.xml names.
     Returns (exo links, segments, highest frequency rad/s, donning)."""
     spec, exo, segments, donning = build_muscle_spec(name, cuffs, donning_rad if donning_rad is not None else (0.0, 0.0),
-                                                     armature)
+                                                     armature, strapped)
     path = pathlib.Path(path)
     nominal_path = path.with_name(path.stem + ".controller.xml")
     spec.add_text(name="exosim_controller_model", data=nominal_path.name)

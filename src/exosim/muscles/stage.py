@@ -21,7 +21,8 @@ torque there, and reported.
 
 After the step (`account`): the sums of the metrics (exosim.muscles.metrics_from_sums): effort
 sum a^2, the metabolic power of Umberger, Gerritsen & Martin 2003 (`metabolic_power`), the
-co-contraction index per joint, the force each human joint transmits (MuJoCo's force sensor at
+co-contraction index per joint (2 min(flexor, extensor torque) / their sum, of the muscles' active
+torques: what EMG measures, not their passive tension), the force each human joint transmits (MuJoCo's force sensor at
 the joint's centre), the residual; and the traces.
 """
 
@@ -162,6 +163,37 @@ def reflex(k, e, i, length, velocity):
     return mf[i, MUSCLE_FLOAT.reflex_gain] * depth if depth > 0.0 else 0.0
 
 
+@numba.njit(cache=True, nogil=True)
+def solve_activations(moment, gain, bias, want, lo, hi, res, chol, hess, grad, index):
+    """The static optimisation of the module doc with MuJoCo's mju_boxQP: activations `res` (its
+    warm start on entry) in [lo, hi] for the torque `want` (ndof,) at the joints where it is not
+    NaN; moment (ndof, nm), gain, bias (nm,) as MuJoCo's muscle model gives them at this state;
+    chol (nm (nm + 7)), hess (nm^2), grad (nm), index (nm, int32) work arrays. False if the
+    solver failed. H = 2 (W sum_j c_j c_j^T + I), grad = 2 W sum_j c_j (passive_j - want_j),
+    c_ji = A_ji g_i."""
+    nm, ndof = gain.shape[0], moment.shape[0]
+    for x in range(nm * nm):
+        hess[x] = 0.0
+    for i in range(nm):
+        hess[i * nm + i] = 2.0
+        grad[i] = 0.0
+    for j in range(ndof):
+        if math.isnan(want[j]):
+            continue
+        passive = 0.0
+        for i in range(nm):
+            passive += moment[j, i] * bias[i]
+        offset = passive - want[j]
+        for i in range(nm):
+            ci = moment[j, i] * gain[i]
+            grad[i] += 2.0 * TORQUE_WEIGHT * ci * offset
+            for c in range(nm):
+                hess[i * nm + c] += 2.0 * TORQUE_WEIGHT * ci * moment[j, c] * gain[c]
+    rank = mju_boxQP(res.ctypes.data, chol.ctypes.data, index.ctypes.data, hess.ctypes.data, grad.ctypes.data, nm,
+                     lo.ctypes.data, hi.ctypes.data)
+    return rank >= 0
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def drive(k, e, w, mt, dt):
     """The muscles' excitations for the wanted torque w.tau_human; the residual at the joints the
@@ -180,27 +212,11 @@ def drive(k, e, w, mt, dt):
         mt.hi[i] = next_activation(mf, i, mf[i, MUSCLE_FLOAT.ctrl_hi], act, dt)
         mt.res[i] = min(max(act, mt.lo[i]), mt.hi[i])  # the warm start: where the activation is
         mt.reflex[i] = reflex(k, e, i, length, velocity)
-    # the QP: H = 2 (W sum_j c_j c_j^T + I), grad = 2 W sum_j c_j (passive_j - want_j), c_ji = A_ji g_i
-    for x in range(nm * nm):
-        mt.hess[x] = 0.0
-    for i in range(nm):
-        mt.hess[i * nm + i] = 2.0
-        mt.grad[i] = 0.0
+    want = mt.tau_muscle  # this tick's wanted torque at the joints the muscles drive (NaN: not driven)
     for j in range(ndof):
-        if e.ji[j, JOINT_INT.muscle_driven] == 0:
-            continue
-        passive = 0.0
-        for i in range(nm):
-            passive += mt.moment[j, i] * mt.bias[i]
-        offset = passive - w.tau_human[j]
-        for i in range(nm):
-            ci = mt.moment[j, i] * mt.gain[i]
-            mt.grad[i] += 2.0 * TORQUE_WEIGHT * ci * offset
-            for c in range(nm):
-                mt.hess[i * nm + c] += 2.0 * TORQUE_WEIGHT * ci * mt.moment[j, c] * mt.gain[c]
-    rank = mju_boxQP(mt.res.ctypes.data, mt.chol.ctypes.data, mt.index.ctypes.data, mt.hess.ctypes.data,
-                     mt.grad.ctypes.data, nm, mt.lo.ctypes.data, mt.hi.ctypes.data)
-    if rank < 0:
+        want[j] = w.tau_human[j] if e.ji[j, JOINT_INT.muscle_driven] != 0 else math.nan
+    if not solve_activations(mt.moment, mt.gain, mt.bias, want, mt.lo, mt.hi, mt.res, mt.chol, mt.hess, mt.grad,
+                             mt.index):
         e.muscle_sum[MUSCLE_SUM.qp_failures] += 1.0
         for i in range(nm):
             mt.res[i] = min(max(e.act[e.mi[i, MUSCLE_INT.act]], mt.lo[i]), mt.hi[i])
@@ -210,12 +226,11 @@ def drive(k, e, w, mt, dt):
         u = min(max(u + mt.reflex[i], mf[i, MUSCLE_FLOAT.ctrl_lo]), mf[i, MUSCLE_FLOAT.ctrl_hi])
         mt.excitation[i] = u
         e.ctrl[e.mi[i, MUSCLE_INT.actuator]] = u
-    for j in range(ndof):  # what the muscles make at the new activations, and what they do not
+    for j in range(ndof):  # what the muscles will make at the new activations; the rest where they cannot
         tau = 0.0
         for i in range(nm):
             tau += mt.moment[j, i] * (mt.gain[i] * next_activation(mf, i, mt.excitation[i],
                                                                     e.act[e.mi[i, MUSCLE_INT.act]], dt) + mt.bias[i])
-        mt.tau_muscle[j] = tau
         mt.residual[j] = w.tau_human[j] - tau
         e.qfrc[e.ji[j, JOINT_INT.human_dof]] = 0.0 if e.ji[j, JOINT_INT.muscle_driven] != 0 else mt.residual[j]
 
@@ -271,14 +286,18 @@ def account(e, w, mt, kt, rec, stopped, dt):
         if rec:
             e.muscle_traces[kt, i] = act
     column = e.ep[EPISODE_INT.muscle_trace]
-    for j in range(w.q.shape[0]):
-        flex, ext = 0.0, 0.0
+    for j in range(w.q.shape[0]):  # MuJoCo's muscle forces of this step: their torque, what is missing
+        flex, ext, tau_muscle = 0.0, 0.0, 0.0
         for i in range(nm):
-            tau = mt.moment[j, i] * e.actuator_force[e.mi[i, MUSCLE_INT.actuator]]
-            if tau > 0.0:
-                flex += tau
+            a_id = e.mi[i, MUSCLE_INT.actuator]
+            tau_muscle += mt.moment[j, i] * e.actuator_force[a_id]
+            active = mt.moment[j, i] * mt.gain[i] * e.act[e.mi[i, MUSCLE_INT.act]]  # as EMG sees it
+            if active > 0.0:
+                flex += active
             else:
-                ext -= tau
+                ext -= active
+        mt.tau_muscle[j] = tau_muscle
+        mt.residual[j] = w.tau_human[j] - tau_muscle
         cci = 2.0 * min(flex, ext) / (flex + ext) if flex + ext > 1e-9 else 0.0
         adr = e.ji[j, JOINT_INT.reaction_adr]
         reaction = 0.0

@@ -1,0 +1,246 @@
+"""#20: a muscle-driven person (MyoSuite's elbow model) strapped to the exoskeleton."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+from exosim.arm import load_arm
+from exosim.controllers import ControllerConfig, ControllerKind, resolve
+from exosim.humans import HumanConfig
+from exosim.muscles import muscle_driven, pack_muscles
+from exosim.muscles.stage import MUSCLE_FLOAT, TORQUE_WEIGHT, excitation_for, next_activation, solve_activations
+from exosim.safety import SafetyConfig
+from exosim.scenarios import paper_scenario
+from exosim.simulate import Episode, simulate
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+EXOSIM = [sys.executable, "-m", "exosim.cli"]
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    """The strapped and the unstrapped myoelbow models, written by the CLI as a user would."""
+    d = tmp_path_factory.mktemp("myo")
+    for name, extra in (("strapped", []), ("alone", ["--unstrapped"])):
+        r = subprocess.run(EXOSIM + ["model", "--human", "myoelbow", "-o", str(d / f"{name}.xml")] + extra,
+                           capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 0, r.stderr
+        assert "warning" not in r.stderr.lower() and "conflict" not in r.stderr.lower(), r.stderr
+    return {"strapped": d / "strapped.xml", "alone": d / "alone.xml"}
+
+
+@pytest.fixture(scope="module")
+def arm(models):
+    return load_arm(models["strapped"])
+
+
+def test_the_model_reloads_with_its_muscles_cuffs_and_sensors(arm, models):
+    m = arm.model
+    assert len(arm.muscles) == 6 and arm.human_joints is not None
+    assert [c.name for c in arm.cuffs] == ["upper_arm_cuff", "forearm_cuff"]
+    assert np.all(arm.reaction_sensors >= 0)
+    assert m.opt.timestep == 0.001
+    assert all(m.actuator_actearly[a] for a in arm.muscles)
+    # MyoSuite's elbow model: the shoulder has only two-joint muscles, the elbow its own
+    assert muscle_driven(arm).tolist() == [False, True]
+    # the cuffs are closed force-free at donning: the springs at their rest length there
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("donning").id)
+    mujoco.mj_forward(m, d)
+    strap = [t for t in range(m.ntendon) if "cuff" in (m.tendon(t).name or "")]
+    assert len(strap) == 14
+    assert np.max(np.abs(d.ten_length[strap] - m.tendon_lengthspring[strap, 0])) < 1e-5
+    # the written file stands on its own: the nominal model it names, the meshes by absolute path
+    assert arm.controller_model_path.exists()
+    assert load_arm(models["alone"]).cuffs == ()
+
+
+def test_without_the_extra_the_command_names_it(tmp_path):
+    """No myo-sim installed: --human myoelbow says which extra to install, exit 2."""
+    code = ("import sys, runpy; sys.modules['myo_sim'] = None; sys.argv = ['exosim', 'model', '--human', 'myoelbow', "
+            f"'-o', {str(tmp_path / 'x.xml')!r}]; runpy.run_module('exosim.cli', run_name='__main__')")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2
+    assert "'muscle' extra" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x.xml").exists()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--human", "myoarm"], "one of myoelbow"),
+    (["--human", "myoelbow", "--height", "1.8"], "--height is refused"),
+    (["--human", "myoelbow", "--dof", "3"], "--dof must be 2"),
+    (["--unstrapped", "--height", "1.8", "--mass", "80"], "give --human myoelbow"),
+])
+def test_bad_model_options(tmp_path, argv, needle):
+    r = subprocess.run(EXOSIM + ["model", "-o", str(tmp_path / "x.xml")] + argv, capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and needle in r.stderr, r.stderr
+
+
+def _state(arm, rng):
+    """A random state of the person's arm, MuJoCo's muscle model evaluated there."""
+    m, d = arm.model, mujoco.MjData(arm.model)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("donning").id)
+    lo, hi = m.jnt_range[arm.human_joints.joint].T
+    d.qpos[arm.human_joints.qpos] = rng.uniform(lo + 0.1, np.minimum(hi, lo + 2.0) - 0.1)
+    d.qvel[arm.human_joints.dof] = rng.uniform(-2.0, 2.0, arm.ndof)
+    mujoco.mj_forward(m, d)
+    dense = np.zeros((m.nu, m.nv))
+    mujoco.mju_sparse2dense(dense, d.actuator_moment, d.moment_rownnz, d.moment_rowadr, d.moment_colind)
+    moment = np.ascontiguousarray(dense[list(arm.muscles)][:, arm.human_joints.dof].T)
+    gain = np.array([mujoco.mju_muscleGain(d.actuator_length[a], d.actuator_velocity[a], m.actuator_lengthrange[a],
+                                           m.actuator_acc0[a], m.actuator_gainprm[a, :9]) for a in arm.muscles])
+    bias = np.array([mujoco.mju_muscleBias(d.actuator_length[a], m.actuator_lengthrange[a], m.actuator_acc0[a],
+                                           m.actuator_biasprm[a, :9]) for a in arm.muscles])
+    return moment, gain, bias
+
+
+def test_static_optimisation_equals_a_reference_solver(arm):
+    """The stage's boxQP solution equals scipy's lsq_linear on the same matrices (1e-6)."""
+    rng = np.random.default_rng(7)
+    pack = pack_muscles(arm, HumanConfig(), 0.001)
+    nm = len(arm.muscles)
+    worst = 0.0
+    for _ in range(40):
+        moment, gain, bias = _state(arm, rng)
+        act = rng.uniform(0.0, 1.0, nm)
+        lo = np.array([next_activation(pack.floats, i, pack.floats[i, MUSCLE_FLOAT.ctrl_lo], act[i], 0.001) for i in range(nm)])
+        hi = np.array([next_activation(pack.floats, i, 1.0, act[i], 0.001) for i in range(nm)])
+        want = np.array([math.nan, rng.uniform(-20.0, 20.0)])
+        res = np.clip(act, lo, hi)
+        ok = solve_activations(moment, gain, bias, want, lo, hi, res, np.zeros(nm * (nm + 7)), np.zeros(nm * nm),
+                               np.zeros(nm), np.zeros(nm, dtype=np.int32))
+        assert ok
+        c = moment[1] * gain
+        a_mat = np.vstack([math.sqrt(TORQUE_WEIGHT) * c[None], np.eye(nm)])
+        b = np.concatenate([[math.sqrt(TORQUE_WEIGHT) * (want[1] - moment[1] @ bias)], np.zeros(nm)])
+        ref = lsq_linear(a_mat, b, bounds=(lo, hi), method="bvls", tol=1e-15).x
+        worst = max(worst, float(np.max(np.abs(res - ref))))
+    assert worst < 1e-6, worst
+
+
+def test_the_activation_inverse_is_mujocos_dynamics(arm):
+    """next_activation is MuJoCo's muscle activation dynamics over one Euler tick; excitation_for inverts it."""
+    rng = np.random.default_rng(3)
+    m = arm.model
+    pack = pack_muscles(arm, HumanConfig(), 0.001)
+    for i, a in enumerate(arm.muscles):
+        for ctrl, act in rng.uniform(0.0, 1.0, (20, 2)):
+            expected = act + 0.001 * mujoco.mju_muscleDynamics(ctrl, act, m.actuator_dynprm[a, :3])
+            assert next_activation(pack.floats, i, ctrl, act, 0.001) == pytest.approx(expected, abs=1e-15)
+            target = next_activation(pack.floats, i, ctrl, act, 0.001)
+            assert excitation_for(pack.floats, i, target, act, 0.001) == pytest.approx(ctrl, abs=1e-9)
+
+
+def _episode(arm, human=HumanConfig(), kind=ControllerKind.HAIPC, scenario="isotonic", duration=20.0, name="e",
+             controller=None, safety="monitor"):
+    sc = dataclasses.replace(paper_scenario(scenario, 2), duration_s=duration)
+    return Episode(arm, sc, controller or ControllerConfig(kind=kind), name, SafetyConfig(mode=safety), human=human)
+
+
+def test_a_healthy_person_gets_the_torque_they_want(arm):
+    """Outside the torque steps the muscles deliver the wanted elbow torque within 0.05 Nm RMS (MuJoCo's
+    own muscle forces of each step, against the person's torque); the shoulder's (no muscle of its
+    own) is the applied residual."""
+    r = simulate([_episode(arm)])
+    assert not r.diverged[0]
+    tr, t = r.traces, r.time_s
+    col = r.traces["muscle_residual"][0]
+    edges = [w for win in paper_scenario("isotonic", 2).human_torque for w in (win.start_s, win.end_s)]
+    away = np.all([np.abs(t - e) > 0.1 for e in edges], axis=0) & (t > 0.1)
+    rms = math.sqrt(np.mean(col[away, 1] ** 2))
+    assert rms < 0.05, rms
+    assert np.max(np.abs(tr["tau_muscle"][0][away, 1] + col[away, 1] - tr["tau_human"][0][away, 1])) < 1e-9
+    assert r.metrics["muscle_residual_nm"][0, 0] > 1.0  # the shoulder: arm26 has no deltoid
+    assert 0.0 < r.metrics["muscle_effort"][0] < 6.0 and r.metrics["metabolic_proxy_w"][0] > 0.0
+
+
+def test_weakness_costs_activation_and_saturation_shows_in_the_residual(arm):
+    """Weakness scales the muscles' peak force, not the wanted torque: the same push costs a weaker
+    person more activation, until the muscles saturate and the residual shows it."""
+    persons = [HumanConfig(), HumanConfig(weakness=0.5), HumanConfig(weakness=0.02)]
+    r = simulate([_episode(arm, h, duration=10.0, name=f"w{h.weakness}") for h in persons], record=False)
+    effort, residual = r.metrics["muscle_effort"], r.metrics["muscle_residual_nm"][:, 1]
+    assert effort[0] < effort[1] < effort[2]
+    assert residual[0] < 0.05 and residual[1] < 0.05 and residual[2] > 0.5
+    assert np.allclose(r.metrics["human_effort_rms_nm"][0], r.metrics["human_effort_rms_nm"][1])
+
+
+def test_spasticity_fires_in_the_stretched_muscles_only(arm):
+    """The stretch reflex excites the spastic group's muscles (flexors at the elbow) past their
+    threshold length, at spinal latency; a healthy person's reflex is silent."""
+    spastic = HumanConfig(spasticity_reflex_stiffness_nm_per_rad=5.0, spasticity_threshold_angle_deg=(0.0, 60.0))
+    pack = pack_muscles(arm, spastic, 0.001)
+    names = [n.removeprefix("human_") for n in pack.names]
+    fires = {n for n, j in zip(names, pack.ints[:, 2]) if j >= 0}
+    assert fires == {"BIClong", "BICshort", "BRA"} and pack.reflex_delay == 30
+    r = simulate([_episode(arm, spastic, duration=6.0, name="s"), _episode(arm, duration=6.0, name="h")])
+    from exosim.muscles.stage import MUSCLE_SUM
+    assert r.metrics["co_contraction_index"][0, 1] > r.metrics["co_contraction_index"][1, 1]
+
+
+def test_batch_equals_single_bit_for_bit(arm):
+    eps = [_episode(arm, h, duration=3.0, name=n, kind=k) for n, h, k in (
+        ("healthy", HumanConfig(model="volitional"), ControllerKind.HAIPC),
+        ("weak", HumanConfig(weakness=0.4), ControllerKind.HIPC),
+        ("spastic", HumanConfig(spasticity_reflex_stiffness_nm_per_rad=8.0), ControllerKind.HIPC_SW))]
+    together = simulate(eps, nthread=2)
+    for i, e in enumerate(eps):
+        alone = simulate([e], nthread=1)
+        for key, v in together.metrics.items():
+            assert np.array_equal(v[i], alone.metrics[key][0], equal_nan=True), key
+        for key, v in together.traces.items():
+            assert np.array_equal(v[i], alone.traces[key][0], equal_nan=True), key
+    again = simulate(eps, nthread=2)
+    for key, v in together.metrics.items():
+        assert np.array_equal(v, again.metrics[key], equal_nan=True), key
+
+
+def test_motors_off_the_arm_stays_in_range(arm):
+    """The exoskeleton worn unpowered: the person, relaxed, falls with it to hanging; every joint stays
+    in its range (MuJoCo's joint limits are soft: the falling arm presses up to 0.1 rad into a stop)
+    and the episode runs to the end."""
+    spec = resolve(str(ROOT / "experiments" / "unpowered.py") + ":Unpowered")
+    r = simulate([_episode(arm, controller=spec.config_type(), duration=5.0, safety="off")])
+    assert not r.diverged[0]
+    q = r.qpos_traces[0]
+    m = arm.model
+    for j in range(m.njnt):
+        if m.jnt_limited[j]:
+            lo, hi = m.jnt_range[j]
+            x = q[:, m.jnt_qposadr[j]]
+            assert np.all(x > lo - 0.1) and np.all(x < hi + 0.1), m.joint(j).name
+            assert lo - 0.02 < x[-1] < hi + 0.02, m.joint(j).name  # at rest: inside, or on its stop
+    assert r.metrics["muscle_residual_nm"][0, 1] < 0.05
+
+
+def test_run_json_has_the_muscle_metrics(models):
+    r = subprocess.run(EXOSIM + ["run", "--model", str(models["strapped"]), "--scenario", "isotonic", "--controller",
+                                 "haipc", "--json", "--set", "scenario.duration_s=2.0"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    entry = json.loads(r.stdout)["scenarios"]["isotonic"]["haipc"]
+    for key in ("muscle_effort", "metabolic_proxy_w"):
+        assert isinstance(entry[key], float) and entry[key] > 0
+    for key in ("co_contraction_index", "joint_reaction_force_n", "muscle_residual_nm", "cuff_force_rms_n"):
+        assert len(entry[key]) == 2
+    assert entry["joint_reaction_force_n"][1] > 10.0  # at least the forearm's weight and the muscles' pull
+
+
+def test_a_person_alone_carries_their_arm(models):
+    """Unstrapped, with own_weight = 1, the person holds their own arm up against gravity."""
+    arm = load_arm(models["alone"])
+    h = HumanConfig(own_weight=1.0)
+    r = simulate([_episode(arm, h, duration=3.0, safety="off"), _episode(arm, HumanConfig(), duration=3.0, safety="off")])
+    qh = r.traces["q_human"]
+    assert abs(qh[0][-1, 0] - qh[0][0, 0]) < 0.05  # held
+    assert qh[1][-1, 0] < qh[1][0, 0] - 0.5  # dropped
