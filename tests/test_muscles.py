@@ -244,3 +244,26 @@ def test_a_person_alone_carries_their_arm(models):
     qh = r.traces["q_human"]
     assert abs(qh[0][-1, 0] - qh[0][0, 0]) < 0.05  # held
     assert qh[1][-1, 0] < qh[1][0, 0] - 0.5  # dropped
+
+
+def test_the_recording_shows_the_muscles(arm, tmp_path):
+    """A recording of a muscle-driven episode: the muscle signals per joint, each muscle's activation
+    (equal to the loop's, bit for bit), and the muscles' paths in the 3D view, coloured."""
+    from rerun.chunk import RrdReader
+
+    from exosim.recording import MUSCLE_SIGNALS, signals_of, write_recording
+    ep = _episode(arm, duration=0.5)
+    result = simulate([ep])
+    path = write_recording(result, 0, ep, tmp_path / "m.rrd")
+    assert set(MUSCLE_SIGNALS) <= set(signals_of(ep))
+    store = RrdReader(str(path)).store()
+    rows = []
+    for chunk in store.stream().filter(content="/signals/muscle_activation", has_timeline="sim_time",
+                                       components="Scalars:scalars"):
+        batch = chunk.to_record_batch()
+        rows.append(np.asarray(batch.column("Scalars:scalars").flatten().to_numpy()).reshape(len(batch), -1))
+    act = np.concatenate(rows)
+    assert act.shape == (500, 6)
+    np.testing.assert_array_equal(act, result.muscle_traces[0][:, :6])
+    strips = list(store.stream().filter(content="/arm/muscles", components="LineStrips3D:colors"))
+    assert strips, "no muscle paths in the 3D view"

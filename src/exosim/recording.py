@@ -25,6 +25,12 @@ nanoseconds, one row per 1 ms tick), the signals the episode has (`signals_of`):
   /signals/q_human                the person's own joint angles, rad
   /signals/cuff_force             per cuff, the magnitude of the force its strap transmits, N
   /signals/cuff_parasitic_force   per cuff, its component along the segment, N
+  a muscle-driven person (exosim.muscles)
+  /signals/tau_muscle             the muscles' torque at the person's joints (MuJoCo's forces), Nm
+  /signals/muscle_residual        the person's wanted torque the muscles did not make, Nm
+  /signals/joint_reaction         the force each human joint transmits, N
+  /signals/co_contraction         the co-contraction index of the muscles' active torques
+  /signals/muscle_activation      per muscle, its activation (0-1)
 
 Each is a multi-series entity with one series per joint (per cuff), named by signal and joint
 ("q shoulder", "tau_hat elbow", ...), in the signal family's fixed colour (joints in shades of
@@ -34,7 +40,9 @@ HIPC_SW's phase timeline is its own series, supervisor breaches, a protective st
 /run/metrics, /run/parameters and /run/units are Markdown documents, each its own tab. /arm is the
 arm built from the loaded model's own geoms, drawn solid, its body poses at 100 Hz, so a
 swapped-in model shows itself (a coupled model: the device's links and the person's segments in
-their own colours, the cuffs, and each cuff's force as an arrow, /arm/cuff_forces, 5 mm per N);
+their own colours, the cuffs, and each cuff's force as an arrow, /arm/cuff_forces, 5 mm per N; a
+muscle-driven person's muscles as their MuJoCo paths, /arm/muscles, blue at rest to red at full
+activation);
 the camera is set to hold the arm's whole reach. A default layout (the 3D arm and the documents
 beside time-series panels arranged like the paper's figures, and for a coupled model a tab of the
 person's and the straps' panels) is saved into the file.
@@ -95,17 +103,25 @@ SIGNALS = {  # entity -> Signal, in the order of the module doc
     "tau_motor": Signal("tau_motor", "Nm", "tau_motor", (23, 190, 207)),
     "motor_current": Signal("motor_current", "A", "i", (148, 103, 189)),
     "transmission_deflection": Signal("transmission_deflection", "mrad", "rotor - link", (140, 86, 75), 1000.0),
+    "tau_muscle": Signal("tau_muscle", "Nm", "tau_muscle", (214, 39, 40)),
+    "muscle_residual": Signal("muscle_residual", "Nm", "residual", (127, 127, 127)),
+    "joint_reaction": Signal("joint_reaction", "N", "F_joint", (140, 86, 75)),
+    "co_contraction": Signal("co_contraction", "index (0-1)", "CCI", (148, 103, 189)),
 }
 CONTROLLER_SIGNALS = ("tau_pd", "tau_impedance", "impedance_damping", "impedance_stiffness", "switch_state")
 COUPLED_SIGNALS = ("tau_strap", "tau_interaction", "q_human")
 DRIVE_SIGNALS = ("tau_motor", "motor_current", "transmission_deflection")  # a model with a drive train (exosim.drive)
+MUSCLE_SIGNALS = ("tau_muscle", "muscle_residual", "joint_reaction", "co_contraction")  # a muscle-driven person
+MUSCLE_REST, MUSCLE_ACTIVE = np.array([70.0, 110.0, 220.0]), np.array([235.0, 30.0, 30.0])
+"""A muscle's colour in the 3D view, from at rest (activation 0) to fully active (1)."""
 CUFF_SIGNALS = {"cuff_force": ("F", (214, 39, 40)), "cuff_parasitic_force": ("F_along", (255, 127, 14))}
 STABILITY_TEXT = {STABLE: "holds", UNSTABLE: "violated", NO_IMPEDANCE: "no impedance"}
 
 
 def signals_of(episode: Episode) -> list[str]:
     """The signal entities an episode has: the platform's, its controller's (HIPC_SW's phase only
-    for HIPC_SW), a coupled model's, a drive's."""
+    for HIPC_SW), a coupled model's, a drive's, a muscle-driven person's (per joint; the muscles'
+    activations are their own entity)."""
     from exosim.controllers import spec_of
     spec = spec_of(episode.controller)
     out = []
@@ -115,6 +131,8 @@ def signals_of(episode: Episode) -> list[str]:
         if name in COUPLED_SIGNALS and episode.arm.human_joints is None:
             continue
         if name in DRIVE_SIGNALS and episode.arm.drive is None:
+            continue
+        if name in MUSCLE_SIGNALS and not episode.arm.muscles:
             continue
         out.append(name)
     return out
@@ -205,6 +223,22 @@ def body_poses(model: mujoco.MjModel, qpos: np.ndarray):
     return xpos, xquat, site_xpos, site_xmat
 
 
+def muscle_paths(model: mujoco.MjModel, qpos: np.ndarray, tendons) -> list[list[np.ndarray]]:
+    """Per frame of qpos (nframe, nq), each tendon's path (its wrap points, world frame) from
+    MuJoCo's own tendon computation."""
+    d = mujoco.MjData(model)
+    out = []
+    for qf in qpos:
+        d.qpos[:] = qf[:model.nq]
+        mujoco.mj_kinematics(model, d)
+        mujoco.mj_comPos(model, d)
+        mujoco.mj_tendon(model, d)
+        points = d.wrap_xpos.reshape(-1, 3)
+        out.append([points[d.ten_wrapadr[t]:d.ten_wrapadr[t] + d.ten_wrapnum[t]][d.wrap_obj.reshape(-1)[
+            d.ten_wrapadr[t]:d.ten_wrapadr[t] + d.ten_wrapnum[t]] != -2].copy() for t in tendons])
+    return out
+
+
 def _reach(model: mujoco.MjModel) -> float:
     """The radius about the origin that holds every geom at every pose: the distance to the origin
     of each body's geoms at the rest pose (an arm turns about the origin) plus their bounds."""
@@ -244,6 +278,14 @@ def blueprint(episode: Episode, signals) -> rrb.Blueprint:
                              ts("cuff force and its part along the segment, N", "cuff_force", "cuff_parasitic_force"),
                              ts("the person's torque, Nm", "tau_human_applied"),
                              grid_columns=2, name="the person and the straps"))
+    if episode.arm.muscles:
+        tabs.append(rrb.Grid(ts("the person's torque and what the muscles made, Nm", "tau_human_applied", "tau_muscle",
+                                "muscle_residual"),
+                             rrb.TimeSeriesView(name="muscle activations", origin="/signals",
+                                                contents=["/signals/muscle_activation"]),
+                             ts("co-contraction index (active torques)", "co_contraction"),
+                             ts("force each joint transmits, N", "joint_reaction"),
+                             grid_columns=2, name="the muscles"))
     if episode.arm.drive is not None:
         tabs.append(rrb.Grid(ts("torque commanded and delivered by the motor (after the current loop), Nm",
                                 "tau_control", "tau_motor"),
@@ -269,7 +311,8 @@ def _markdown_table(header, rows) -> str:
 
 
 def _unit_of_metric(key: str) -> str:
-    for suffix, unit in (("_deg", "deg"), ("_nm", "Nm"), ("_n", "N"), ("_fraction", "share of ticks"), ("_s", "s")):
+    for suffix, unit in (("_deg", "deg"), ("_nm", "Nm"), ("_n", "N"), ("_fraction", "share of ticks"), ("_s", "s"),
+                         ("_w", "W"), ("muscle_effort", "sum of a^2"), ("_index", "0-1")):
         if key.endswith(suffix):
             return unit
     return ""
@@ -319,6 +362,16 @@ class Recorder:
         for name, (label, color) in CUFF_SIGNALS.items():
             if cuffs:
                 rec.log(f"/signals/{name}", _series(label, color, cuffs), static=True)
+        arm = episode.arm
+        self.muscle_names = [arm.model.actuator(a).name.removeprefix("human_") for a in arm.muscles]
+        self.tendons = [int(arm.model.actuator_trnid[a, 0]) for a in arm.muscles]
+        if self.muscle_names:
+            rec.log("/signals/muscle_activation", _series("a", (214, 39, 40), self.muscle_names), static=True)
+            rec.log("/run/units", rr.TextDocument(
+                "# Signals and units\n\n" + _markdown_table(("entity", "unit", "series"), rows + [
+                    ("`/signals/muscle_activation`", "0-1", ", ".join(f"a {n}" for n in self.muscle_names)),
+                    ("`/arm/muscles`", "colour: activation", ", ".join(self.muscle_names))]),
+                media_type="text/markdown"), static=True)
         # the arm: static geoms under their (flat) body entities; body poses arrive with the traces
         for g in range(model.ngeom):
             shape = _geom_archetype(model, g)
@@ -333,10 +386,11 @@ class Recorder:
     def _times(self, k):
         return [rr.TimeColumn(TIMELINE, duration=(np.asarray(k, dtype=np.int64) * self.ns_per_tick).astype("timedelta64[ns]"))]
 
-    def add(self, traces: dict, k0: int, qpos: np.ndarray | None = None, cuff: np.ndarray | None = None) -> None:
+    def add(self, traces: dict, k0: int, qpos: np.ndarray | None = None, cuff: np.ndarray | None = None,
+            muscles: np.ndarray | None = None) -> None:
         """The episode's ticks [k0, k0 + n): traces name -> (n, ndof); qpos (n, nq) every joint's
-        angle; cuff (n, ncuff_max, 6) the straps' force and torque. Rows after a divergence (NaN)
-        end the recording's data."""
+        angle; cuff (n, ncuff_max, 6) the straps' force and torque; muscles (n, nmuscle_max) a
+        muscle-driven person's activations. Rows after a divergence (NaN) end the recording's data."""
         if self.valid < k0:  # the episode had already ended
             return
         q = traces["q"]
@@ -395,6 +449,17 @@ class Recorder:
             rec.send_columns("/arm/cuff_forces", indexes=self._times(ticks[rows]),
                              columns=rr.Arrows3D.columns(origins=site_xpos[:, sites].reshape(-1, 3),
                                                          vectors=vectors.reshape(-1, 3)).partition([len(cuffs)] * len(rows)))
+        if self.muscle_names and muscles is not None:
+            act = muscles[:n, :len(self.muscle_names)]
+            rec.send_columns("/signals/muscle_activation", indexes=self._times(ticks),
+                             columns=rr.Scalars.columns(scalars=act))
+            # the muscles in the 3D view, their colour their activation, at the body poses' 100 Hz
+            paths = muscle_paths(model, poses, self.tendons)
+            for row, strips in zip(rows, paths):
+                shade = np.clip(act[row], 0.0, 1.0)[:, None]
+                colors = (MUSCLE_REST + shade * (MUSCLE_ACTIVE - MUSCLE_REST)).astype(np.uint8)
+                rec.set_time(TIMELINE, duration=np.timedelta64(int(ticks[row]) * self.ns_per_tick, "ns"))
+                rec.log("/arm/muscles", rr.LineStrips3D(strips, colors=colors, radii=0.004, labels=self.muscle_names))
         self.valid = k0 + n
 
     def _condition_events(self, traces, k0, n) -> None:
@@ -439,7 +504,8 @@ class Recorder:
                   "safety": _jsonable(dataclasses.asdict(episode.safety)),
                   "controller": _jsonable(dataclasses.asdict(episode.controller)),
                   "scenario": _jsonable(dataclasses.asdict(episode.scenario))}
-        metrics = {k: dict(zip(joints, map(float, v[i]))) for k, v in result.metrics.items()}
+        metrics = {k: float(v[i]) if np.ndim(v[i]) == 0 else dict(zip(joints, map(float, v[i])))
+                   for k, v in result.metrics.items()}
         metrics["diverged"] = bool(result.diverged[i])
         metrics["diverged_time_s"] = None if not result.diverged[i] else float(result.diverged_time_s[i])
         metrics["diverged_reason"] = result.diverged_reason[i] or None
@@ -473,8 +539,10 @@ class Recorder:
 
 def _metrics_markdown(result: BatchResult, i: int, joints, metrics: dict) -> str:
     """The episode's metrics per joint with units, its cuffs' and its outcome, as Markdown."""
-    rows = [(key, _unit_of_metric(key), *(f"{v:.4g}" for v in values[i])) for key, values in result.metrics.items()
-            if not np.all(np.isnan(values[i]))]
+    rows = [(key, _unit_of_metric(key), *(f"{v:.4g}" for v in np.broadcast_to(values[i], (len(joints),))))
+            for key, values in result.metrics.items() if not np.all(np.isnan(values[i])) and np.ndim(values[i])]
+    rows += [(key, _unit_of_metric(key), f"{values[i]:.4g} (the person)", *[""] * (len(joints) - 1))
+             for key, values in result.metrics.items() if np.ndim(values[i]) == 0 and not np.isnan(values[i])]
     text = f"# {result.names[i]}\n\n" + _markdown_table(("metric", "unit", *joints), rows)
     cuffs = result.cuffs[i] if result.cuffs else ()
     if cuffs:
@@ -507,7 +575,8 @@ def write_recording(result: BatchResult, i: int, episode: Episode, path: pathlib
     recorder = Recorder(episode, path, result.joint_names, result.dt)
     recorder.add({k: v[i] for k, v in result.traces.items()}, 0,
                  None if result.qpos_traces is None else result.qpos_traces[i],
-                 None if result.cuff_traces is None else result.cuff_traces[i])
+                 None if result.cuff_traces is None else result.cuff_traces[i],
+                 None if result.muscle_traces is None else result.muscle_traces[i])
     return recorder.finish(result, i)
 
 
@@ -531,7 +600,7 @@ def record_episodes(episodes, paths, *, nthread: int | None = None, progress=Non
             def consume(window, k0, k1):
                 for i, r in enumerate(recorders):
                     r.add({name: window.traces[i, :, :, c] for c, name in enumerate(window.signal_names)}, k0,
-                          window.qpos[i], window.cuffs[i])
+                          window.qpos[i], window.cuffs[i], window.muscles[i])
             batch.stream(consume, progress)
             result = batch.result()
         for i, r in enumerate(recorders):

@@ -123,6 +123,7 @@ class BatchResult:
     cuff_traces: np.ndarray | None = None  # (nbatch, nstep, ncuff, 6) force, torque in the cuff frame;
                                            # ncuff: the batch's most cuffs (at least 1)
     qpos_traces: np.ndarray | None = None  # (nbatch, nstep, nq) every joint's angle, if recorded
+    muscle_traces: np.ndarray | None = None  # (nbatch, nstep, nmuscle_max) a muscle-driven person's activations
 
 
 @numba.njit(cache=True, nogil=True)
@@ -164,13 +165,15 @@ class TraceWindow:
     """The ticks [k0, k1) of every episode's traces, as `Batch.stream` hands them over.
 
     Attributes: signal_names; traces (nbatch, k1 - k0, ndof, nsig); qpos (nbatch, k1 - k0, nq_max);
-    cuffs (nbatch, k1 - k0, ncuff, 6): views, valid only during the call.
+    cuffs (nbatch, k1 - k0, ncuff, 6); muscles (nbatch, k1 - k0, nmuscle_max) a muscle-driven
+    person's activations: views, valid only during the call.
     """
 
     signal_names: tuple[str, ...]
     traces: np.ndarray
     qpos: np.ndarray
     cuffs: np.ndarray
+    muscles: np.ndarray
 
 
 class Batch:
@@ -251,9 +254,9 @@ class Batch:
             self.advance(k1, progress)
             n = k1 - self.trace_k0
             consume(TraceWindow(tuple(self.signal_names), out.traces[:, :n], out.qpos_traces[:, :n],
-                                out.cuff_traces[:, :n]), self.trace_k0, k1)
+                                out.cuff_traces[:, :n], out.muscle_traces[:, :n]), self.trace_k0, k1)
             self.trace_k0 = k1
-            for arr in (out.traces, out.cuff_traces, out.qpos_traces):
+            for arr in (out.traces, out.cuff_traces, out.qpos_traces, out.muscle_traces):
                 arr.fill(np.nan)
 
     def _run(self, c, k0, k1, device):
@@ -351,6 +354,7 @@ class Batch:
             cuffs=tuple(tuple(c.name for c in p.episode.arm.cuffs[:MAX_CUFFS]) for p in prepared),
             cuff_metrics=cuff_metrics_from_sums(out.cuff_sum, count, self.packed.layout.cuff_sensor[:, :, 0] >= 0),
             cuff_traces=out.cuff_traces if held else None, qpos_traces=out.qpos_traces if held else None,
+            muscle_traces=out.muscle_traces if held else None,
             names=tuple(p.episode.name for p in prepared), joint_names=prepared[0].episode.arm.joint_names,
             dt=dt, nstep=self.nstep, metrics=metrics, diverged=diverged,
             diverged_time_s=np.where(diverged, status[:, STATUS.diverged_step] * dt, np.nan),
