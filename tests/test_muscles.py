@@ -267,3 +267,15 @@ def test_the_recording_shows_the_muscles(arm, tmp_path):
     np.testing.assert_array_equal(act, result.muscle_traces[0][:, :6])
     strips = list(store.stream().filter(content="/arm/muscles", components="LineStrips3D:colors"))
     assert strips, "no muscle paths in the 3D view"
+
+
+def test_bench_reports_the_muscle_ratios():
+    """`exosim bench --json` reports the muscle-coupled loop over its open loop and over the
+    torque-driven coupled loop (figures only: speed is never asserted by a test)."""
+    r = subprocess.run(EXOSIM + ["bench", "--batch-size", "8", "--ticks", "50", "--repeats", "1", "--json"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for key in ("muscle_closed_over_open", "muscle_over_coupled"):
+        assert isinstance(out[key], float) and out[key] > 0 and len(out[f"{key}_range"]) == 2
+    assert out["muscle_batch_size"] >= 2

@@ -27,9 +27,16 @@ decide the figure:
   (g) coupled_*                      (a) and (b) again on a coupled model (`exosim model --human`:
                                     exoskeleton + human arm + cuffs, 4 joints, 2 motors), its
                                     controller on its nominal model
+  (m) muscle_*                       a coupled model with MyoSuite's elbow (`exosim model --human
+                                    myoelbow`, 6 muscles; the 'muscle' extra) on a smaller batch
+                                    (N/16): its open-loop rollout (motors holding, muscles at a fixed
+                                    excitation), its closed loop (HAIPC, the muscle stage), and the
+                                    torque-driven coupled model's closed loop on the same batch size
   closed_over_open = b / a,  closed_over_replay = b / b',  platform_over_open = b'' / a,
   single_over_bare = c / d,
   drive_closed_over_open = (h) closed over open,
+  muscle_closed_over_open = (m) closed over open, muscle_over_coupled = (m) closed loop over the
+                    torque-driven coupled closed loop, per episode tick,
   env_single_over_loop = the time of (e) over (e'): one environment's agent step over the same 10
                     ticks of the loop alone,
   env_over_closed = the environment's time per env-tick at N over the plain closed loop's on the
@@ -196,12 +203,17 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
     driven = load_arm(f"{tmp.name}/driven.xml")
     driven_open = _OpenLoop(driven, _holding(driven, rest, batch_size, closed_loop_ticks), nthread)
     dbatch = [Episode(driven, short, haipc, f"bench/driven/{i}") for i in range(batch_size)]
+    muscle_open, mbatch, msmall = _muscle_batches(tmp.name, short, haipc, max(2 * nthread, batch_size // 16),
+                                                 closed_loop_ticks, nthread, cbatch)
     rows = []
     with mujoco.rollout.Rollout(nthread=nthread) as pool:
         for warm in (lambda: still(pool), lambda: coupled_open(pool), lambda: simulate(batch[:2], record=False), lambda: simulate(held[:2], record=False),
                      lambda: simulate(cbatch[:2], record=False), lambda: simulate(dbatch[:2], record=False),
                      lambda: driven_open(pool), loop_one, env_one):
             warm()  # compile, warm up
+        if mbatch:
+            muscle_open(pool)
+            simulate(mbatch[:2], record=False)
         for _ in range(repeats):
             a, replayed = _time(lambda: still(pool)), _time(lambda: replay(pool))
             packing, b = _closed_loop(batch, nthread)
@@ -210,18 +222,41 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
             e1, l1, en, pl = _time(env_one), _time(loop_one), _time(env_many), _time(plain)
             ca, cb = _time(lambda: coupled_open(pool)), _closed_loop(cbatch, nthread)[1]
             da, db = _time(lambda: driven_open(pool)), _closed_loop(dbatch, nthread)[1]
-            rows.append((a, replayed, packing, b, platform, c, dd, e1, l1, en, pl, ca, cb, da, db))
+            ma, mb, mc = ((_time(lambda: muscle_open(pool)), _closed_loop(mbatch, nthread)[1],
+                           _closed_loop(msmall, nthread)[1]) if mbatch else (np.nan, np.nan, np.nan))
+            rows.append((a, replayed, packing, b, platform, c, dd, e1, l1, en, pl, ca, cb, da, db, ma, mb, mc))
     env_close()
     tmp.cleanup()
-    return _report(arm, rows, batch_size, closed_loop_ticks, nsteps, nthread, repeats)
+    return _report(arm, rows, batch_size, closed_loop_ticks, nsteps, nthread, repeats, len(mbatch))
 
 
-def _report(arm, rows, batch_size, ticks, nsteps, nthread, repeats) -> dict:
+def _muscle_batches(folder, scenario, config, n, ticks, nthread, coupled_batch):
+    """(m): the muscle model's open loop, its closed-loop batch of n, the torque-driven coupled
+    batch cut to n; ([] batches without the 'muscle' extra)."""
+    from exosim.arm import load_arm
+    from exosim.errors import ConfigError
+    from exosim.muscles.model import write_muscle_model
+    try:
+        write_muscle_model(f"{folder}/muscle.xml", "myoelbow")
+    except ConfigError:  # myo-sim not installed: (m) is not measured
+        return None, [], []
+    muscle = load_arm(f"{folder}/muscle.xml")
+    rest = load_arm(muscle.controller_model_path).terms(np.zeros((1, muscle.ndof)))[0][0]
+    control = _holding(muscle, rest, n, ticks)
+    control[:, :, list(muscle.muscles)] = 0.05
+    return (_OpenLoop(muscle, control, nthread), [Episode(muscle, scenario, config, f"bench/muscle/{i}") for i in range(n)],
+            coupled_batch[:n])
+
+
+def _report(arm, rows, batch_size, ticks, nsteps, nthread, repeats, nmuscle_batch=0) -> dict:
     """The JSON of `run_bench` from its rounds' timings."""
-    a, replayed, packing, b, platform, c, dd, e1, l1, en, pl, ca, cb, da, db = (np.array(col) for col in zip(*rows))
+    (a, replayed, packing, b, platform, c, dd, e1, l1, en, pl, ca, cb, da, db, ma, mb, mc) = (
+        np.array(col) for col in zip(*rows))
     per_step = batch_size * ticks
 
     def ratio(name, x, y):
+        if np.all(np.isnan(x / y)):  # not measured (the muscle extra missing)
+            return {name: None, f"{name}_range": None}
         return {name: float(np.median(x / y)), f"{name}_range": [float((x / y).min()), float((x / y).max())]}
     return {
         "open_loop_us_per_env_step": float(np.median(a)) / per_step * 1e6,
@@ -246,6 +281,12 @@ def _report(arm, rows, batch_size, ticks, nsteps, nthread, repeats) -> dict:
         "drive_open_loop_us_per_env_step": float(np.median(da)) / per_step * 1e6,
         "drive_closed_loop_us_per_env_step": float(np.median(db)) / per_step * 1e6,
         **ratio("drive_closed_over_open", db, da),
+        "muscle_batch_size": nmuscle_batch,
+        "muscle_open_loop_us_per_env_step": float(np.median(ma)) / max(1, nmuscle_batch * ticks) * 1e6
+        if nmuscle_batch else None,
+        "muscle_closed_loop_us_per_env_step": float(np.median(mb)) / max(1, nmuscle_batch * ticks) * 1e6
+        if nmuscle_batch else None,
+        **ratio("muscle_closed_over_open", mb, ma), **ratio("muscle_over_coupled", mb, mc),
         "threads": nthread,
         "closed_loop_ticks": ticks,
         "repeats": repeats,
@@ -257,6 +298,8 @@ def format_bench(r: dict) -> str:
     n = r["batch_size"]
 
     def line(name, what, target):
+        if r[name] is None:
+            return f"  {name:24s} = not measured (install exosim's 'muscle' extra)"
         lo, hi = r[f"{name}_range"]
         goal = f" (target <= {target})" if target is not None else ""
         return f"  {name:24s} = {r[name]:.3f}  [{lo:.3f}, {hi:.3f}]   {what}{goal}"
@@ -283,4 +326,8 @@ def format_bench(r: dict) -> str:
         f"  (h) realistic drive: open loop {r['drive_open_loop_us_per_env_step']:.3f}, closed loop "
         f"{r['drive_closed_loop_us_per_env_step']:.3f} us/env-step",
         line("drive_closed_over_open", "", 1.5),
+        f"  (m) muscle-driven person (N={r['muscle_batch_size']}): open loop {r['muscle_open_loop_us_per_env_step'] or 0:.3f}, "
+        f"closed loop {r['muscle_closed_loop_us_per_env_step'] or 0:.3f} us/env-step",
+        line("muscle_closed_over_open", "", 1.5),
+        line("muscle_over_coupled", "over the torque-driven coupled loop", 3),
     ])
