@@ -13,7 +13,8 @@ the exoskeleton only through the cuffs. The torque enters MuJoCo as `qfrc_applie
   volitional  the person tracks an intended motion with a torque generator of limited strength:
               in a window the intent is the exercise's reference (in the person's own angles: plus
               the donning offset) shifted by `intent_shift_rad` (in the direction of the window's
-              torque), outside it the person is passive; the drive kp (theta_int - theta) - kd theta'
+              torque), outside it the person is passive (or, `follows_reference`, tracks the
+              reference unshifted: a person exercising alone); the drive kp (theta_int - theta) - kd theta'
               seen `reaction_delay_ms` late, normalized by the strength into an excitation in [-1, 1],
               through first-order activation dynamics (`activation_ms` rising, `deactivation_ms`
               falling; Thelen 2003), times the strength and the force-velocity factor
@@ -114,6 +115,7 @@ class HumanConfig:
     rigidity_torque_nm: float = bounded(0.0, unit="Nm", low=0, high=20)  # R: the resistance throughout the range
     contracture_range_deg: tuple[float, ...] | None = bounded(None, unit="deg")  # [low_1, high_1, low_2, ...]
     contracture_stiffness_nm_per_rad: float = bounded(50.0, unit="Nm/rad", low=0, high=1e4)
+    follows_reference: bool = False  # volitional: also tracks the reference outside the windows (unshifted)
     own_weight: float = bounded(0.0, low=0, high=1)  # the share of their arm's weight the person carries
                                                      # (0: the device carries it; 1: alone)
 
@@ -151,7 +153,7 @@ class HumanConfig:
 HUMAN_PARAM = fields("involuntary", "rows", "strength", "weakness", "spring_k", "spring_d", "intent", "shift", "offset", "kp", "kd",
            "tau_act", "tau_deact", "delay", "max_speed", "passive_k", "passive_d", "neutral", "spas_k", "spas_lambda",
            "spas_mu", "spas_sign", "reflex", "tremor_amp", "tremor_omega", "tremor_phase", "tremor_rest", "rigidity",
-           "contract_lo", "contract_hi", "contract_k", "ring_length", "own_weight")
+           "contract_lo", "contract_hi", "contract_k", "ring_length", "own_weight", "follows")
 """Parameter columns per joint; the windows follow, three columns each (WINDOW)."""
 WINDOW = fields("start", "end", "torque")
 HUMAN_STATE = fields("activation", "ring")
@@ -262,8 +264,9 @@ def volitional_torque(k, dt, q, qd, ref, params, table, state, out):
         tau_w, inside = _window_torque(k, params, j)
         # the drive error, into its ring: the person acts on it `delay` ticks late
         error = 0.0
-        if inside:
-            intent = ref[j, 0] + params[j, HUMAN_PARAM.offset] + params[j, HUMAN_PARAM.shift] * (1.0 if tau_w >= 0.0 else -1.0)
+        if inside or params[j, HUMAN_PARAM.follows] != 0.0:
+            shift = params[j, HUMAN_PARAM.shift] * (1.0 if tau_w >= 0.0 else -1.0) if inside else 0.0
+            intent = ref[j, 0] + params[j, HUMAN_PARAM.offset] + shift
             error = params[j, HUMAN_PARAM.kp] * (intent - q[j]) - params[j, HUMAN_PARAM.kd] * qd[j]
         state[j, HUMAN_STATE.ring + k % n] = error
         late = int(params[j, HUMAN_PARAM.delay])
@@ -343,6 +346,7 @@ def pack(human: HumanConfig, s: Scenario, joint_names, nstep: int, dt: float, of
         p[:, HUMAN_PARAM.contract_lo], p[:, HUMAN_PARAM.contract_hi] = -np.inf, np.inf
     p[:, HUMAN_PARAM.contract_k] = human.contracture_stiffness_nm_per_rad
     p[:, HUMAN_PARAM.own_weight] = human.own_weight
+    p[:, HUMAN_PARAM.follows] = 1.0 if human.follows_reference else 0.0
     p[:, HUMAN_PARAM.involuntary] = float(passive_k > 0 or passive_d > 0 or human.rigidity_torque_nm > 0
                                 or human.spasticity_reflex_stiffness_nm_per_rad > 0 or human.tremor_amplitude_nm > 0
                                 or human.contracture_range_deg is not None)
