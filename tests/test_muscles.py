@@ -279,3 +279,37 @@ def test_bench_reports_the_muscle_ratios():
     for key in ("muscle_closed_over_open", "muscle_over_coupled"):
         assert isinstance(out[key], float) and out[key] > 0 and len(out[f"{key}_range"]) == 2
     assert out["muscle_batch_size"] >= 2
+
+
+def test_a_sweep_over_weakness_on_the_muscle_model(models, tmp_path):
+    """A sweep's rows carry the muscle metrics (per episode and per joint), weakness swept."""
+    import csv
+
+    from exosim.sweep import load_plan, run_sweep
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(f'scenarios = ["isotonic"]\ncontrollers = ["haipc"]\nmodels = ["{models["strapped"]}"]\n'
+                     '[scenario]\nduration_s = 1.0\n[safety]\nmode = "monitor"\n'
+                     '[grid]\n"human.weakness" = [1.0, 0.5]\n')
+    run_sweep(load_plan(sweep), tmp_path / "out")
+    with open(tmp_path / "out" / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2
+    for key in ("muscle_effort", "metabolic_proxy_w", "co_contraction_index_elbow", "joint_reaction_force_n_elbow",
+                "muscle_residual_nm_shoulder"):
+        assert all(math.isfinite(float(r[key])) for r in rows), key
+    assert float(rows[1]["muscle_effort"]) > float(rows[0]["muscle_effort"])
+
+
+def test_the_muscle_study_runs_and_writes_its_output(tmp_path):
+    """experiments/muscle_study.py, one seed: its tables and figures (what docs/muscle_study.md quotes)."""
+    r = subprocess.run([sys.executable, str(ROOT / "experiments" / "muscle_study.py"), "--seeds", "1", "--out",
+                        str(tmp_path / "out"), "--figures", str(tmp_path / "fig")], capture_output=True, text=True,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert set(summary) == {"isotonic", "active-assistive"}
+    assert set(summary["isotonic"]) == {"haipc", "hipc", "hipcsw", "alone"}
+    assert all(summary[x][c][p]["diverged"] == 0 for x in summary for c in summary[x] for p in summary[x][c])
+    for name in ("effort.png", "metabolic.png", "activations.png"):
+        assert (tmp_path / "fig" / name).stat().st_size > 10_000
+    assert len((tmp_path / "out" / "episodes.csv").read_text().splitlines()) == 1 + 24
