@@ -1,9 +1,12 @@
 """What each controller costs the patient: the paper's three controllers and no exoskeleton at all,
 against a muscle-driven person (MyoSuite's elbow model, exosim.muscles), in one batch (#20).
 
-    python experiments/muscle_study.py [--out results/muscle_study] [--figures docs/muscle_study] [--seeds 3]
+    python experiments/muscle_study.py [--human myoelbow|myoarm] [--out DIR] [--figures DIR] [--seeds 3]
 
-Conditions: HAIPC, HIPC, HIPC_SW with the person strapped in (`exosim model --human myoelbow`),
+The person is MyoSuite's elbow model (`--human myoelbow`, the default: 6 muscles, no deltoid: the
+shoulder's torque is applied) or its arm (`--human myoarm`: 63 muscles, the shoulder driven by its
+own muscles; about 4 s of computing per 20 s episode).
+Conditions: HAIPC, HIPC, HIPC_SW with the person strapped in (`exosim model --human NAME`),
 and the person alone (`--unstrapped`: the same arm, no cuffs; the device moves on its own and is
 ignored). Exercises: the paper's two. Persons: healthy, weak (`weakness` 0.5: half the peak
 isometric force of every muscle) and spastic (a flexor stretch reflex of 5 Nm/rad past 30 deg at
@@ -158,20 +161,22 @@ def figures(summary, out: pathlib.Path, activation_run):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=pathlib.Path, default=ROOT / "results" / "muscle_study")
+    ap.add_argument("--human", default="myoelbow", choices=("myoelbow", "myoarm"), help="the musculoskeletal arm")
+    ap.add_argument("--out", type=pathlib.Path, default=None, help="default: results/muscle_study/HUMAN")
     ap.add_argument("--figures", type=pathlib.Path, default=None, help="write the figures into this folder")
     ap.add_argument("--seeds", type=int, default=3, help="seeds per person (default 3)")
     args = ap.parse_args(argv)
     if args.seeds < 1:
         print("muscle_study: error: --seeds must be at least 1", file=sys.stderr)
         return 2
+    args.out = args.out or ROOT / "results" / "muscle_study" / args.human
     args.out.mkdir(parents=True, exist_ok=True)
-    write_muscle_model(args.out / "strapped.xml", "myoelbow")
-    write_muscle_model(args.out / "alone.xml", "myoelbow", strapped=False)
+    write_muscle_model(args.out / "strapped.xml", args.human)
+    write_muscle_model(args.out / "alone.xml", args.human, strapped=False)
     strapped, alone = load_arm(args.out / "strapped.xml"), load_arm(args.out / "alone.xml")
     eps, keys = episodes(strapped, alone, args.seeds)
-    print(f"muscle study: {len(eps)} episodes of 20 s (4 conditions x 2 exercises x 3 persons x {args.seeds} seeds), "
-          "one batch", file=sys.stderr)
+    print(f"muscle study ({args.human}): {len(eps)} episodes of 20 s (4 conditions x 2 exercises x 3 persons x "
+          f"{args.seeds} seeds), one batch", file=sys.stderr)
     result, track = run(eps)
     rows, summary = summarize(keys, result, track)
     text = [",".join(rows[0])] + [",".join(str(v) for v in r.values()) for r in rows]

@@ -18,7 +18,8 @@ from exosim.arm import load_arm
 from exosim.controllers import ControllerConfig, ControllerKind, resolve
 from exosim.humans import HumanConfig
 from exosim.muscles import muscle_driven, pack_muscles
-from exosim.muscles.stage import MUSCLE_FLOAT, TORQUE_WEIGHT, excitation_for, next_activation, solve_activations
+from exosim.muscles.stage import (MUSCLE_FLOAT, TORQUE_WEIGHT, excitation_for, next_activation, solve_activations,
+                                  work_size)
 from exosim.safety import SafetyConfig
 from exosim.scenarios import paper_scenario
 from exosim.simulate import Episode, simulate
@@ -76,7 +77,7 @@ def test_without_the_extra_the_command_names_it(tmp_path):
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["--human", "myoarm"], "one of myoelbow"),
+    (["--human", "myoleg"], "one of myoelbow, myoarm"),
     (["--human", "myoelbow", "--height", "1.8"], "--height is refused"),
     (["--human", "myoelbow", "--dof", "3"], "--dof must be 2"),
     (["--unstrapped", "--height", "1.8", "--mass", "80"], "give --human myoelbow"),
@@ -105,7 +106,7 @@ def _state(arm, rng):
 
 
 def test_static_optimisation_equals_a_reference_solver(arm):
-    """The stage's boxQP solution equals scipy's lsq_linear on the same matrices (1e-6)."""
+    """The stage's solution equals scipy's lsq_linear on the same matrices (1e-6)."""
     rng = np.random.default_rng(7)
     pack = pack_muscles(arm, HumanConfig(), 0.001)
     nm = len(arm.muscles)
@@ -117,8 +118,7 @@ def test_static_optimisation_equals_a_reference_solver(arm):
         hi = np.array([next_activation(pack.floats, i, 1.0, act[i], 0.001) for i in range(nm)])
         want = np.array([math.nan, rng.uniform(-20.0, 20.0)])
         res = np.clip(act, lo, hi)
-        ok = solve_activations(moment, gain, bias, want, lo, hi, res, np.zeros(nm * (nm + 7)), np.zeros(nm * nm),
-                               np.zeros(nm), np.zeros(nm, dtype=np.int32))
+        ok = solve_activations(moment, gain, bias, want, lo, hi, res, np.zeros(work_size(2, nm)))
         assert ok
         c = moment[1] * gain
         a_mat = np.vstack([math.sqrt(TORQUE_WEIGHT) * c[None], np.eye(nm)])
@@ -313,3 +313,87 @@ def test_the_muscle_study_runs_and_writes_its_output(tmp_path):
     for name in ("effort.png", "metabolic.png", "activations.png"):
         assert (tmp_path / "fig" / name).stat().st_size > 10_000
     assert len((tmp_path / "out" / "episodes.csv").read_text().splitlines()) == 1 + 24
+
+
+@pytest.fixture(scope="module")
+def arm_model(tmp_path_factory):
+    """MyoSuite's arm (63 muscles, the scapula following the elevation), strapped in."""
+    path = tmp_path_factory.mktemp("myoarm") / "arm.xml"
+    r = subprocess.run(EXOSIM + ["model", "--human", "myoarm", "-o", str(path)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert "notice" not in r.stderr and "warning" not in r.stderr.lower(), r.stderr
+    return load_arm(path)
+
+
+def test_the_arm_model_drives_its_shoulder_with_its_own_muscles(arm_model):
+    """myoarm: both joints driven by their muscles, the held joints locked where they were put, the
+    scapula and clavicle tied to the elevation (their coefficients the moment arms' weights), the
+    shoulder centre on the device's axis at donning."""
+    a, m = arm_model, arm_model.model
+    assert len(a.muscles) == 63 and muscle_driven(a).tolist() == [True, True]
+    assert a.human_coupling.shape[1] == 11  # the elevation and its ten scapulohumeral joints
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("donning").id)
+    mujoco.mj_forward(m, d)
+    # (the written keyframe has 6 significant digits)
+    assert np.max(np.abs(d.efc_pos[d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY])) < 1e-5
+    assert np.linalg.norm(d.xanchor[m.joint("human_shoulder").id]) < 1e-4  # 0.1 mm: the file's rounding
+    assert abs(d.qpos[m.joint("human_elv_angle_r").qposadr[0]] - math.pi / 2) < 1e-5  # the flexion plane
+
+
+def test_the_arm_models_static_optimisation_equals_a_reference_solver(arm_model):
+    """63 muscles, the shoulder's moment arms along the coupled motion: the stage's solution =
+    lsq_linear (1e-6), also when the wanted torque jumps from a solved state (MuJoCo's mju_boxQP,
+    tried first, stopped short of the optimum on such cases)."""
+    a, m = arm_model, arm_model.model
+    rng = np.random.default_rng(11)
+    pack = pack_muscles(a, HumanConfig(), 0.001)
+    nm = len(a.muscles)
+    worst = 0.0
+    for trial in range(12):
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, m.key("donning").id)
+        d.qpos[a.human_joints.qpos] += rng.uniform(-0.3, 0.6, 2)
+        from exosim.arm import satisfy_joint_equalities
+        satisfy_joint_equalities(m, d.qpos)
+        mujoco.mj_forward(m, d)
+        dense = np.zeros((m.nu, m.nv))
+        mujoco.mju_sparse2dense(dense, d.actuator_moment, d.moment_rownnz, d.moment_rowadr, d.moment_colind)
+        moment = np.zeros((2, nm))
+        for j in range(2):
+            for dof, c in a.human_coupling[j]:
+                if dof >= 0:
+                    moment[j] += c * dense[list(a.muscles), int(dof)]
+        gain = np.array([mujoco.mju_muscleGain(d.actuator_length[x], 0.0, m.actuator_lengthrange[x], m.actuator_acc0[x],
+                                               m.actuator_gainprm[x, :9]) for x in a.muscles])
+        bias = np.array([mujoco.mju_muscleBias(d.actuator_length[x], m.actuator_lengthrange[x], m.actuator_acc0[x],
+                                               m.actuator_biasprm[x, :9]) for x in a.muscles])
+        act = rng.uniform(0.0, 0.4, nm)
+        lo = np.array([next_activation(pack.floats, i, pack.floats[i, MUSCLE_FLOAT.ctrl_lo], act[i], 0.001) for i in range(nm)])
+        hi = np.array([next_activation(pack.floats, i, 1.0, act[i], 0.001) for i in range(nm)])
+        work = (np.zeros(work_size(2, nm)),)
+        first = rng.uniform(-5.0, 5.0, 2)
+        res = np.clip(act, lo, hi)
+        assert solve_activations(moment, gain, bias, first, lo, hi, res, *work)
+        for want in (first, first + rng.uniform(1.0, 3.0, 2)):  # then a jump, from the solved state
+            if want is not first:
+                assert solve_activations(moment, gain, bias, want, lo, hi, res, *work)
+            c = moment * gain
+            a_mat = np.vstack([math.sqrt(TORQUE_WEIGHT) * c, np.eye(nm)])
+            b = np.concatenate([math.sqrt(TORQUE_WEIGHT) * (want - moment @ bias), np.zeros(nm)])
+            ref = lsq_linear(a_mat, b, bounds=(lo, hi), method="bvls", tol=1e-15).x
+            worst = max(worst, float(np.max(np.abs(res - ref))))
+    assert worst < 1e-6, worst
+
+
+def test_the_arm_model_delivers_the_wanted_torque_at_both_joints(arm_model):
+    """A healthy person in the arm model: the muscles make the shoulder's and the elbow's wanted
+    torque (no applied residual), outside the torque steps within 0.05 Nm RMS."""
+    sc = dataclasses.replace(paper_scenario("isotonic", 2), duration_s=8.0)
+    r = simulate([Episode(arm_model, sc, ControllerConfig(), "arm", SafetyConfig(mode="monitor"))])
+    assert not r.diverged[0]
+    t = r.time_s
+    away = (t > 0.2) & (np.abs(t - 7.0) > 0.1)
+    rms = np.sqrt(np.mean(r.traces["muscle_residual"][0][away] ** 2, axis=0))
+    assert np.all(rms < 0.05), rms
+    assert r.metrics["muscle_effort"][0] > 0 and r.metrics["joint_reaction_force_n"][0, 0] > 100.0

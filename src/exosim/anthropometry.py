@@ -464,10 +464,12 @@ def close_cuffs(spec: mujoco.MjSpec, exo: list[Link], layouts, donning: Donning)
 def _donning_qpos(model: mujoco.MjModel, donning: Donning) -> np.ndarray:
     """The full qpos of the donning pose, in the model's order (adding sites and tendons after it
     leaves the joints' order as it is)."""
+    from exosim.arm import satisfy_joint_equalities
     key = model.qpos0.copy()
     for j in range(len(donning.exo_angles)):
         key[model.joint(JOINTS[j]).qposadr[0]] = donning.exo_angles[j]
         key[model.joint(f"human_{JOINTS[j]}").qposadr[0]] = donning.human_angles[j]
+    satisfy_joint_equalities(model, key)  # a musculoskeletal arm's locks and couplings (exosim.muscles)
     return key
 
 

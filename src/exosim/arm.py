@@ -124,6 +124,9 @@ class Arm:
     muscles: tuple = ()  # the person's muscle actuators (exosim.muscles): a muscle-driven person
     reaction_sensors: np.ndarray | None = None  # (ndof,) sensordata address of the force sensor at each
     #                                            human joint's centre (`human_<joint>_reaction`), -1: none
+    human_coupling: np.ndarray | None = None  # (ndof, n, 2) per human joint, the dofs that move with it
+    #           and how much (dof, dq_dof / dq_joint; -1 padding): itself, and the joints an equality ties
+    #           to it (MyoSuite's arm: the scapula and clavicle follow the elevation); None: itself only
 
     @property
     def ndof(self) -> int:
@@ -233,6 +236,41 @@ def _motors(model: mujoco.MjModel, path) -> dict[int, int]:
         out[j] = a
     if not out:
         raise ModelError(f"{path}: the model has no torque motor; exosim controls the joints its motors drive")
+    return out
+
+
+def satisfy_joint_equalities(model: mujoco.MjModel, qpos: np.ndarray) -> None:
+    """Put every joint that an active joint equality ties (to another joint, or to a constant) where
+    the equality puts it, in place: q1 - q1_0 = sum_n a_n (q2 - q2_0)^n (MuJoCo's polynomial about
+    qpos0; a lock: q1 = q1_0 + a_0), chains of them included (a joint coupled to a locked one)."""
+    for _ in range(max(1, model.neq)):  # each pass settles one more level of a chain
+        for e in range(model.neq):
+            if model.eq_type[e] != mujoco.mjtEq.mjEQ_JOINT or not model.eq_active0[e]:
+                continue
+            j1, j2 = model.eq_obj1id[e], model.eq_obj2id[e]
+            a = model.eq_data[e, :5]
+            x = qpos[model.jnt_qposadr[j2]] - model.qpos0[model.jnt_qposadr[j2]] if j2 >= 0 else 0.0
+            qpos[model.jnt_qposadr[j1]] = model.qpos0[model.jnt_qposadr[j1]] + sum(a[n] * x ** n for n in range(5))
+
+
+def _human_coupling(model: mujoco.MjModel, human: JointMap, path) -> np.ndarray:
+    """Arm.human_coupling: per human joint, itself (1) and every joint a linear joint equality ties to
+    it (its coefficient), so that a generalized force along the coupled motion is sum_k c_k f_k."""
+    rows = [[(int(model.jnt_dofadr[j]), 1.0)] for j in human.joint]
+    for e in range(model.neq):
+        if model.eq_type[e] != mujoco.mjtEq.mjEQ_JOINT or not model.eq_active0[e]:
+            continue
+        j1, j2 = model.eq_obj1id[e], model.eq_obj2id[e]
+        for n, j in enumerate(human.joint):
+            if j2 == j:
+                if np.any(model.eq_data[e, 2:5] != 0):
+                    raise ModelError(f"{path}: equality '{_name(model, mujoco.mjtObj.mjOBJ_EQUALITY, e)}' ties a joint to "
+                                     f"the person's '{_name(model, mujoco.mjtObj.mjOBJ_JOINT, j)}' non-linearly; exosim "
+                                     "takes linear couplings only")
+                rows[n].append((int(model.jnt_dofadr[j1]), float(model.eq_data[e, 1])))
+    out = np.full((len(rows), max(len(r) for r in rows), 2), -1.0)
+    for n, r in enumerate(rows):
+        out[n, :len(r)] = r
     return out
 
 
@@ -361,7 +399,8 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
             reaction[n] = model.sensor_adr[sid]
     arm = dataclasses.replace(arm, human_joints=human, cuffs=tuple(cuffs), human_offset=offset,
                               controller_model_path=nominal_path, drive=drive, rotor_joints=rotor_map,
-                              muscles=muscles, reaction_sensors=reaction)
+                              muscles=muscles, reaction_sensors=reaction,
+                              human_coupling=_human_coupling(model, human, path) if human is not None else None)
     rest = arm.terms(model.qpos0[joints.qpos][None])[1][0]
     cond = np.linalg.cond(rest) if np.all(np.isfinite(rest)) else np.inf
     if np.isfinite(cond) and np.any(np.linalg.eigvalsh(0.5 * (rest + rest.T)) <= 0):

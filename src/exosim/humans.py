@@ -283,14 +283,18 @@ def volitional_torque(k, dt, q, qd, ref, params, table, state, out):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def carry_own_weight(e, w, human_dof):
+def carry_own_weight(e, w):
     """Add the share of the arm's own weight the person carries (`own_weight`) to w.tau_human: that
-    share of MuJoCo's gravity and velocity terms at their joints, e.bias (qfrc_bias after mj_step1).
-    e: the loop's EpisodeRows; w: its Tick; human_dof: JOINT_INT.human_dof."""
+    share of MuJoCo's gravity and velocity terms at their joints, e.bias (qfrc_bias after mj_step1),
+    along each joint's motion. e: the loop's EpisodeRows; w: its Tick."""
     for j in range(w.tau_human.shape[0]):
         carried = e.hp[j, HUMAN_PARAM.own_weight]
-        if carried != 0.0:
-            w.tau_human[j] += carried * e.bias[e.ji[j, human_dof]]
+        if carried != 0.0:  # along the joint's motion (e.coupling: itself, and the dofs tied to it)
+            load = 0.0
+            for c in range(e.coupling.shape[1]):
+                if e.coupling[j, c, 0] >= 0:
+                    load += e.coupling[j, c, 1] * e.bias[int(e.coupling[j, c, 0])]
+            w.tau_human[j] += carried * load
 
 
 def _window_params(s: Scenario, ndof: int, dt: float) -> np.ndarray:

@@ -36,15 +36,12 @@ mj_solveM = types.ExternalFunction("mj_solveM", types.void(types.intp, types.int
 mj_fullM = types.ExternalFunction("mj_fullM", types.void(types.intp, types.intp, types.intp))
 mj_setState = types.ExternalFunction("mj_setState", types.void(types.intp, types.intp, types.intp, types.int32))
 mj_getState = types.ExternalFunction("mj_getState", types.void(types.intp, types.intp, types.intp, types.int32))
-# the muscle stage's (exosim.muscles): MuJoCo's own muscle model and box-constrained QP
+# the muscle stage's (exosim.muscles): MuJoCo's own muscle model
 # mju_muscleGain(len, vel, lengthrange[2], acc0, prm[9]), mju_muscleBias(len, lengthrange[2], acc0, prm[9])
 mju_muscleGain = types.ExternalFunction("mju_muscleGain", types.float64(types.float64, types.float64, types.intp,
                                                                         types.float64, types.intp))
 mju_muscleBias = types.ExternalFunction("mju_muscleBias", types.float64(types.float64, types.intp, types.float64,
                                                                         types.intp))
-# mju_boxQP(res, R, index, H, g, n, lower, upper) -> rank of the free subspace, -1 if it failed
-mju_boxQP = types.ExternalFunction("mju_boxQP", types.int32(types.intp, types.intp, types.intp, types.intp, types.intp,
-                                                            types.int32, types.intp, types.intp))
 
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART)
 """What the loop saves between ticks: the full physics state and the solver's warm start, so that

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from exosim import controllers, humans, muscles, references, safety, terms
-from exosim.arm import Arm, JointMap
+from exosim.arm import Arm, JointMap, satisfy_joint_equalities
 from exosim.controllers import ACT_SIGNATURE, COMMIT_SIGNATURE, STEP_SIGNATURE, PackContext
 from exosim.errors import ConfigError
 from exosim.faults import SENSOR
@@ -49,6 +49,8 @@ def _initial_state(arm: Arm, q0: np.ndarray, size: int) -> np.ndarray:
         d.qpos[arm.rotor_joints.qpos] = q0
     if arm.human_joints is not None:
         d.qpos[arm.human_joints.qpos] = q0 + arm.human_offset
+    if arm.muscles and m.neq:  # a musculoskeletal arm's locked and coupled joints where their equalities put them
+        satisfy_joint_equalities(m, d.qpos)
         if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "donning") >= 0 and m.neq == 0 and arm.cuffs:
             _settle_person(arm, d)  # an exosim coupled model: the straps are springs, nothing else
     mujoco.mj_forward(m, d)
@@ -270,7 +272,10 @@ class PackedBatch:
             controller_terms=np.zeros((nbatch, len(terms.ADDR)), **i64),
             signal_column=np.full((nbatch, nsig), -1, **i64),
             muscle_int=np.zeros((nbatch, nmus, len(MUSCLE_INT)), **i64),
-            muscle_float=np.zeros((nbatch, nmus, len(MUSCLE_FLOAT))))
+            muscle_float=np.zeros((nbatch, nmus, len(MUSCLE_FLOAT))),
+            human_coupling=np.full((nbatch, ndof, max(1, max(p.episode.arm.human_coupling.shape[1]
+                                                              if p.episode.arm.human_coupling is not None else 1
+                                                              for p in prepared)), 2), -1.0))
         self.plugins = PluginData(
             cparams=_padded([p.packed.params for p in prepared]), cstate=_padded([p.packed.state for p in prepared]),
             rparams=_padded([p.rparams for p in prepared]), rtables=rtables,
@@ -378,6 +383,11 @@ class PackedBatch:
         lay.joint_int[i] = np.stack([j.joint, j.body, j.qpos, j.dof, cj.joint, cj.body, cj.qpos, cj.dof,
                                      arm.actuator_of_joint, h.qpos, h.dof, r.qpos, r.dof, driven.astype(np.int64),
                                      reaction], axis=1)
+        lay.human_coupling[i] = -1.0  # the person's joint itself, and what moves with it
+        if arm.human_coupling is not None:
+            lay.human_coupling[i, :, :arm.human_coupling.shape[1]] = arm.human_coupling
+        else:
+            lay.human_coupling[i, :, 0, 0], lay.human_coupling[i, :, 0, 1] = h.dof, 1.0
         lay.muscle_int[i], lay.muscle_float[i] = 0, 0.0
         if p.muscles is not None:
             nm = len(p.muscles.names)

@@ -23,11 +23,13 @@ from exosim.mj import f64, f64_view, i32_view, i64_view
 
 Layout = collections.namedtuple("Layout", "plugin episode_int episode_float address joint_int joint_float "
                                           "cuff_sensor plant_terms controller_terms signal_column muscle_int "
-                                          "muscle_float")
+                                          "muscle_float human_coupling")
 """What packing wrote and the loop only reads (exosim.loop.columns: PLUGIN, EPISODE_INT, ...;
 plant_terms, controller_terms: exosim.terms.ADDR vectors; signal_column (nbatch, nsig): the trace
 column of each of the controller's own signals, -1: none); muscle_int, muscle_float (nbatch,
-nmuscle_max, n): a muscle-driven person's muscles (exosim.muscles.stage: MUSCLE_INT, MUSCLE_FLOAT)."""
+nmuscle_max, n): a muscle-driven person's muscles (exosim.muscles.stage: MUSCLE_INT, MUSCLE_FLOAT);
+human_coupling (nbatch, ndof, n, 2): per human joint, the dofs that move with it and by how much
+(exosim.arm.Arm.human_coupling; dof -1: none)."""
 
 PluginData = collections.namedtuple("PluginData", "cparams cstate rparams rtables hparams htables hstate action "
                                                   "torque_action")
@@ -54,7 +56,7 @@ EpisodeRows = collections.namedtuple("EpisodeRows", (
     "observed observed_signals status traces cuff_traces qpos_traces cuffs signals state paddr caddr "
     "m_ptr d_ptr cm_ptr cd_ptr ctrl qfrc passive sensordata qpos qvel act warm actuator_force "
     "mi mf muscle_sum muscle_hist muscle_traces actuator_length actuator_velocity moment moment_rownnz moment_rowadr "
-    "moment_colind bias"))
+    "moment_colind bias coupling"))
 """One episode's rows of the batch records (views) and its MuJoCo data's fields."""
 
 Tick = collections.namedtuple("Tick", (
@@ -160,4 +162,5 @@ def episode_rows(i, layout, plugins, device, outputs, record):
         f64(ptr[i, ADDRESS.actuator_moment], max(1, ep[i, EPISODE_INT.nmoment])),
         i32_view(ptr[i, ADDRESS.moment_rownnz], (nu,)), i32_view(ptr[i, ADDRESS.moment_rowadr], (nu,)),
         i32_view(ptr[i, ADDRESS.moment_colind], (max(1, ep[i, EPISODE_INT.nmoment]),)),
-        f64(ptr[i, ADDRESS.qfrc_bias], nv))
+        f64(ptr[i, ADDRESS.qfrc_bias], nv),
+        _row(layout.human_coupling, i, (ndof, layout.human_coupling.shape[2], 2)))

@@ -74,7 +74,7 @@ def _tick(k, n, kt, rec, dt, speed_limit, e, w, mt, step, commit, reference, hum
     controller_terms(e, w, ep[EPISODE_INT.own_terms] != 0, split, ep[EPISODE_INT.nv], ep[EPISODE_INT.controller_nv])
     if not run_plugins(k, dt, e, w, reference, human, step):
         return R_OUTPUT
-    humans.carry_own_weight(e, w, JOINT_INT.human_dof)
+    humans.carry_own_weight(e, w)
     stopped = supervise(k, e, w, ep[EPISODE_INT.safety], commit)
     if not actuate(k, e, w):
         return R_TORQUE
@@ -151,8 +151,8 @@ def run_chunk(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout,
     floats, ints = tick_buffers(ndof, nsig, nv_max)
     w = tick_record(floats, ints, ndof, nsig, nv_max)
     nm = layout.muscle_int.shape[1]
-    mfloats, mints = muscle_buffers(ndof, nm)
-    mt = muscle_tick(mfloats, mints, ndof, nm)
+    mfloats = muscle_buffers(ndof, nm)
+    mt = muscle_tick(mfloats, ndof, nm)
     for i in range(e0, e1):
         e = episode_rows(i, layout, plugins, device, outputs, record)
         if e.status[STATUS.action_pending] != 0:
@@ -165,4 +165,4 @@ def run_chunk(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout,
                      _human(fn[i, PLUGIN.human], fn[i, PLUGIN.human_jit]))
     # the work buffers are used through raw views only: this last use keeps numba from freeing
     # them while the views are live
-    floats[0] = floats[0] + float(ints[0]) + mfloats[0] + float(mints[0])
+    floats[0] = floats[0] + float(ints[0]) + mfloats[0]

@@ -3,14 +3,15 @@
 Before the step (`drive`, after `actuate` wrote the person's wanted torque w.tau_human): static
 optimisation. With MuJoCo's current muscle lengths, velocities and moment arms (after mj_step1),
 each muscle's force is F_i = g_i a_i + b_i (MuJoCo's `mju_muscleGain`, `mju_muscleBias`, pulling:
-negative), its torque at human joint j A_ji F_i. The activations solve, with MuJoCo's `mju_boxQP`,
+negative), its torque at human joint j A_ji F_i. The activations solve (`solve_activations`, exactly,
+by Newton's method on the problem's dual: one unknown per driven joint)
 
     min  W sum_j in driven (sum_i A_ji (g_i a_i + b_i) - tau_want_j)^2 + sum_i a_i^2
     s.t. lo_i <= a_i <= hi_i
 
 over the joints the muscles drive (`JOINT_INT.muscle_driven`: a joint with a one-joint muscle
 each way), lo, hi the activations reachable within this tick from the current one through
-MuJoCo's activation dynamics (Millard et al. 2013's, MuJoCo's muscle `dynprm`), and W = 1e6 /Nm^2
+MuJoCo's activation dynamics (Millard et al. 2013's, MuJoCo's muscle `dynprm`), and W = 1e4 /Nm^2
 (the wanted torque first, then the least sum of squares). The activation is inverted to the
 excitation that reaches it in one tick (`excitation_for`), written as the muscle's `ctrl` (the
 muscles act early: MuJoCo computes their force from this tick's new activation). The spastic
@@ -37,7 +38,7 @@ import numpy as np
 from exosim.layout import fields
 from exosim.loop.columns import EPISODE_INT, JOINT_INT
 from exosim.metrics import ACC
-from exosim.mj import f64_view, i32_view, mju_boxQP, mju_muscleBias, mju_muscleGain
+from exosim.mj import f64_view, mju_muscleBias, mju_muscleGain
 
 MUSCLE_INT = fields("actuator", "act", "spastic_joint")
 """Per-muscle integers (nbatch, nmuscle_max, len(MUSCLE_INT)): the actuator, its activation's index
@@ -52,17 +53,20 @@ MUSCLE_FLOAT = fields(*(f"gain{c}" for c in range(9)), *(f"bias{c}" for c in ran
 and ctrlrange), the stretch reflex (excitation per metre past the threshold length, the threshold
 length, its speed coefficient mu in s), the muscle's mass (kg) and optimal fibre length (m) and
 slow-twitch fraction for the metabolic model."""
-MUSCLE_SUM = fields("effort", "metabolic_energy", "qp_failures", "reflex_excitation")
+MUSCLE_SUM = fields("effort", "metabolic_energy", "unsolved", "reflex_excitation")
 """Per-episode sums (nbatch, len(MUSCLE_SUM)): sum over ticks of sum_i a_i^2; the metabolic energy, J;
-ticks at which mju_boxQP failed (its start, the current activations, is used); sum of the reflex
+ticks at which the optimisation did not converge (the current activations are kept); sum of the reflex
 excitations."""
 MUSCLE_SIGNALS = ("tau_muscle", "muscle_residual", "joint_reaction", "co_contraction")
 """Per-joint trace signals of a muscle-driven person: the muscles' torque at the human joint, Nm,
 what they could not make, Nm, the force the joint transmits, N, the co-contraction index (their
 columns: EPISODE_INT.muscle_trace and the next three)."""
 
-TORQUE_WEIGHT = 1e6
-"""W, 1/Nm^2: the wanted torque's weight against the sum of squared activations."""
+TORQUE_WEIGHT = 1e4
+"""W, 1/Nm^2: the wanted torque's weight against the sum of squared activations. It costs a torque
+error of about a / (W A g), under 1e-5 Nm here; a larger W makes the QP so ill-conditioned that
+solvers agree on the activations of the arm model's 63 muscles only to 1e-3 (measured: 1e6 gave
+3e-3 against lsq_linear, 1e4 gives 3e-11)."""
 SPECIFIC_TENSION_PA = 0.25e6
 MUSCLE_DENSITY_KG_M3 = 1059.7
 """Muscle mass = F0 / sigma * rho * l_opt (Umberger et al. 2003's sigma = 0.25 MPa; rho = 1059.7
@@ -73,30 +77,28 @@ MIN_HEAT_RATE_W_KG = 1.0
 """The heat rate's floor, W/kg (Umberger 2003; OpenSim's probe clamps the same way)."""
 
 MuscleTick = collections.namedtuple("MuscleTick", (
-    "moment gain bias lo hi res chol hess grad excitation reflex tau_muscle residual index"))
+    "moment gain bias lo hi res work excitation reflex tau_muscle residual"))
 """One tick's muscle values (views into one buffer): moment arms (ndof, nm), gains, biases, the
-reachable activations [lo, hi], the QP's solution, its work arrays, the excitations, the reflex's,
-the muscles' torque and the residual per joint, boxQP's free-set index (int32)."""
+reachable activations [lo, hi], the optimisation's solution and its work array, the excitations,
+the reflex's, the muscles' torque and the residual per joint."""
 
 
 @numba.njit(cache=True, nogil=True)
 def muscle_buffers(ndof, nm):
-    """The work buffers a `MuscleTick` views (floats, int32s): keep both alive while it is used."""
-    return np.zeros(ndof * nm + 8 * nm + nm * (nm + 7) + nm * nm + 2 * ndof + 1), np.zeros(max(1, nm), dtype=np.int32)
+    """The work buffer a `MuscleTick` views: keep it alive while it is used."""
+    return np.zeros(ndof * nm + 8 * nm + 2 * ndof + ndof * nm + 5 * ndof + ndof * (ndof + 1) + 1)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def muscle_tick(floats, ints, ndof, nm):
-    """A `MuscleTick` of views into `floats` and `ints` (muscle_buffers)."""
-    a = floats.ctypes.data
-    at = [a]
-    for size in (ndof * nm, nm, nm, nm, nm, nm, nm * (nm + 7), nm * nm, nm, nm, nm, ndof):
+def muscle_tick(floats, ndof, nm):
+    """A `MuscleTick` of views into `floats` (muscle_buffers)."""
+    at = [floats.ctypes.data]
+    for size in (ndof * nm, nm, nm, nm, nm, nm, ndof * nm + 5 * ndof + ndof * (ndof + 1), nm, nm, ndof):
         at.append(at[-1] + 8 * size)
     return MuscleTick(f64_view(at[0], (ndof, nm)), f64_view(at[1], (nm,)), f64_view(at[2], (nm,)),
                       f64_view(at[3], (nm,)), f64_view(at[4], (nm,)), f64_view(at[5], (nm,)),
-                      f64_view(at[6], (nm * (nm + 7),)), f64_view(at[7], (nm * nm,)), f64_view(at[8], (nm,)),
-                      f64_view(at[9], (nm,)), f64_view(at[10], (nm,)), f64_view(at[11], (ndof,)),
-                      f64_view(at[12], (ndof,)), i32_view(ints.ctypes.data, (max(1, nm),)))
+                      f64_view(at[6], (ndof * nm + 5 * ndof + ndof * (ndof + 1),)), f64_view(at[7], (nm,)),
+                      f64_view(at[8], (nm,)), f64_view(at[9], (ndof,)), f64_view(at[10], (ndof,)))
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -131,18 +133,20 @@ def _prm(e, i, column):
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _moments(e, mt, nm):
-    """Each muscle's moment arm at the human joints from MuJoCo's sparse actuator_moment."""
+    """Each muscle's moment arm at the human joints from MuJoCo's sparse actuator_moment, along each
+    joint's motion: sum_k c_k r_k over its dof and the dofs an equality ties to it (e.coupling)."""
     for j in range(mt.moment.shape[0]):
         for i in range(nm):
             mt.moment[j, i] = 0.0
-    for i in range(nm):
+    for i in range(nm):  # along each human joint's motion: its own dof and those tied to it
         a = e.mi[i, MUSCLE_INT.actuator]
         start = e.moment_rowadr[a]
         for x in range(e.moment_rownnz[a]):
             col = e.moment_colind[start + x]
             for j in range(mt.moment.shape[0]):
-                if col == e.ji[j, JOINT_INT.human_dof]:
-                    mt.moment[j, i] = e.moment[start + x]
+                for c in range(e.coupling.shape[1]):
+                    if e.coupling[j, c, 0] == col:
+                        mt.moment[j, i] += e.coupling[j, c, 1] * e.moment[start + x]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -163,35 +167,133 @@ def reflex(k, e, i, length, velocity):
     return mf[i, MUSCLE_FLOAT.reflex_gain] * depth if depth > 0.0 else 0.0
 
 
-@numba.njit(cache=True, nogil=True)
-def solve_activations(moment, gain, bias, want, lo, hi, res, chol, hess, grad, index):
-    """The static optimisation of the module doc with MuJoCo's mju_boxQP: activations `res` (its
-    warm start on entry) in [lo, hi] for the torque `want` (ndof,) at the joints where it is not
-    NaN; moment (ndof, nm), gain, bias (nm,) as MuJoCo's muscle model gives them at this state;
-    chol (nm (nm + 7)), hess (nm^2), grad (nm), index (nm, int32) work arrays. False if the
-    solver failed. H = 2 (W sum_j c_j c_j^T + I), grad = 2 W sum_j c_j (passive_j - want_j),
-    c_ji = A_ji g_i."""
-    nm, ndof = gain.shape[0], moment.shape[0]
-    for x in range(nm * nm):
-        hess[x] = 0.0
+@numba.njit(cache=True, nogil=True, inline="always")
+def _psi(t, lo, hi):
+    """The integral of clip(t, lo, hi): convex, its derivative the clip."""
+    if t <= lo:
+        return lo * t - 0.5 * lo * lo
+    if t >= hi:
+        return hi * t - 0.5 * hi * hi
+    return 0.5 * t * t
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _dual(mu, c, d, lo, hi, nr, nm):
+    """phi(mu) = |mu|^2 / (2 W) + sum_i psi_i(c_i . mu) - d . mu (the static optimisation's dual)."""
+    value = 0.0
+    for r in range(nr):
+        value += 0.5 * mu[r] * mu[r] / TORQUE_WEIGHT - d[r] * mu[r]
     for i in range(nm):
-        hess[i * nm + i] = 2.0
-        grad[i] = 0.0
+        t = 0.0
+        for r in range(nr):
+            t += c[r, i] * mu[r]
+        value += _psi(t, lo[i], hi[i])
+    return value
+
+
+@numba.njit(cache=True, nogil=True)
+def solve_activations(moment, gain, bias, want, lo, hi, res, work):
+    """The static optimisation of the module doc: the activations `res` in [lo, hi] that minimise
+    W sum_j (sum_i A_ji (g_i a_i + b_i) - want_j)^2 + sum_i a_i^2 over the joints where `want` is not
+    NaN. moment (ndof, nm), gain, bias (nm,) as MuJoCo's muscle model gives them at this state;
+    `res` holds the previous activations on entry (the start); work: (WORK_SIZE(ndof, nm),) floats.
+
+    The optimality conditions give a_i = clip(c_i . mu, lo_i, hi_i), c_ji = A_ji g_i, with mu the
+    (one per driven joint) root of G(mu) = mu / W + C a(mu) - d, d_j = want_j - sum_i A_ji b_i: the
+    gradient of the strictly convex dual phi. Newton's method on phi with a backtracking line search
+    (its Hessian I / W + C D C^T, D the muscles inside their box) finds it in a few steps, exactly
+    (|G| < 1e-10 Nm). False if 50 steps do not. (MuJoCo's mju_boxQP on the primal, tried first,
+    stopped short of the optimum on the arm model's 63 muscles: docs/muscles.md.)"""
+    nm, ndof = gain.shape[0], moment.shape[0]
+    nr = 0
+    base = work.ctypes.data
+    c = f64_view(base, (ndof, nm))
+    d = f64_view(base + 8 * ndof * nm, (ndof,))
+    mu = f64_view(base + 8 * (ndof * nm + ndof), (ndof,))
+    g = f64_view(base + 8 * (ndof * nm + 2 * ndof), (ndof,))
+    step = f64_view(base + 8 * (ndof * nm + 3 * ndof), (ndof,))
+    trial = f64_view(base + 8 * (ndof * nm + 4 * ndof), (ndof,))
+    jac = f64_view(base + 8 * (ndof * nm + 5 * ndof), (ndof, ndof + 1))
     for j in range(ndof):
         if math.isnan(want[j]):
             continue
         passive = 0.0
         for i in range(nm):
+            c[nr, i] = moment[j, i] * gain[i]
             passive += moment[j, i] * bias[i]
-        offset = passive - want[j]
+        d[nr] = want[j] - passive
+        nr += 1
+    for r in range(nr):  # start where the previous activations' torque error puts mu
+        err = -d[r]
         for i in range(nm):
-            ci = moment[j, i] * gain[i]
-            grad[i] += 2.0 * TORQUE_WEIGHT * ci * offset
-            for c in range(nm):
-                hess[i * nm + c] += 2.0 * TORQUE_WEIGHT * ci * moment[j, c] * gain[c]
-    rank = mju_boxQP(res.ctypes.data, chol.ctypes.data, index.ctypes.data, hess.ctypes.data, grad.ctypes.data, nm,
-                     lo.ctypes.data, hi.ctypes.data)
-    return rank >= 0
+            err += c[r, i] * min(max(res[i], lo[i]), hi[i])
+        mu[r] = -TORQUE_WEIGHT * err
+    converged = nr == 0
+    for _ in range(50):
+        if converged:
+            break
+        for r in range(nr):
+            g[r] = mu[r] / TORQUE_WEIGHT - d[r]
+            for r2 in range(nr):
+                jac[r, r2] = 1.0 / TORQUE_WEIGHT if r == r2 else 0.0
+        for i in range(nm):
+            t = 0.0
+            for r in range(nr):
+                t += c[r, i] * mu[r]
+            a = min(max(t, lo[i]), hi[i])
+            inside = lo[i] < t < hi[i]
+            for r in range(nr):
+                g[r] += c[r, i] * a
+                if inside:
+                    for r2 in range(nr):
+                        jac[r, r2] += c[r, i] * c[r2, i]
+        worst = 0.0
+        for r in range(nr):
+            worst = max(worst, abs(g[r]))
+        if worst < 1e-10:
+            converged = True
+            break
+        for r in range(nr):  # solve jac step = -g (Gaussian elimination; nr <= ndof, small)
+            jac[r, nr] = -g[r]
+        for col in range(nr):
+            pivot = col
+            for r in range(col + 1, nr):
+                if abs(jac[r, col]) > abs(jac[pivot, col]):
+                    pivot = r
+            for x in range(nr + 1):
+                jac[col, x], jac[pivot, x] = jac[pivot, x], jac[col, x]
+            for r in range(col + 1, nr):
+                f = jac[r, col] / jac[col, col]
+                for x in range(col, nr + 1):
+                    jac[r, x] -= f * jac[col, x]
+        for r in range(nr - 1, -1, -1):
+            v = jac[r, nr]
+            for x in range(r + 1, nr):
+                v -= jac[r, x] * step[x]
+            step[r] = v / jac[r, r]
+        slope = 0.0
+        for r in range(nr):
+            slope += g[r] * step[r]
+        phi, s = _dual(mu, c, d, lo, hi, nr, nm), 1.0
+        for _ in range(60):  # backtracking (Armijo) on the dual
+            for r in range(nr):
+                trial[r] = mu[r] + s * step[r]
+            if _dual(trial, c, d, lo, hi, nr, nm) <= phi + 1e-4 * s * slope:
+                break
+            s *= 0.5
+        for r in range(nr):
+            mu[r] = trial[r]
+    for i in range(nm):
+        t = 0.0
+        for r in range(nr):
+            t += c[r, i] * mu[r]
+        res[i] = min(max(t, lo[i]), hi[i])
+    return converged
+
+
+def work_size(ndof: int, nm: int) -> int:
+    """The floats `solve_activations` needs for its work."""
+    return ndof * nm + 5 * ndof + ndof * (ndof + 1)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -215,9 +317,8 @@ def drive(k, e, w, mt, dt):
     want = mt.tau_muscle  # this tick's wanted torque at the joints the muscles drive (NaN: not driven)
     for j in range(ndof):
         want[j] = w.tau_human[j] if e.ji[j, JOINT_INT.muscle_driven] != 0 else math.nan
-    if not solve_activations(mt.moment, mt.gain, mt.bias, want, mt.lo, mt.hi, mt.res, mt.chol, mt.hess, mt.grad,
-                             mt.index):
-        e.muscle_sum[MUSCLE_SUM.qp_failures] += 1.0
+    if not solve_activations(mt.moment, mt.gain, mt.bias, want, mt.lo, mt.hi, mt.res, mt.work):
+        e.muscle_sum[MUSCLE_SUM.unsolved] += 1.0
         for i in range(nm):
             mt.res[i] = min(max(e.act[e.mi[i, MUSCLE_INT.act]], mt.lo[i]), mt.hi[i])
     for i in range(nm):
