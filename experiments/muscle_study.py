@@ -19,7 +19,7 @@ for every condition: paired comparisons).
 
 Writes OUT/episodes.csv (every episode's metrics), OUT/summary.json (mean and sd over the seeds
 per exercise, condition and person) and, with --figures, effort.png, metabolic.png and
-activations.png there. docs/muscle_study.md is written from this output.
+activations.png (the eight most active muscles) there. docs/muscle_study.md is written from this output.
 """
 
 from __future__ import annotations
@@ -146,13 +146,15 @@ def figures(summary, out: pathlib.Path, activation_run):
         fig.savefig(out / fname, dpi=110)
         plt.close(fig)
     result, names, labels = activation_run
+    mean = np.nanmean(result.muscle_traces[:, :, :len(names)], axis=(0, 1))
+    shown = sorted(np.argsort(-mean)[:8])  # the arm model's 63: its eight most active
     fig, axes = plt.subplots(len(labels), 1, figsize=(9, 2.0 * len(labels)), sharex=True, sharey=True)
     for ax, i in zip(np.atleast_1d(axes), range(len(labels))):
-        for m, name in enumerate(names):
-            ax.plot(result.time_s, result.muscle_traces[i][:, m], lw=0.8, label=name)
+        for m in shown:
+            ax.plot(result.time_s, result.muscle_traces[i][:, m], lw=0.8, label=names[m])
         ax.set_title(labels[i], fontsize=9)
         ax.set_ylabel("activation")
-    np.atleast_1d(axes)[0].legend(ncol=6, fontsize=7, loc="upper right")
+    np.atleast_1d(axes)[0].legend(ncol=8 if len(shown) > 6 else 6, fontsize=7, loc="upper right")
     np.atleast_1d(axes)[-1].set_xlabel("time, s")
     fig.tight_layout()
     fig.savefig(out / "activations.png", dpi=110)

@@ -397,3 +397,21 @@ def test_the_arm_model_delivers_the_wanted_torque_at_both_joints(arm_model):
     rms = np.sqrt(np.mean(r.traces["muscle_residual"][0][away] ** 2, axis=0))
     assert np.all(rms < 0.05), rms
     assert r.metrics["muscle_effort"][0] > 0 and r.metrics["joint_reaction_force_n"][0, 0] > 100.0
+
+
+def test_the_persons_angles_are_in_the_devices_convention(arm):
+    """A person's angle keys mean the same pose on every arm: MyoSuite measures elevation from the arm
+    hanging, so its neutral pose and reflex threshold are shifted by the donning offset."""
+    from exosim.muscles import person_for_muscles
+    offset = np.degrees(arm.human_offset)
+    assert 85.0 < offset[0] < 92.0 and abs(offset[1]) < 3.0
+    p = person_for_muscles(HumanConfig(model="volitional"), arm)
+    np.testing.assert_allclose(p.neutral_deg, (-90.0 + offset[0], 90.0 + offset[1]))  # hanging; the elbow at 90
+    spastic = HumanConfig(spasticity_reflex_stiffness_nm_per_rad=5.0, spasticity_threshold_angle_deg=(0.0, 30.0))
+    pack = pack_muscles(arm, spastic, 0.001)
+    m, d = arm.model, mujoco.MjData(arm.model)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("donning").id)
+    d.qpos[arm.human_joints.qpos[1]] = math.radians(30.0 + offset[1])
+    mujoco.mj_forward(m, d)
+    bra = [i for i, n in enumerate(pack.names) if n.endswith("BRA")][0]
+    assert pack.floats[bra, MUSCLE_FLOAT.reflex_length] == pytest.approx(d.actuator_length[arm.muscles[bra]], abs=1e-9)

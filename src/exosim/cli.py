@@ -537,12 +537,6 @@ def cmd_tune(args) -> int:
     return 0
 
 
-EMPTY_PREFIX = "Attaching a spec with an empty prefix"
-"""myo-sim composes MyoSuite's arm with nested attachments of its own; MuJoCo warns that such a spec
-may not save. exosim writes it flat with absolute asset paths and checks that the file reloads
-(exosim.muscles.model), so the warning says nothing to a user."""
-
-
 def cmd_model(args) -> int:
     _check_output(args.output, "file", "-o")
     if args.human is not None and args.human != "torque":
@@ -741,8 +735,7 @@ NUMBER_OPTIONS = ("--kp", "--kd", "--kp-bounds", "--kd-bounds", "--misalignment-
 def _log_mujoco_warnings() -> None:
     """MuJoCo's warnings to stderr, one line each, instead of a MUJOCO_LOG.TXT in the user's folder."""
     import mujoco
-    mujoco.set_mju_user_warning(lambda msg: None if EMPTY_PREFIX in msg else
-                                print(f"notice: MuJoCo: {msg.strip()}", file=sys.stderr))
+    mujoco.set_mju_user_warning(lambda msg: print(f"notice: MuJoCo: {msg.strip()}", file=sys.stderr))
 
 
 def main(argv=None) -> int:

@@ -49,8 +49,8 @@ def _initial_state(arm: Arm, q0: np.ndarray, size: int) -> np.ndarray:
         d.qpos[arm.rotor_joints.qpos] = q0
     if arm.human_joints is not None:
         d.qpos[arm.human_joints.qpos] = q0 + arm.human_offset
-    if arm.muscles and m.neq:  # a musculoskeletal arm's locked and coupled joints where their equalities put them
-        satisfy_joint_equalities(m, d.qpos)
+        if arm.muscles and m.neq:  # a musculoskeletal arm's held and coupled joints where their equalities put them
+            satisfy_joint_equalities(m, d.qpos)
         if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "donning") >= 0 and m.neq == 0 and arm.cuffs:
             _settle_person(arm, d)  # an exosim coupled model: the straps are springs, nothing else
     mujoco.mj_forward(m, d)
@@ -150,7 +150,7 @@ def prepare(episodes: Sequence["Episode"], dt: float) -> list[Prepared]:
                 base = arm
                 arm = memo.get_or(("weak", id(base), e.human.weakness), lambda: muscles.weakened(base, e.human.weakness))
                 e = dataclasses.replace(e, arm=arm)
-            person = memo.get_or(("person", e.human, arm.ndof), lambda: muscles.person_for_muscles(e.human, arm.ndof))
+            person = memo.get_or(("person", e.human, id(arm)), lambda: muscles.person_for_muscles(e.human, arm))
             muscle_pack = memo.get_or(("muscles", id(arm), e.human), lambda: muscles.pack_muscles(arm, e.human, dt))
         spec = controllers.spec_of(e.controller)
         nstep = e.scenario.nstep(dt)

@@ -33,14 +33,29 @@ __all__ = ["MUSCLE_METRICS", "MUSCLE_SIGNALS", "MusclePack", "metrics_from_sums"
            "person_for_muscles", "weakened"]
 
 
-def person_for_muscles(human, ndof: int):
+def person_for_muscles(human, arm):
     """The person's config as the muscle stage needs it: the wanted torque is not weakened (the
     muscles' peak force is: `weakened`), the stretch reflex is the muscles' (`pack_muscles`), and
     the volitional person's activation follows its excitation within the tick and its strength
-    does not cap the wanted torque (the muscles' activation dynamics and capacity do both)."""
+    does not cap the wanted torque (the muscles' activation dynamics and capacity do both).
+
+    Angles: a person's keys (`neutral_deg`, `intent_rad`, `contracture_range_deg`,
+    `spasticity_threshold_angle_deg`) are in the device's convention (from the horizontal, the
+    elbow straight at 0), as for exosim's torque-driven arm; MyoSuite's joints measure elevation from
+    the arm hanging. They are converted by the donning offset, the person's angle less the device's
+    when the segments lie along the links (`Arm.human_offset`)."""
+    from exosim.humans import DEFAULT_NEUTRAL_DEG
     from exosim.scenarios import MAX_HUMAN_TORQUE_NM
+    ndof, zero = arm.ndof, arm.human_offset
+    neutral = human.neutral_deg or tuple(DEFAULT_NEUTRAL_DEG[min(j, 2)] for j in range(ndof))
+    changes = dict(neutral_deg=tuple(float(v + math.degrees(zero[j])) for j, v in enumerate(neutral)))
+    if human.intent_rad is not None:
+        changes["intent_rad"] = tuple(float(v + zero[j]) for j, v in enumerate(human.intent_rad))
+    if human.contracture_range_deg is not None:
+        changes["contracture_range_deg"] = tuple(float(v + math.degrees(zero[n // 2]))
+                                                 for n, v in enumerate(human.contracture_range_deg))
     return dataclasses.replace(human, weakness=1.0, spasticity_reflex_stiffness_nm_per_rad=0.0, activation_ms=1.0,
-                               deactivation_ms=1.0, strength_nm=(MAX_HUMAN_TORQUE_NM,) * ndof)
+                               deactivation_ms=1.0, strength_nm=(MAX_HUMAN_TORQUE_NM,) * ndof, **changes)
 
 
 def weakened(arm, weakness: float):
@@ -96,10 +111,13 @@ def pack_muscles(arm, human, dt: float) -> MusclePack:
     """The muscle stage's rows for `arm` (a weakened copy already) and the person `human` (its
     spasticity in muscle space: each muscle of the spastic group, flexors or extensors at the joint
     where its moment arm is largest, fires past the length it has with that joint at the
-    threshold angle lambda (`spasticity_threshold_angle_deg`, the person's own angle), lowered by
-    mu v (`spasticity_velocity_s`), with a gain k / (n r^2 F0) per metre: the group's n muscles
-    together stiffen the joint by about k (`spasticity_reflex_stiffness_nm_per_rad`) per radian
-    past lambda, as the torque-driven person's reflex does)."""
+    threshold angle lambda (`spasticity_threshold_angle_deg`, in the device's convention:
+    `person_for_muscles`), lowered by
+    mu v (`spasticity_velocity_s`), with one gain for the group, k / sum_g r_g^2 F0_g per metre:
+    stretched by r_i per radian, its muscles together stiffen the joint by about k
+    (`spasticity_reflex_stiffness_nm_per_rad`) per radian past lambda, as the torque-driven person's
+    reflex does, each in proportion to its own stretch, so that a muscle with a small moment arm
+    fires little)."""
     from exosim.humans import DEFAULT_SPASTIC_THRESHOLD_DEG
     m = arm.model
     nm = len(arm.muscles)
@@ -136,13 +154,13 @@ def pack_muscles(arm, human, dt: float) -> MusclePack:
                 continue
             probe = mujoco.MjData(m)
             probe.qpos[:] = d.qpos
-            probe.qpos[arm.human_joints.qpos[j]] = math.radians(lam[j])
+            probe.qpos[arm.human_joints.qpos[j]] = math.radians(lam[j]) + arm.human_offset[j]  # in the model's angles
             mujoco.mj_forward(m, probe)
+            stiffness = sum(r[i, j] ** 2 * m.actuator_gainprm[arm.muscles[i], 2] for i in group)
             for i in group:
                 a = arm.muscles[i]
-                f0 = m.actuator_gainprm[a, 2]
                 ints[i, MUSCLE_INT.spastic_joint] = j
-                floats[i, MUSCLE_FLOAT.reflex_gain] = k / (len(group) * r[i, j] ** 2 * f0)
+                floats[i, MUSCLE_FLOAT.reflex_gain] = k / stiffness
                 floats[i, MUSCLE_FLOAT.reflex_length] = probe.actuator_length[a]
                 floats[i, MUSCLE_FLOAT.reflex_mu] = human.spasticity_velocity_s
     delay = round(human.reflex_delay_ms * 1e-3 / dt) if k > 0 else 0

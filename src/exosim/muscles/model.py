@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
+import sys
 import warnings
 
 import mujoco
@@ -252,11 +253,20 @@ def _donning_angles(model: mujoco.MjModel, name: str, segments, targets) -> tupl
     return tuple(angles)
 
 
+EMPTY_PREFIX = "Attaching a spec with an empty prefix"
+"""myo-sim composes MyoSuite's arm with nested attachments of its own, and MuJoCo warns that such a
+spec may not save. exosim writes it flat, with absolute asset paths, and checks that the written
+file reloads (`write_muscle_model`), so the warning says nothing to a user."""
+
+
 def _quiet(fn):
-    """`fn` without myo-sim's warning about its own nested attachments (exosim.cli.EMPTY_PREFIX)."""
+    """`fn` without MuJoCo's warning about myo-sim's nested attachments (EMPTY_PREFIX); MuJoCo's other
+    warnings are printed as exosim prints them."""
     def run(*args, **kwargs):
+        mujoco.set_mju_user_warning(lambda msg: None if EMPTY_PREFIX in msg else
+                                    print(f"notice: MuJoCo: {msg.strip()}", file=sys.stderr))
         with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
+            warnings.filterwarnings("ignore", message=EMPTY_PREFIX)
             return fn(*args, **kwargs)
     run.__doc__ = fn.__doc__
     return run
