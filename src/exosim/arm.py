@@ -253,6 +253,36 @@ def satisfy_joint_equalities(model: mujoco.MjModel, qpos: np.ndarray) -> None:
             qpos[model.jnt_qposadr[j1]] = model.qpos0[model.jnt_qposadr[j1]] + sum(a[n] * x ** n for n in range(5))
 
 
+def _cuffs(model: mujoco.MjModel, path) -> list:
+    """The straps: every `NAME_cuff_force` force sensor with its `NAME_cuff_torque`."""
+    cuffs = []
+    for sid in range(model.nsensor):
+        sname = _name(model, mujoco.mjtObj.mjOBJ_SENSOR, sid)
+        if sname.endswith("_cuff_force") and model.sensor_type[sid] == mujoco.mjtSensor.mjSENS_FORCE:
+            cuff = sname[:-len("_force")]
+            tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, cuff + "_torque")
+            if tid < 0:
+                raise ModelError(f"{path}: cuff '{cuff}' has a force sensor but no '{cuff}_torque' sensor")
+            cuffs.append(Cuff(cuff, int(model.sensor_adr[sid]), int(model.sensor_adr[tid]), int(model.sensor_objid[sid])))
+    return cuffs
+
+
+def _muscle_person(model: mujoco.MjModel, names, human: JointMap | None, path) -> dict:
+    """The Arm fields of a muscle-driven person (exosim.muscles): its muscles, the joints' reaction
+    sensors (`human_<joint>_reaction`), what moves with each human joint."""
+    muscles = _muscles(model)
+    if muscles and human is None:
+        raise ModelError(f"{path}: the model has muscles but no human joints human_<joint> (exosim's muscle-driven "
+                         "person: exosim model --human myoelbow)")
+    reaction = np.full(len(names), -1, dtype=np.int64)
+    for n, jname in enumerate(names):
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"human_{jname}_reaction")
+        if sid >= 0 and model.sensor_type[sid] == mujoco.mjtSensor.mjSENS_FORCE:
+            reaction[n] = model.sensor_adr[sid]
+    return dict(muscles=muscles, reaction_sensors=reaction,
+                human_coupling=_human_coupling(model, human, path) if human is not None else None)
+
+
 def _human_coupling(model: mujoco.MjModel, human: JointMap, path) -> np.ndarray:
     """Arm.human_coupling: per human joint, itself (1) and every joint a linear joint equality ties to
     it (its coefficient), so that a generalized force along the coupled motion is sum_k c_k f_k."""
@@ -360,15 +390,7 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
     human = None
     if all(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"human_{n}") >= 0 for n in names):
         human = JointMap.by_name(model, tuple(f"human_{n}" for n in names), path)
-    cuffs = []
-    for sid in range(model.nsensor):
-        sname = _name(model, mujoco.mjtObj.mjOBJ_SENSOR, sid)
-        if sname.endswith("_cuff_force") and model.sensor_type[sid] == mujoco.mjtSensor.mjSENS_FORCE:
-            cuff = sname[:-len("_force")]
-            tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, cuff + "_torque")
-            if tid < 0:
-                raise ModelError(f"{path}: cuff '{cuff}' has a force sensor but no '{cuff}_torque' sensor")
-            cuffs.append(Cuff(cuff, int(model.sensor_adr[sid]), int(model.sensor_adr[tid]), int(model.sensor_objid[sid])))
+    cuffs = _cuffs(model, path)
     nominal_path = None
     tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXT, "exosim_controller_model")
     if tid >= 0:
@@ -388,19 +410,9 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
                  if rotors else None)
     if rotors and len(rotors) != len(driven):
         raise ModelError(f"{path}: either every motorized joint has a compliant drive (a NAME_rotor joint) or none")
-    muscles = _muscles(model)
-    if muscles and human is None:
-        raise ModelError(f"{path}: the model has muscles but no human joints human_<joint> (exosim's muscle-driven "
-                         "person: exosim model --human myoelbow)")
-    reaction = np.full(len(names), -1, dtype=np.int64)
-    for n, jname in enumerate(names):
-        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"human_{jname}_reaction")
-        if sid >= 0 and model.sensor_type[sid] == mujoco.mjtSensor.mjSENS_FORCE:
-            reaction[n] = model.sensor_adr[sid]
     arm = dataclasses.replace(arm, human_joints=human, cuffs=tuple(cuffs), human_offset=offset,
                               controller_model_path=nominal_path, drive=drive, rotor_joints=rotor_map,
-                              muscles=muscles, reaction_sensors=reaction,
-                              human_coupling=_human_coupling(model, human, path) if human is not None else None)
+                              **_muscle_person(model, names, human, path))
     rest = arm.terms(model.qpos0[joints.qpos][None])[1][0]
     cond = np.linalg.cond(rest) if np.all(np.isfinite(rest)) else np.inf
     if np.isfinite(cond) and np.any(np.linalg.eigvalsh(0.5 * (rest + rest.T)) <= 0):

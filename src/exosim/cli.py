@@ -134,25 +134,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                    help="safety supervisor: stop (run's default), monitor (paper's default) or off")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="exosim", description="MuJoCo simulation of HAIPC/HIPC/HIPC_SW exoskeleton control")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    run = sub.add_parser("run", help="simulate one episode and print its metrics")
-    run.add_argument("--scenario", required=True, help="isotonic or active-assistive")
-    run.add_argument("--controller", required=True,
-                     help="haipc, hipc, hipcsw, or FILE.py:NAME for your own (README: Write your own controller)")
-    run.add_argument("--rerun", type=pathlib.Path, default=None, metavar="FILE.rrd",
-                     help="write a Rerun recording of the episode (open it with `rerun FILE.rrd`)")
-    _add_common(run)
-    paper = sub.add_parser("paper", help="both exercises x three controllers; Tables 3 and 4; figures")
-    paper.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/paper"),
-                       help="the folder for tables.csv, metrics.json and the figures")
-    paper.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    paper.add_argument("--rerun", type=pathlib.Path, default=None, metavar="DIR",
-                       help="write one Rerun recording per episode into DIR")
-    paper.add_argument("--controller", action="append", default=[], metavar="FILE.py:NAME",
-                       help="also run your own controller beside the paper's three (repeatable)")
-    _add_common(paper)
+def _add_model_parser(sub) -> None:
+    """`exosim model`: generate an arm, a coupled or muscle-driven model, or put on a drive train."""
     model = sub.add_parser("model", help="generate an arm MJCF from anthropometric tables (de Leva 1996), "
                                          "or put a drive train on a model")
     model.add_argument("--height", type=float, default=None, help="stature, m (with --mass: generate an arm)")
@@ -204,6 +187,28 @@ def build_parser() -> argparse.ArgumentParser:
                             "exercises' start pose, 0)")
     model.add_argument("--exo-armature", default=None, metavar="A1,A2[,A3]",
                        help="the drives' reflected inertia per joint, kg m^2 (default 0.10,0.07,0.01)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="exosim", description="MuJoCo simulation of HAIPC/HIPC/HIPC_SW exoskeleton control")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = sub.add_parser("run", help="simulate one episode and print its metrics")
+    run.add_argument("--scenario", required=True, help="isotonic or active-assistive")
+    run.add_argument("--controller", required=True,
+                     help="haipc, hipc, hipcsw, or FILE.py:NAME for your own (README: Write your own controller)")
+    run.add_argument("--rerun", type=pathlib.Path, default=None, metavar="FILE.rrd",
+                     help="write a Rerun recording of the episode (open it with `rerun FILE.rrd`)")
+    _add_common(run)
+    paper = sub.add_parser("paper", help="both exercises x three controllers; Tables 3 and 4; figures")
+    paper.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/paper"),
+                       help="the folder for tables.csv, metrics.json and the figures")
+    paper.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    paper.add_argument("--rerun", type=pathlib.Path, default=None, metavar="DIR",
+                       help="write one Rerun recording per episode into DIR")
+    paper.add_argument("--controller", action="append", default=[], metavar="FILE.py:NAME",
+                       help="also run your own controller beside the paper's three (repeatable)")
+    _add_common(paper)
+    _add_model_parser(sub)
     sweep = sub.add_parser("sweep", help="many episodes over grids and seeded draws; resumable")
     sweep.add_argument("file", type=pathlib.Path, help="sweep file (TOML); its keys: docs/sweeps.md")
     sweep.add_argument("--out", type=pathlib.Path, default=None, help="default: results/sweeps/FILE-STEM")
