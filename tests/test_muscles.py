@@ -415,3 +415,13 @@ def test_the_persons_angles_are_in_the_devices_convention(arm):
     mujoco.mj_forward(m, d)
     bra = [i for i, n in enumerate(pack.names) if n.endswith("BRA")][0]
     assert pack.floats[bra, MUSCLE_FLOAT.reflex_length] == pytest.approx(d.actuator_length[arm.muscles[bra]], abs=1e-9)
+
+
+def test_the_arm_model_starts_settled_in_the_straps(arm_model):
+    """The person on MyoSuite's arm starts where the straps carry their arm (its scapula following),
+    so the default protective stop does not fire as they drop in (it did, at 76 ms, before)."""
+    sc = dataclasses.replace(paper_scenario("isotonic", 2), duration_s=0.5, human_torque=())
+    r = simulate([Episode(arm_model, sc, ControllerConfig(), "settled")])
+    assert not r.safety_stop[0] and not r.diverged[0]
+    qh = r.traces["q_human"][0]
+    assert np.max(np.abs(qh[50] - qh[0])) < 0.01, qh[[0, 50]]

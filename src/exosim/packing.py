@@ -51,7 +51,7 @@ def _initial_state(arm: Arm, q0: np.ndarray, size: int) -> np.ndarray:
         d.qpos[arm.human_joints.qpos] = q0 + arm.human_offset
         if arm.muscles and m.neq:  # a musculoskeletal arm's held and coupled joints where their equalities put them
             satisfy_joint_equalities(m, d.qpos)
-        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "donning") >= 0 and m.neq == 0 and arm.cuffs:
+        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "donning") >= 0 and (m.neq == 0 or arm.muscles) and arm.cuffs:
             _settle_person(arm, d)  # an exosim coupled model: the straps are springs, nothing else
     mujoco.mj_forward(m, d)
     out = np.zeros(size)
@@ -62,15 +62,22 @@ def _initial_state(arm: Arm, q0: np.ndarray, size: int) -> np.ndarray:
 def _settle_person(arm: Arm, d: mujoco.MjData, tol: float = 1e-9) -> None:
     """Move the person's joints (the exoskeleton held) to where the straps' springs balance the
     arm's weight: Newton's method on qfrc_passive - qfrc_bias at rest (linear springs: a few
-    steps). A person strapped in and relaxed starts so, instead of dropping into the straps."""
+    steps), along each joint's coupled motion on MyoSuite's arm (its scapula follows the
+    elevation). A person strapped in and relaxed starts so, instead of dropping into the straps."""
     m = arm.model
     qpos, dof = arm.human_joints.qpos, arm.human_joints.dof
     probe = mujoco.MjData(m)
+    coupled = bool(arm.muscles) and m.neq > 0  # MyoSuite's arm: held joints, a scapula that follows
 
     def residual(data):
+        if coupled:
+            satisfy_joint_equalities(m, data.qpos)
         data.qvel[:] = 0.0
         mujoco.mj_forward(m, data)
-        return data.qfrc_passive[dof] - data.qfrc_bias[dof]
+        if not coupled:
+            return data.qfrc_passive[dof] - data.qfrc_bias[dof]
+        f = data.qfrc_passive - data.qfrc_bias  # along each joint's coupled motion (Arm.human_coupling)
+        return np.array([sum(c * f[int(k)] for k, c in row if k >= 0) for row in arm.human_coupling])
 
     for _ in range(20):
         f = residual(d)
