@@ -425,3 +425,16 @@ def test_the_arm_model_starts_settled_in_the_straps(arm_model):
     assert not r.safety_stop[0] and not r.diverged[0]
     qh = r.traces["q_human"][0]
     assert np.max(np.abs(qh[50] - qh[0])) < 0.01, qh[[0, 50]]
+
+
+def test_the_threshold_study_runs(tmp_path):
+    """experiments/spastic_threshold.py (the elbow model, one seed, one threshold): its table and file."""
+    r = subprocess.run([sys.executable, str(ROOT / "experiments" / "spastic_threshold.py"), "--human", "myoelbow",
+                        "--thresholds", "30", "--seeds", "1", "--out", str(tmp_path)], capture_output=True, text=True,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    out = json.loads((tmp_path / "threshold.json").read_text())
+    assert set(out["30"]) == {"haipc", "hipc", "hipcsw", "hipc_minus_haipc", "hipcsw_minus_haipc"}
+    bad = subprocess.run([sys.executable, str(ROOT / "experiments" / "spastic_threshold.py"), "--thresholds", "x"],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 2 and "--thresholds must be numbers" in bad.stderr
