@@ -25,8 +25,6 @@ activations.png (the eight most active muscles) there. docs/muscle_study.md is w
 from __future__ import annotations
 
 import argparse
-import csv
-import dataclasses
 import json
 import pathlib
 import sys

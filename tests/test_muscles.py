@@ -184,7 +184,6 @@ def test_spasticity_fires_in_the_stretched_muscles_only(arm):
     fires = {n for n, j in zip(names, pack.ints[:, 2]) if j >= 0}
     assert fires == {"BIClong", "BICshort", "BRA"} and pack.reflex_delay == 30
     r = simulate([_episode(arm, spastic, duration=6.0, name="s"), _episode(arm, duration=6.0, name="h")])
-    from exosim.muscles.stage import MUSCLE_SUM
     assert r.metrics["co_contraction_index"][0, 1] > r.metrics["co_contraction_index"][1, 1]
 
 

@@ -523,6 +523,17 @@ def write_coupled_model(path: pathlib.Path, height_m: float, mass_kg: float, sex
         raise ConfigError(f"--exo-armature must be {dof} non-negative numbers, got {armature!r}")
     tag = f"{sex}_{height_m:.2f}m_{mass_kg:.0f}kg_{dof}dof"
     spec = build_coupled_spec(exo, human, cuffs, donning, armature, name=f"coupled_{tag}")
+    omega = write_with_nominal(path, spec, arm_links(height_m, mass_kg, sex, dof, exo_link_mass_kg, donning.exo_lengths),
+                               armature, f"nominal_{tag}", cuffs)
+    return exo, human, omega, donning
+
+
+def write_with_nominal(path: pathlib.Path, spec: mujoco.MjSpec, nominal_links: list[Link], armature, name: str,
+                       cuffs: CuffConfig) -> float:
+    """Write a coupled model FILE.xml naming FILE.controller.xml, its controller's nominal model
+    (`nominal_links` with the drives' armature), both atomically, after checking that the cuffs can
+    be simulated at 1 ms and that the written file reloads on its own. Returns the highest
+    frequency, rad/s (`highest_frequency_rad_s`)."""
     path = pathlib.Path(path)
     nominal_path = path.with_name(path.stem + ".controller.xml")
     spec.add_text(name="exosim_controller_model", data=nominal_path.name)
@@ -534,11 +545,12 @@ def write_coupled_model(path: pathlib.Path, height_m: float, mass_kg: float, sex
                           f"along, {cuffs.rotational_stiffness_nm_per_rad:g} N m/rad) cannot be simulated stably at 1 ms "
                           f"(highest frequency {omega:.0f} rad/s, omega h = {omega * model.opt.timestep:.2f} > "
                           f"{MAX_OMEGA_H}): at most about {scale:.2g} times these stiffnesses on this arm")
-    nominal = build_spec(arm_links(height_m, mass_kg, sex, dof, exo_link_mass_kg, donning.exo_lengths),
-                         name=f"nominal_{tag}")
-    for j in range(dof):
+    nominal = build_spec(nominal_links, name=name)
+    for j in range(len(nominal_links)):
         nominal.joint(JOINTS[j]).armature = float(armature[j])
     nominal.compile()
-    for target, text in ((nominal_path, nominal.to_xml()), (path, spec.to_xml())):
-        write_atomic(target, text)
-    return exo, human, omega, donning
+    text = spec.to_xml()
+    mujoco.MjModel.from_xml_string(text)  # the written file reloads on its own (a muscle model's absolute paths)
+    for target, body in ((nominal_path, nominal.to_xml()), (path, text)):
+        write_atomic(target, body)
+    return omega

@@ -20,7 +20,7 @@ the exoskeleton only through the cuffs. The torque enters MuJoCo as `qfrc_applie
               falling; Thelen 2003), times the strength and the force-velocity factor
 
 Every model can carry a share of the arm's own weight, `own_weight` (MuJoCo's gravity and velocity
-terms at the person's joints, added by the loop: exosim.plugins.run_plugins): 0 by default, where
+terms at the person's joints, added by the loop after the plug-ins: `carry_own_weight`): 0 by default, where
 the device carries the arm (the paper's premise); 1 for a person exercising alone.
 
 Involuntary torques act in every model (each off by default except the volitional person's passive

@@ -67,15 +67,11 @@ def _settle_person(arm: Arm, d: mujoco.MjData, tol: float = 1e-9) -> None:
     m = arm.model
     qpos, dof = arm.human_joints.qpos, arm.human_joints.dof
     probe = mujoco.MjData(m)
-    coupled = bool(arm.muscles) and m.neq > 0  # MyoSuite's arm: held joints, a scapula that follows
 
     def residual(data):
-        if coupled:
-            satisfy_joint_equalities(m, data.qpos)
+        satisfy_joint_equalities(m, data.qpos)  # MyoSuite's arm: held joints, a scapula that follows
         data.qvel[:] = 0.0
         mujoco.mj_forward(m, data)
-        if not coupled:
-            return data.qfrc_passive[dof] - data.qfrc_bias[dof]
         f = data.qfrc_passive - data.qfrc_bias  # along each joint's coupled motion (Arm.human_coupling)
         return np.array([sum(c * f[int(k)] for k, c in row if k >= 0) for row in arm.human_coupling])
 
@@ -344,7 +340,7 @@ class PackedBatch:
 
     def _write_models(self, i: int, p: Prepared, start: int) -> None:
         """The plant's and the controller's models and data, the plug-ins' addresses, the sizes."""
-        lay, e, arm, f, dt = self.layout, p.episode, p.episode.arm, p.episode.faults, self.dt
+        lay, arm, f, dt = self.layout, p.episode.arm, p.episode.faults, self.dt
         c = self.chunk_of(i)
         # the controller's data is its own even when its model is the plant's: it is posed at the
         # measured angles, the plant's at the true ones

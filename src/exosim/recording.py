@@ -355,6 +355,12 @@ class Recorder:
         cuffs = [c.name for c in episode.arm.cuffs]
         rows += [(f"`/signals/{name}`", "N", ", ".join(f"{label} {c}" for c in cuffs))
                  for name, (label, _) in CUFF_SIGNALS.items() if cuffs]
+        arm = episode.arm
+        self.muscle_names = [arm.model.actuator(a).name.removeprefix("human_") for a in arm.muscles]
+        self.tendons = [int(arm.model.actuator_trnid[a, 0]) for a in arm.muscles]
+        if self.muscle_names:
+            rows += [("`/signals/muscle_activation`", "0-1", ", ".join(f"a {n}" for n in self.muscle_names)),
+                     ("`/arm/muscles`", "colour: activation", ", ".join(self.muscle_names))]
         rec.log("/run/units", rr.TextDocument("# Signals and units\n\n" + _markdown_table(("entity", "unit", "series"), rows),
                                               media_type="text/markdown"), static=True)
         for name in self.signals:
@@ -362,16 +368,8 @@ class Recorder:
         for name, (label, color) in CUFF_SIGNALS.items():
             if cuffs:
                 rec.log(f"/signals/{name}", _series(label, color, cuffs), static=True)
-        arm = episode.arm
-        self.muscle_names = [arm.model.actuator(a).name.removeprefix("human_") for a in arm.muscles]
-        self.tendons = [int(arm.model.actuator_trnid[a, 0]) for a in arm.muscles]
         if self.muscle_names:
             rec.log("/signals/muscle_activation", _series("a", (214, 39, 40), self.muscle_names), static=True)
-            rec.log("/run/units", rr.TextDocument(
-                "# Signals and units\n\n" + _markdown_table(("entity", "unit", "series"), rows + [
-                    ("`/signals/muscle_activation`", "0-1", ", ".join(f"a {n}" for n in self.muscle_names)),
-                    ("`/arm/muscles`", "colour: activation", ", ".join(self.muscle_names))]),
-                media_type="text/markdown"), static=True)
         # the arm: static geoms under their (flat) body entities; body poses arrive with the traces
         for g in range(model.ngeom):
             shape = _geom_archetype(model, g)

@@ -12,11 +12,16 @@ concept lives in, over a few records (`exosim.loop.records`):
              output ends the episode                                           exosim.plugins
   supervise  breaches, the latched protective stop and its hold, the torque
              action, saturation, the controller's commit                       exosim.safety
+  own weight the share of the arm's weight the person carries            exosim.humans
   actuate    actuation faults; the motor torque as `ctrl`, the person's as
              `qfrc_applied`; a non-finite torque ends the episode              exosim.actuation
+  muscles    a muscle-driven person: the wanted torque by static
+             optimisation into the muscles' `ctrl`                             exosim.muscles.stage
   account    metrics, the observed values, traces                             exosim.metrics,
                                                                                 exosim.loop.record
   step2      `mj_step2` (RK4, which has no split step: `mj_step`)              exosim.loop.run
+  drive,     after the step: the drive's and the muscles' metric sums         exosim.drive,
+  muscles                                                                      exosim.muscles.stage
   check      a non-finite state or a speed above the limit ends the episode,
              before MuJoCo could warn or reset; the cuffs' sums                exosim.loop.check
 

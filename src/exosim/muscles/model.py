@@ -21,11 +21,10 @@ import warnings
 import mujoco
 import numpy as np
 
-from exosim.anthropometry import (DEFAULT_EXO_LINK_MASS_KG, EXO_ARMATURE_KG_M2, JOINTS, MAX_OMEGA_H, CuffConfig,
-                                  Link, _combine, _donning_qpos, build_spec, close_cuffs, cuff_layout, fit_device,
-                                  highest_frequency_rad_s)
+from exosim.anthropometry import (DEFAULT_EXO_LINK_MASS_KG, EXO_ARMATURE_KG_M2, JOINTS, CuffConfig, Link, _combine,
+                                  _donning_qpos, build_spec, close_cuffs, cuff_layout, fit_device, write_with_nominal)
+from exosim.arm import satisfy_joint_equalities
 from exosim.errors import ConfigError
-from exosim.files import write_atomic
 
 @dataclasses.dataclass(frozen=True)
 class MyoModel:
@@ -166,7 +165,6 @@ def _segments(name: str, model: mujoco.MjModel) -> list[Segment]:
     """The model's segments at its held pose, read from the compiled (unattached) model: each the
     bodies from its cuff body to the next segment's (its mass, centre of mass along it and inertias
     about its centre of mass, by the parallel-axis theorem)."""
-    from exosim.arm import satisfy_joint_equalities
     data = mujoco.MjData(model)
     satisfy_joint_equalities(model, data.qpos)
     mujoco.mj_kinematics(model, data)
@@ -223,7 +221,7 @@ def _frame_of(end: np.ndarray, axis: np.ndarray) -> np.ndarray:
     return quat
 
 
-def _segment_angle(data, start: np.ndarray, tip: np.ndarray) -> float:
+def _segment_angle(start: np.ndarray, tip: np.ndarray) -> float:
     """A segment's angle from the horizontal in the device's plane (x-z), as the device measures."""
     v = tip - start
     return math.atan2(v[2], v[0])
@@ -234,7 +232,6 @@ def _donning_angles(model: mujoco.MjModel, name: str, segments, targets) -> tupl
     plane (Newton's method on each joint in turn, the exoskeleton at qpos0)."""
     data = mujoco.MjData(model)
     angles = []
-    from exosim.arm import satisfy_joint_equalities
     for j, seg in enumerate(segments):
         adr = model.joint(f"human_{JOINTS[j]}").qposadr[0]
         body = model.body(f"human_{seg.body}").id
@@ -244,7 +241,7 @@ def _donning_angles(model: mujoco.MjModel, name: str, segments, targets) -> tupl
             satisfy_joint_equalities(model, data.qpos)  # the scapula follows the elevation
             mujoco.mj_kinematics(model, data)
             rot = data.xmat[body].reshape(3, 3)
-            err = math.remainder(_segment_angle(data, data.xpos[body] + rot @ seg.start, data.xpos[body] + rot @ seg.end)
+            err = math.remainder(_segment_angle(data.xpos[body] + rot @ seg.start, data.xpos[body] + rot @ seg.end)
                                  - targets[j], 2 * math.pi)
             if abs(err) < 1e-12:
                 break
@@ -277,7 +274,8 @@ def build_muscle_spec(name: str, cuffs: CuffConfig, donning_rad, armature=EXO_AR
     """(spec, exo links, segments, donning): the coupled model of the musculoskeletal arm `name`;
     `strapped` False: the cuffs left open (the person beside the device, not in it: a baseline of
     the person exercising alone)."""
-    child, plain = _myo_spec(name), _myo_spec(name).compile()
+    child = _myo_spec(name)
+    plain = child.copy().compile()
     segments = _segments(name, plain)
     human = [s.link for s in segments]
     donning = fit_device(human, cuffs, donning_rad)
@@ -287,7 +285,6 @@ def build_muscle_spec(name: str, cuffs: CuffConfig, donning_rad, armature=EXO_AR
         spec.joint(JOINTS[j]).armature = float(armature[j])
         spec.delete(spec.geom(f"{exo[j].name}_limb"))
     probe = mujoco.MjData(plain)
-    from exosim.arm import satisfy_joint_equalities
     satisfy_joint_equalities(plain, probe.qpos)
     mujoco.mj_kinematics(plain, probe)
     centre = probe.xanchor[plain.joint("shoulder").id].copy()
@@ -343,26 +340,11 @@ def write_muscle_model(path: pathlib.Path, name: str, cuffs: CuffConfig = CuffCo
     Returns (exo links, segments, highest frequency rad/s, donning)."""
     spec, exo, segments, donning = build_muscle_spec(name, cuffs, donning_rad if donning_rad is not None else (0.0, 0.0),
                                                      armature, strapped)
-    path = pathlib.Path(path)
-    nominal_path = path.with_name(path.stem + ".controller.xml")
-    spec.add_text(name="exosim_controller_model", data=nominal_path.name)
-    model = spec.compile()
-    omega = highest_frequency_rad_s(model)
-    if omega * model.opt.timestep > MAX_OMEGA_H:
-        raise ConfigError(f"the cuffs cannot be simulated stably at 1 ms on the {name} arm (highest frequency "
-                          f"{omega:.0f} rad/s, omega h = {omega * model.opt.timestep:.2f} > {MAX_OMEGA_H})")
     lumped = []
     for link, seg in zip(exo, segments):
         s = seg.link
         lumped.append(Link(link.name, link.length_m, *_combine([
             (link.mass_kg, link.com_m, link.inertia_flexion, link.inertia_sagittal, link.inertia_longitudinal),
             (s.mass_kg, s.com_m, s.inertia_flexion, s.inertia_sagittal, s.inertia_longitudinal)])))
-    nominal = build_spec(lumped, name=f"nominal_{name}")
-    for j in range(len(exo)):
-        nominal.joint(JOINTS[j]).armature = float(armature[j])
-    nominal.compile()
-    text = spec.to_xml()
-    mujoco.MjModel.from_xml_string(text)  # the written file reloads on its own (absolute mesh paths)
-    for target, body in ((nominal_path, nominal.to_xml()), (path, text)):
-        write_atomic(target, body)
+    omega = write_with_nominal(path, spec, lumped, armature, f"nominal_{name}", cuffs)
     return exo, segments, omega, donning

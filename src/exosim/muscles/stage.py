@@ -69,8 +69,10 @@ solvers agree on the activations of the arm model's 63 muscles only to 1e-3 (mea
 3e-3 against lsq_linear, 1e4 gives 3e-11)."""
 SPECIFIC_TENSION_PA = 0.25e6
 MUSCLE_DENSITY_KG_M3 = 1059.7
-"""Muscle mass = F0 / sigma * rho * l_opt (Umberger et al. 2003's sigma = 0.25 MPa; rho = 1059.7
-kg/m^3, Mendez & Keys 1960, as OpenSim's metabolic probes use)."""
+"""Muscle mass = F0 / sigma * rho * l_opt. sigma = 0.25 MPa is Umberger et al. 2003's, as the code
+read here (3dpredictsim, GaitSym's UGMMuscle) uses it. rho = 1059.7 kg/m^3 is an assumption (the
+value commonly quoted for OpenSim's probes, not read here; 3dpredictsim's comment gives 1058.7: 0.1 %
+apart)."""
 AEROBIC_SCALE = 1.5
 """Umberger 2003's S: 1.5 for aerobic (sustained) activity."""
 MIN_HEAT_RATE_W_KG = 1.0
@@ -84,21 +86,32 @@ the reflex's, the muscles' torque and the residual per joint."""
 
 
 @numba.njit(cache=True, nogil=True)
+def work_size(ndof, nm):
+    """The floats `solve_activations` needs for its work."""
+    return ndof * nm + 5 * ndof + ndof * (ndof + 1)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _tick_sizes(ndof, nm):
+    """The arrays of a `MuscleTick`, in order, by size."""
+    return (ndof * nm, nm, nm, nm, nm, nm, work_size(ndof, nm), nm, nm, ndof, ndof)
+
+
+@numba.njit(cache=True, nogil=True)
 def muscle_buffers(ndof, nm):
     """The work buffer a `MuscleTick` views: keep it alive while it is used."""
-    return np.zeros(ndof * nm + 8 * nm + 2 * ndof + ndof * nm + 5 * ndof + ndof * (ndof + 1) + 1)
+    return np.zeros(sum(_tick_sizes(ndof, nm)) + 1)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def muscle_tick(floats, ndof, nm):
     """A `MuscleTick` of views into `floats` (muscle_buffers)."""
-    at = [floats.ctypes.data]
-    for size in (ndof * nm, nm, nm, nm, nm, nm, ndof * nm + 5 * ndof + ndof * (ndof + 1), nm, nm, ndof):
-        at.append(at[-1] + 8 * size)
+    sizes = _tick_sizes(ndof, nm)
+    at = np.cumsum(np.array((0,) + sizes[:-1])) * 8 + floats.ctypes.data
     return MuscleTick(f64_view(at[0], (ndof, nm)), f64_view(at[1], (nm,)), f64_view(at[2], (nm,)),
                       f64_view(at[3], (nm,)), f64_view(at[4], (nm,)), f64_view(at[5], (nm,)),
-                      f64_view(at[6], (ndof * nm + 5 * ndof + ndof * (ndof + 1),)), f64_view(at[7], (nm,)),
-                      f64_view(at[8], (nm,)), f64_view(at[9], (ndof,)), f64_view(at[10], (ndof,)))
+                      f64_view(at[6], (sizes[6],)), f64_view(at[7], (nm,)), f64_view(at[8], (nm,)),
+                      f64_view(at[9], (ndof,)), f64_view(at[10], (ndof,)))
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -291,11 +304,6 @@ def solve_activations(moment, gain, bias, want, lo, hi, res, work):
     return converged
 
 
-def work_size(ndof: int, nm: int) -> int:
-    """The floats `solve_activations` needs for its work."""
-    return ndof * nm + 5 * ndof + ndof * (ndof + 1)
-
-
 @numba.njit(cache=True, nogil=True, inline="always")
 def drive(k, e, w, mt, dt):
     """The muscles' excitations for the wanted torque w.tau_human; the residual at the joints the
@@ -327,11 +335,11 @@ def drive(k, e, w, mt, dt):
         u = min(max(u + mt.reflex[i], mf[i, MUSCLE_FLOAT.ctrl_lo]), mf[i, MUSCLE_FLOAT.ctrl_hi])
         mt.excitation[i] = u
         e.ctrl[e.mi[i, MUSCLE_INT.actuator]] = u
+        mt.res[i] = next_activation(mf, i, u, act, dt)  # the activation MuJoCo's force will use (actearly)
     for j in range(ndof):  # what the muscles will make at the new activations; the rest where they cannot
         tau = 0.0
         for i in range(nm):
-            tau += mt.moment[j, i] * (mt.gain[i] * next_activation(mf, i, mt.excitation[i],
-                                                                    e.act[e.mi[i, MUSCLE_INT.act]], dt) + mt.bias[i])
+            tau += mt.moment[j, i] * (mt.gain[i] * mt.res[i] + mt.bias[i])
         mt.residual[j] = w.tau_human[j] - tau
         e.qfrc[e.ji[j, JOINT_INT.human_dof]] = 0.0 if e.ji[j, JOINT_INT.muscle_driven] != 0 else mt.residual[j]
 
