@@ -28,7 +28,6 @@ import numpy as np
 
 from exosim.arm import load_arm
 from exosim.config import apply_settings
-from exosim.controllers import ControllerKind
 from exosim.humans import HumanConfig
 from exosim.paper import comparison_episodes
 from exosim.profile import load_profile
@@ -45,7 +44,7 @@ def _with(values: dict, episodes, where: str):
 def observer_lag(arm) -> dict:
     profile = load_profile(ROOT / "experiments" / "paper_fit.toml")
     eps = _with(profile.values_for("haipc"),
-                [e for e in comparison_episodes(arm) if e.controller.kind == ControllerKind.HAIPC], str(profile.path))
+                [e for e in comparison_episodes(arm) if e.controller.name == "haipc"], str(profile.path))
     r = simulate(eps)
     out = {}
     for i, e in enumerate(eps):
@@ -65,7 +64,7 @@ def observer_lag(arm) -> dict:
 
 def delay(arm) -> dict:
     eps = _with({"faults.sensor_delay_ticks": 1}, [e for e in comparison_episodes(arm)
-                                                   if e.controller.kind in (ControllerKind.HAIPC, ControllerKind.HIPC)],
+                                                   if e.controller.name in ("haipc", "hipc")],
                 "one tick of delay")
     r = simulate(eps, record=False)
     return {e.name: {"control_mav_nm": r.metrics["control_mav_nm"][i].round(2).tolist(),
@@ -88,9 +87,9 @@ HIPC_SW_READINGS = {"theta_d, no reset (default)": {}, "theta_d, reset": {"switc
 
 def startup_and_chatter(arm) -> dict:
     base = [e for e in comparison_episodes(arm) if e.scenario.name == "isotonic"]
-    haipc = next(e for e in base if e.controller.kind == ControllerKind.HAIPC)
-    sw = next(e for e in base if e.controller.kind == ControllerKind.HIPC_SW)
-    eps = [haipc] + [dataclasses.replace(sw, controller=dataclasses.replace(sw.controller, **v))
+    haipc = next(e for e in base if e.controller.name == "haipc")
+    sw = next(e for e in base if e.controller.name == "hipcsw")
+    eps = [haipc] + [dataclasses.replace(sw, controller=sw.controller.replace(**v))
                      for v in HIPC_SW_READINGS.values()]
     r = simulate(eps)
     out = {}

@@ -68,21 +68,22 @@ def pack(config: CompliantPDConfig, ctx) -> Packed:
     state = np.zeros((ctx.ndof, len(S)))
     state[:, S.z1], state[:, S.z2] = ctx.theta0, ctx.theta_dot0
     state[:, S.xd], state[:, S.vd] = ctx.theta0, ctx.theta_dot0
-    return Packed(params=params, state=state, hold_damping=params[:, P.d])
+    return Packed(params=params, state=state, hold_damping=params[:, P.d], needs=("mass",))  # reads M_ii, no M^-1
 
 
 @compiled_step
-def step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals):
+def step(k, inputs, params, state, out, signals):
     """One 1 ms tick: compiled by numba, so plain loops over joints are fast."""
+    meas, ref = inputs.meas, inputs.ref
     for j in range(meas.shape[0]):
         theta, theta_dot = meas[j, MEAS.theta], meas[j, MEAS.theta_dot]
         state[j, S.z1], state[j, S.z2], state[j, S.z3] = eso_update(
             state[j, S.z1], state[j, S.z2], state[j, S.z3], theta, state[j, S.accel_in],
-            params[j, P.l1], params[j, P.l2], params[j, P.l3], dt)
+            params[j, P.l1], params[j, P.l2], params[j, P.l3], inputs.dt)
         theta_d, theta_d_dot = state[j, S.xd], state[j, S.vd]
         spring = params[j, P.k] * (theta_d - theta) + params[j, P.d] * (theta_d_dot - theta_dot)
-        out[j, OUT.command] = gravity[j] + spring
-        out[j, OUT.tau_hat] = mass[j, j] * state[j, S.z3]
+        out[j, OUT.command] = inputs.gravity[j] + spring
+        out[j, OUT.tau_hat] = inputs.mass[j, j] * state[j, S.z3]
         out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = theta_d, theta_d_dot
         out[j, OUT.stable] = 1.0  # constant positive impedance
         signals[j, 0] = spring
@@ -92,10 +93,10 @@ def step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals)
 
 
 @compiled_commit
-def commit(tau, gravity, mass, mass_inv, params, state):
+def commit(tau, inputs, params, state):
     """The torque the motors were commanded (after saturation or a protective stop): the ESO's input."""
     for j in range(tau.shape[0]):
-        state[j, S.accel_in] = (tau[j] - gravity[j]) / mass[j, j]
+        state[j, S.accel_in] = (tau[j] - inputs.gravity[j]) / inputs.mass[j, j]
 
 
 CompliantPD = ControllerSpec(name="compliant_pd", config_type=CompliantPDConfig, pack=pack, step=step,

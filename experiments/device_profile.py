@@ -28,7 +28,7 @@ import sys
 import numpy as np
 
 from exosim.arm import PAPER_MODEL, load_arm
-from exosim.controllers import ControllerConfig, ControllerKind
+from exosim.controllers import Controller, ControllerKind
 from exosim.config import apply_settings
 from exosim.controllers.hybrid import damping_margin, delay_limit, delay_tolerant
 from exosim.faults import FaultConfig
@@ -49,7 +49,7 @@ def device_settings(arm, faults: FaultConfig = DEVICE, margin: float = MARGIN) -
     delay = faults.sensor_delay_ticks + faults.actuator_delay_ticks
     out = {}
     for kind in ControllerKind:
-        cfg = delay_tolerant(ControllerConfig(kind=kind), arm.rest_mass_matrix, delay, margin)
+        cfg = delay_tolerant(Controller.of(kind.value), arm.rest_mass_matrix, delay, margin).config
         out[kind.value] = {"kp": list(cfg.kp), "kd": list(cfg.kd), "impedance_stiffness": cfg.impedance_stiffness,
                            "observer_bandwidth_rad_s": [float(v) for v in cfg.observer_bandwidth(arm.rest_mass_matrix)]}
     return out
@@ -62,7 +62,7 @@ def profile_text(arm, settings: dict, faults: FaultConfig = DEVICE, margin: floa
         raise ValueError("the rule gives HAIPC and HIPC the same design")
 
     def margin_of(kind, parts):
-        cfg = ControllerConfig(kind=ControllerKind(kind), impedance_stiffness=settings[kind]["impedance_stiffness"])
+        cfg = Controller.of(kind, impedance_stiffness=settings[kind]["impedance_stiffness"])
         damping = {"kd": np.array(settings[kind]["kd"]), "di": cfg.impedance_damping * cfg.impedance_scale(arm.rest_mass_matrix)}
         return damping_margin(arm.rest_mass_matrix, sum(damping[p] for p in parts))
     lines = [
@@ -94,7 +94,7 @@ def comparison(arm, settings: dict | None, faults: FaultConfig = DEVICE):
     """Both exercises x three controllers on the device, with the paper's (None) or the rule's gains."""
     eps = []
     for e in comparison_episodes(arm):  # the supervisor monitoring, as the paper
-        e = apply_settings(e, settings[e.controller.kind.value] if settings else {}, "device")
+        e = apply_settings(e, settings[e.controller.name] if settings else {}, "device")
         eps.append(dataclasses.replace(e, faults=faults))
     return simulate(eps, record=False)
 

@@ -35,7 +35,7 @@ import numpy as np
 
 from exosim.anthropometry import CuffConfig, arm_links, write_coupled_model
 from exosim.arm import load_arm
-from exosim.controllers import ControllerConfig, ControllerKind
+from exosim.controllers import Controller, ControllerKind
 from exosim.humans import HumanConfig
 from exosim.safety import SafetyConfig
 from exosim.scenarios import ScenarioName, paper_scenario
@@ -94,7 +94,7 @@ def episodes(folder: pathlib.Path) -> list[Episode]:
             arms[key] = load_arm(path)
         for s in ScenarioName:
             for k in ControllerKind:
-                out.append(Episode(arms[key], paper_scenario(s), ControllerConfig(kind=k),
+                out.append(Episode(arms[key], paper_scenario(s), Controller.of(k.value),
                                    f"{s.value}/{k.value}", SafetyConfig(mode="monitor"), human=person))
     return out
 

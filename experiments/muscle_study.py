@@ -32,7 +32,7 @@ import sys
 import numpy as np
 
 from exosim.arm import load_arm
-from exosim.controllers import ControllerConfig, ControllerKind, resolve
+from exosim.controllers import Controller
 from exosim.files import write_atomic
 from exosim.humans import HumanConfig
 from exosim.muscles.model import write_muscle_model
@@ -61,13 +61,13 @@ def person(kind: str, seed: int, alone: bool) -> HumanConfig:
 
 
 def episodes(strapped, alone, seeds):
-    unpowered = resolve(str(ROOT / "experiments" / "unpowered.py") + ":Unpowered").config_type()
+    unpowered = Controller.of(str(ROOT / "experiments" / "unpowered.py") + ":Unpowered")
     out, keys = [], []
     for exercise in EXERCISES:
         scenario = paper_scenario(exercise, 2)
         for condition in CONDITIONS:
             arm = alone if condition == "alone" else strapped
-            controller = unpowered if condition == "alone" else ControllerConfig(kind=ControllerKind.parse(condition))
+            controller = unpowered if condition == "alone" else Controller.of(condition)
             for kind in PERSONS:
                 for seed in range(seeds):
                     name = f"{exercise}/{condition}/{kind}/{seed}"

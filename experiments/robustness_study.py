@@ -19,7 +19,8 @@ import sys
 import numpy as np
 
 from exosim.arm import load_arm
-from exosim.controllers.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers import Controller
+from exosim.controllers.hybrid import ControllerKind
 from exosim.faults import FaultConfig
 from exosim.safety import SafetyConfig
 from exosim.scenarios import ScenarioName, paper_scenario
@@ -51,7 +52,7 @@ def main(argv=None) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     arm = load_arm()
-    episodes = [Episode(arm, paper_scenario(s), ControllerConfig(kind=k), f"{s.value}/{k.value}",
+    episodes = [Episode(arm, paper_scenario(s), Controller.of(k.value), f"{s.value}/{k.value}",
                         SafetyConfig(mode="monitor"), fault)
                 for s in ScenarioName for label, fault in CASES.items() for k in ControllerKind]
     labels = [label for s in ScenarioName for label in CASES for _ in ControllerKind]

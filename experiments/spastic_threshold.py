@@ -22,7 +22,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import muscle_study  # noqa: E402  (the study's person and models)
 
 from exosim.arm import load_arm  # noqa: E402
-from exosim.controllers import ControllerConfig, ControllerKind  # noqa: E402
+from exosim.controllers import Controller  # noqa: E402
 from exosim.files import write_atomic  # noqa: E402
 from exosim.muscles.model import write_muscle_model  # noqa: E402
 from exosim.safety import SafetyConfig  # noqa: E402
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
             person = dataclasses.replace(muscle_study.person("spastic", seed, False),
                                          spasticity_threshold_angle_deg=(0.0, lam))
             for c in CONTROLLERS:
-                episodes.append(Episode(arm, paper_scenario("isotonic", 2), ControllerConfig(kind=ControllerKind.parse(c)),
+                episodes.append(Episode(arm, paper_scenario("isotonic", 2), Controller.of(c),
                                         f"{lam:g}/{seed}/{c}", SafetyConfig(mode="monitor"), human=person))
                 keys.append((lam, c))
     print(f"spastic threshold ({args.human}): {len(episodes)} episodes of 20 s, one batch", file=sys.stderr)

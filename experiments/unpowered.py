@@ -22,20 +22,20 @@ class UnpoweredConfig:
 
 
 def pack(config: UnpoweredConfig, ctx) -> Packed:
-    return Packed(params=np.zeros((ctx.ndof, 1)), state=np.zeros((ctx.ndof, 1)), hold_damping=np.zeros(ctx.ndof))
+    return Packed(params=np.zeros((ctx.ndof, 1)), state=np.zeros((ctx.ndof, 1)), hold_damping=np.zeros(ctx.ndof), needs=())
 
 
 @compiled_step
-def step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals):
-    for j in range(meas.shape[0]):
+def step(k, inputs, params, state, out, signals):
+    for j in range(out.shape[0]):
         out[j, OUT.command] = 0.0
         out[j, OUT.tau_hat] = 0.0
-        out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = ref[j, 0], ref[j, 1]
+        out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = inputs.ref[j, 0], inputs.ref[j, 1]
         out[j, OUT.stable] = 1.0
 
 
 @compiled_commit
-def commit(tau, gravity, mass, mass_inv, params, state):
+def commit(tau, inputs, params, state):
     pass
 
 

@@ -37,7 +37,7 @@ def _free_port() -> int:
 def record_examples(folder: pathlib.Path) -> list[pathlib.Path]:
     from exosim.anthropometry import CuffConfig, write_coupled_model
     from exosim.arm import load_arm
-    from exosim.controllers import ControllerConfig
+    from exosim.controllers import Controller
     from exosim.recording import write_recording
     from exosim.scenarios import paper_scenario
     from exosim.simulate import Episode, simulate
@@ -46,7 +46,7 @@ def record_examples(folder: pathlib.Path) -> list[pathlib.Path]:
     write_coupled_model(folder / "coupled.xml", 1.741, 73.0, cuffs=CuffConfig(misalignment_mm=(10.0, 0.0, 0.0)))
     paths = []
     for name, arm in (("paper", load_arm()), ("coupled", load_arm(folder / "coupled.xml"))):
-        ep = Episode(arm, paper_scenario("active-assistive"), ControllerConfig(), "active-assistive/haipc")
+        ep = Episode(arm, paper_scenario("active-assistive"), Controller.of("haipc"), "active-assistive/haipc")
         paths.append(write_recording(simulate([ep], record=True), 0, ep, folder / f"{name}.rrd"))
     return paths
 

@@ -65,7 +65,7 @@ def _cli(*argv) -> str:
 def _episodes(tmp: pathlib.Path):
     from exosim.anthropometry import CuffConfig, write_coupled_model, write_model
     from exosim.arm import PAPER_MODEL, load_arm
-    from exosim.controllers import ControllerConfig, ControllerKind, load_file
+    from exosim.controllers import Controller, ControllerKind, load_file
     from exosim.faults import FaultConfig
     from exosim.humans import HumanConfig
     from exosim.safety import SafetyConfig
@@ -82,9 +82,9 @@ def _episodes(tmp: pathlib.Path):
     aa = dataclasses.replace(paper_scenario("active-assistive", 2), duration_s=1.5)
     noisy = FaultConfig(seed=3, encoder_noise_rad=2e-4, velocity_noise_rad_s=1e-3, sensor_delay_ticks=2,
                         actuator_delay_ticks=1, dropout_probability=0.01, encoder_resolution_rad=1e-4)
-    kinds = [ControllerConfig(kind=k) for k in ControllerKind]
-    eps = [Episode(paper, sc, c, f"{sc.name}/{c.kind}") for sc in (iso, aa) for c in kinds]
-    eps += [Episode(paper, iso, mine.config_type(), "iso/mine"),
+    kinds = [Controller.of(k.value) for k in ControllerKind]
+    eps = [Episode(paper, sc, c, f"{sc.name}/{ControllerKind(c.name)}") for sc in (iso, aa) for c in kinds]
+    eps += [Episode(paper, iso, Controller(mine, mine.config_type()), "iso/mine"),
             Episode(paper, aa, kinds[0], "aa/noisy", faults=noisy),
             Episode(paper, aa, kinds[1], "aa/mass", faults=FaultConfig(mass_error_fraction=0.2, torque_limit_scale=0.3)),
             Episode(paper, iso, kinds[0], "iso/stop", safety=SafetyConfig(interaction_limit_nm=0.5)),

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from exosim.arm import arm_from_model
-from exosim.controllers.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers import Controller
+from exosim.controllers.hybrid import ControllerKind
 from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
 
@@ -23,7 +24,7 @@ def _short_isotonic(duration=4.0):
 @pytest.fixture(scope="module")
 def three_controllers(arm):
     # the supervisor only monitors: these tests look at the control laws themselves
-    eps = [Episode(arm, _short_isotonic(), ControllerConfig(kind=k), k.value, MONITOR) for k in ControllerKind]
+    eps = [Episode(arm, _short_isotonic(), Controller.of(k.value), k.value, MONITOR) for k in ControllerKind]
     return simulate(eps, record=True)
 
 
@@ -80,9 +81,9 @@ def test_switch_state_only_for_hipcsw(three_controllers):
 def test_batch_equals_each_episode_alone(arm):
     """Episode i of a mixed batch gives bit-for-bit the result of running it alone."""
     base = _short_isotonic(1.5)
-    eps = [Episode(arm, base, ControllerConfig(kind=ControllerKind.HAIPC), "a"),
-           Episode(arm, paper_scenario("active-assistive"), ControllerConfig(kind=ControllerKind.HIPC_SW), "b"),
-           Episode(arm, base, ControllerConfig(kind=ControllerKind.HIPC, kp=(500.0, 400.0)), "c")]
+    eps = [Episode(arm, base, Controller.of("haipc"), "a"),
+           Episode(arm, paper_scenario("active-assistive"), Controller.of("hipcsw"), "b"),
+           Episode(arm, base, Controller.of("hipc", kp=(500.0, 400.0)), "c")]
     eps[1] = dataclasses.replace(eps[1], scenario=dataclasses.replace(eps[1].scenario, duration_s=1.5))
     batch = simulate(eps, record=True)
     for i, ep in enumerate(eps):
@@ -94,7 +95,7 @@ def test_batch_equals_each_episode_alone(arm):
 
 
 def test_same_inputs_same_outputs(arm):
-    eps = [Episode(arm, _short_isotonic(1.0), ControllerConfig(), "x")]
+    eps = [Episode(arm, _short_isotonic(1.0), Controller.of("haipc"), "x")]
     a, b = simulate(eps), simulate(eps)
     for key in a.traces:
         np.testing.assert_array_equal(a.traces[key], b.traces[key])
@@ -106,9 +107,9 @@ def test_unstable_gains_are_detected_not_reset(arm):
     model = copy.deepcopy(arm.model)
     model.actuator_ctrlrange[:] = [-1e12, 1e12]
     strong = arm_from_model(model, arm.path)
-    cfg = ControllerConfig(kind=ControllerKind.HIPC, kd=(1e4, 1e4))
+    cfg = Controller.of("hipc", kd=(1e4, 1e4))
     r = simulate([Episode(strong, _short_isotonic(1.0), cfg, "bad"),
-                  Episode(arm, _short_isotonic(1.0), ControllerConfig(), "good")], record=True)
+                  Episode(arm, _short_isotonic(1.0), Controller.of("haipc"), "good")], record=True)
     assert r.diverged.tolist() == [True, False]
     assert r.diverged_time_s[0] < 0.1 and r.diverged_reason[0]
     k = int(round(r.diverged_time_s[0] / r.dt))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from exosim.arm import load_arm
-from exosim.controllers import ControllerConfig, ControllerKind
+from exosim.controllers import Controller
 from exosim.controllers.hybrid import damping_margin, delay_limit, delay_tolerant
 from exosim.profile import load_profile
 
@@ -30,12 +30,12 @@ def test_delay_limit_is_where_the_delayed_damping_loop_turns_unstable(d, limit):
 def test_the_rule_meets_its_margin_and_leaves_a_tolerant_design_alone(arm):
     m = arm.rest_mass_matrix
     for d in (1, 2, 3):
-        cfg = delay_tolerant(ControllerConfig(), m, d)
+        cfg = delay_tolerant(Controller.of("haipc"), m, d).config
         assert damping_margin(m, np.array(cfg.kd) + cfg.impedance_damping) == pytest.approx(0.5 * delay_limit(d), rel=1e-9)
-        sw = delay_tolerant(ControllerConfig(kind=ControllerKind.HIPC_SW), m, d)  # its PD and impedance in turn
+        sw = delay_tolerant(Controller.of("hipcsw"), m, d).config  # its PD and impedance in turn
         assert damping_margin(m, np.array(sw.kd)) == pytest.approx(0.5 * delay_limit(d), rel=1e-9)
         assert damping_margin(m, np.full(2, sw.impedance_damping)) <= 0.5 * delay_limit(d) * (1 + 1e-9)
-    relaxed = delay_tolerant(ControllerConfig(), m, 0, margin=1.0)  # 1.36 < 2: nothing to scale
+    relaxed = delay_tolerant(Controller.of("haipc"), m, 0, margin=1.0).config  # 1.36 < 2: nothing to scale
     np.testing.assert_allclose(relaxed.kp, [600.0, 570.0], rtol=1e-12)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from exosim.arm import PAPER_MODEL, load_arm
-from exosim.controllers import ControllerConfig, ControllerKind
+from exosim.controllers import Controller, ControllerKind
 from exosim.drive import apply_drive, load_drive
 from exosim.errors import ConfigError
 from exosim.scenarios import paper_scenario
@@ -39,7 +39,7 @@ def test_the_ideal_drive_is_the_papers_arm_bit_for_bit(tmp_path):
     assert r.returncode == 0, r.stderr
     paper, ideal = load_arm(PAPER_MODEL), load_arm(tmp_path / "i.xml")
     assert ideal.controller_model_path == PAPER_MODEL.resolve()
-    eps = [Episode(a, paper_scenario(s, 2), ControllerConfig(kind=k), "x") for a in (paper, ideal)
+    eps = [Episode(a, paper_scenario(s, 2), Controller.of(k.value), "x") for a in (paper, ideal)
            for s in ("isotonic", "active-assistive") for k in (ControllerKind.HAIPC, ControllerKind.HIPC_SW)]
     r = simulate(eps)
     for i in range(4):
@@ -101,7 +101,7 @@ def test_electrical_energy_is_copper_losses_plus_mechanical_work(tmp_path):
     arm = load_arm(out)
     sc = dataclasses.replace(paper_scenario("active-assistive", 2), duration_s=6.0)
     from exosim.safety import SafetyConfig
-    r = simulate([Episode(arm, sc, ControllerConfig(), "d", SafetyConfig(mode="monitor"))])
+    r = simulate([Episode(arm, sc, Controller.of("haipc"), "d", SafetyConfig(mode="monitor"))])
     tau, i, qd = r.traces["tau_motor"][0], r.traces["motor_current"][0], r.traces["motor_speed"][0]
     np.testing.assert_array_equal(qd[:-1], r.traces["qd"][0][1:])  # a rigid drive: the link's, after the step
     np.testing.assert_allclose(i, tau / (100 * 0.05), rtol=1e-12)
@@ -165,7 +165,7 @@ def test_sweep_rows_and_recordings_carry_the_drive(tmp_path):
     rows = list(csv.reader((tmp_path / "out" / "results.csv").open()))
     col = rows[0].index("friction_work_j_shoulder")
     assert rows[1][col] == "nan" and float(rows[2][col]) > 0
-    e = Episode(load_arm(out), paper_scenario("isotonic", 2), ControllerConfig(), "x")
+    e = Episode(load_arm(out), paper_scenario("isotonic", 2), Controller.of("haipc"), "x")
     assert {"tau_motor", "motor_current"} <= set(signals_of(e))
     assert "tau_motor" not in signals_of(dataclasses.replace(e, arm=load_arm(PAPER_MODEL)))
 
@@ -230,7 +230,7 @@ def test_a_motor_encoder_reads_the_link_through_the_transmission(tmp_path):
     arm = load_arm(out)
     from exosim.safety import SafetyConfig
     sc = dataclasses.replace(paper_scenario("active-assistive", 2), duration_s=4.0)
-    r = simulate([Episode(arm, sc, ControllerConfig(kind=ControllerKind.HIPC), "m", SafetyConfig(mode="monitor"))])
+    r = simulate([Episode(arm, sc, Controller.of("hipc"), "m", SafetyConfig(mode="monitor"))])
     assert not r.diverged[0]
     deflection = r.traces["transmission_deflection"][0]
     assert np.abs(deflection).max() > 1e-4
@@ -256,24 +256,25 @@ def test_the_transmission_is_offered_to_controllers_as_a_torque_sensor(tmp_path)
         pass
 
     @compiled_step
-    def step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals):
+    def step(k, inputs, params, state, out, signals):
+        meas, ref = inputs.meas, inputs.ref
         for j in range(meas.shape[0]):
-            out[j, OUT.command] = gravity[j] + 30.0 * (ref[j, 0] - meas[j, 0]) - 5.0 * meas[j, 1]
+            out[j, OUT.command] = inputs.gravity[j] + 30.0 * (ref[j, 0] - meas[j, 0]) - 5.0 * meas[j, 1]
             out[j, OUT.tau_hat], out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = 0.0, ref[j, 0], ref[j, 1]
             out[j, OUT.stable] = -1.0
             signals[j, 0] = meas[j, MEAS.tau_transmission]
 
     @compiled_commit
-    def commit(tau, gravity, mass, mass_inv, params, state):
+    def commit(tau, inputs, params, state):
         pass
 
     spec = ControllerSpec("echo", EchoConfig, lambda c, ctx: Packed(np.zeros((ctx.ndof, 1)), np.zeros((ctx.ndof, 1)),
-                                                                     np.zeros(ctx.ndof)), step, commit,
+                                                                     np.zeros(ctx.ndof), needs=()), step, commit,
                           signals=("tau_sensor",))
     sc = dataclasses.replace(paper_scenario("isotonic", 2), duration_s=1.0)
     compliant = load_arm(_compliant(tmp_path))
     from exosim.safety import SafetyConfig
-    r = simulate([Episode(a, sc, spec.config_type(), n, SafetyConfig(mode="off")) for a, n in
+    r = simulate([Episode(a, sc, Controller(spec, spec.config_type()), n, SafetyConfig(mode="off")) for a, n in
                   ((compliant, "c"), (load_arm(PAPER_MODEL), "rigid"))])
     sensed, deflection = r.traces["tau_sensor"][0], r.traces["transmission_deflection"][0]
     assert np.all(np.isnan(r.traces["tau_sensor"][1]))
@@ -303,7 +304,7 @@ def test_stribeck_breakaway_and_the_friction_it_falls_to(tmp_path):
     from exosim.safety import SafetyConfig
     arm = load_arm(out)
     sc = dataclasses.replace(paper_scenario("active-assistive", 2), duration_s=6.0)
-    r = simulate([Episode(arm, sc, ControllerConfig(kind=ControllerKind.HIPC), "s", SafetyConfig(mode="monitor"))])
+    r = simulate([Episode(arm, sc, Controller.of("hipc"), "s", SafetyConfig(mode="monitor"))])
     w = r.traces["motor_speed"][0]
     c = 5.0 + 3.0 * np.exp(-(w / 0.2) ** 2)  # N c = 5 Nm, N c_s = 8 Nm, w_s = 20 / 100 rad/s
     np.testing.assert_allclose(r.metrics["friction_work_j"][0], np.sum(c * np.abs(w) * 1e-3, axis=0), rtol=1e-9)
@@ -340,7 +341,7 @@ def test_a_drive_goes_on_coupled_and_three_joint_arms(tmp_path, kind):
     nominal = load_arm(base).controller_model_path or base.resolve()
     assert arm.controller_model_path == nominal and arm.rotor_joints is not None
     sc = dataclasses.replace(paper_scenario("isotonic", arm.ndof), duration_s=1.0)
-    res = simulate([Episode(arm, sc, ControllerConfig(kind=ControllerKind.HIPC_SW), "d", SafetyConfig(mode="monitor"))])
+    res = simulate([Episode(arm, sc, Controller.of("hipcsw"), "d", SafetyConfig(mode="monitor"))])
     assert not res.diverged[0]
     assert res.metrics["motor_current_rms_a"].shape == (1, arm.ndof) and np.all(res.metrics["motor_current_rms_a"] > 0)
 
@@ -357,7 +358,7 @@ def test_the_encoders_counts_quantize_what_the_controller_measures(tmp_path):
     assert step == pytest.approx(2 * math.pi / (512 * 100), rel=1e-5)
     sc = dataclasses.replace(paper_scenario("active-assistive", 2), duration_s=1.0)
     from exosim.safety import SafetyConfig
-    with Batch([Episode(arm, sc, ControllerConfig(kind=ControllerKind.HIPC), "q", SafetyConfig(mode="off"))],
+    with Batch([Episode(arm, sc, Controller.of("hipc"), "q", SafetyConfig(mode="off"))],
                nthread=1) as b:
         seen = set()
         for _ in range(50):

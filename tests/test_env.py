@@ -100,12 +100,12 @@ def test_impedance_action_sets_d_and_k_seen_through_the_controllers_observations
 
 
 def test_torque_action_adds_to_the_command_before_saturation(arm):
-    from exosim.controllers import ControllerConfig
+    from exosim.controllers import Controller
     from exosim.simulate import Batch, Episode
     sc = dataclasses.replace(paper_scenario("isotonic", 2), duration_s=0.005)
     runs = []
     for torque in ([0.0, 0.0], [2.0, -1.0]):
-        with Batch([Episode(arm, sc, ControllerConfig(), "t")], record=True, nthread=1) as b:
+        with Batch([Episode(arm, sc, Controller.of("haipc"), "t")], record=True, nthread=1) as b:
             b.set_torque_action(np.array([torque]))
             b.advance(b.nstep)
             runs.append(b.result().traces["tau"][0])
@@ -126,6 +126,14 @@ def test_admittance_action_changes_the_discretization():
     params = core.batch.packed.plugins.cparams
     np.testing.assert_array_equal(params[0, :, P.phi01], want["phi01"])
     assert params[0, 0, P.ka] == 25.5
+
+
+def test_the_impedance_action_replaces_haipcs_rls_and_drives_the_others_as_they_are():
+    """HAIPC with the impedance action runs the HIPC stack (the agent's D, K in place of the RLS);
+    HIPC_SW keeps its own switched stack (it once silently became HIPC too)."""
+    names = {c: ExoBatch(1, config_from_kwargs({"controller": c, "action": "impedance", **SHORT}), nthread=1).controller.name
+             for c in ("haipc", "hipc", "hipcsw")}
+    assert names == {"haipc": "hipc", "hipc": "hipc", "hipcsw": "hipcsw"}
 
 
 def test_a_users_controller_file_is_an_environment(tmp_path):

@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from exosim.controllers.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers import Controller
 from exosim.errors import ConfigError
 from exosim.faults import FaultConfig
 from exosim.safety import SafetyConfig
@@ -27,20 +27,20 @@ ALL_FAULTS = FaultConfig(seed=4, encoder_noise_rad=2e-4, velocity_noise_rad_s=5e
 
 
 def _batch(arm):
-    return [Episode(arm, _scen(), ControllerConfig(kind=ControllerKind.HAIPC), "a", MONITOR, ALL_FAULTS),
-            Episode(arm, _scen(), ControllerConfig(kind=ControllerKind.HIPC), "b", MONITOR,
+    return [Episode(arm, _scen(), Controller.of("haipc"), "a", MONITOR, ALL_FAULTS),
+            Episode(arm, _scen(), Controller.of("hipc"), "b", MONITOR,
                     FaultConfig(seed=1, encoder_noise_rad=1e-3, sensor_delay_ticks=5)),
-            Episode(arm, _scen(), ControllerConfig(kind=ControllerKind.HIPC_SW), "c", MONITOR,
+            Episode(arm, _scen(), Controller.of("hipcsw"), "c", MONITOR,
                     FaultConfig(actuator_delay_ticks=4, mass_error_fraction=-0.2)),
-            Episode(arm, _scen(), ControllerConfig(), "clean", MONITOR)]
+            Episode(arm, _scen(), Controller.of("haipc"), "clean", MONITOR)]
 
 
 def test_mass_error_is_a_controller_model_with_scaled_masses(arm):
     """faults.mass_error_fraction gives the controller the plant's model with every mass and
     inertia scaled: the same run as naming that model as the controller's, bit for bit."""
-    fault = Episode(arm, _scen(1.0), ControllerConfig(), "a", MONITOR, FaultConfig(mass_error_fraction=0.15))
-    named = Episode(arm, _scen(1.0), ControllerConfig(), "a", MONITOR, controller_model=arm.with_masses_scaled(1.15))
-    plain = Episode(arm, _scen(1.0), ControllerConfig(), "a", MONITOR)
+    fault = Episode(arm, _scen(1.0), Controller.of("haipc"), "a", MONITOR, FaultConfig(mass_error_fraction=0.15))
+    named = Episode(arm, _scen(1.0), Controller.of("haipc"), "a", MONITOR, controller_model=arm.with_masses_scaled(1.15))
+    plain = Episode(arm, _scen(1.0), Controller.of("haipc"), "a", MONITOR)
     a, b, c = simulate([fault]), simulate([named]), simulate([plain])
     for key in a.traces:
         np.testing.assert_array_equal(a.traces[key], b.traces[key], err_msg=key)
@@ -63,26 +63,26 @@ def test_faults_are_seeded_and_independent_of_the_batch(arm):
 
 def test_faults_change_the_run_and_clean_is_unchanged(arm):
     r = simulate(_batch(arm))
-    clean = simulate([Episode(arm, _scen(), ControllerConfig(), "clean", MONITOR)])
+    clean = simulate([Episode(arm, _scen(), Controller.of("haipc"), "clean", MONITOR)])
     np.testing.assert_array_equal(r.traces["q"][3], clean.traces["q"][0])
     assert r.metrics["position_mae_deg"][0].min() > clean.metrics["position_mae_deg"][0].max()
 
 
 def test_actuator_delay_applies_nothing_at_first(arm):
-    r = simulate([Episode(arm, _scen(0.1), ControllerConfig(), "x", MONITOR, FaultConfig(actuator_delay_ticks=4))])
+    r = simulate([Episode(arm, _scen(0.1), Controller.of("haipc"), "x", MONITOR, FaultConfig(actuator_delay_ticks=4))])
     assert np.all(r.traces["tau"][0][:4] == 0.0) and np.all(r.traces["tau"][0][4] != 0.0)
 
 
 def test_torque_limit_scale_saturates_lower(arm):
-    r = simulate([Episode(arm, _scen(0.5), ControllerConfig(kind=ControllerKind.HIPC_SW), "x", MONITOR,
+    r = simulate([Episode(arm, _scen(0.5), Controller.of("hipcsw"), "x", MONITOR,
                           FaultConfig(torque_limit_scale=0.25))])
     assert np.nanmax(np.abs(r.traces["tau"][0][:, 0])) == pytest.approx(15.0)
 
 
 def test_nan_control_and_state_are_detected_at_their_tick(arm):
-    eps = [Episode(arm, _scen(1.0), ControllerConfig(), "control", MONITOR, FaultConfig(nan_control_at_s=0.25)),
-           Episode(arm, _scen(1.0), ControllerConfig(), "state", MONITOR, FaultConfig(nan_state_at_s=0.4)),
-           Episode(arm, _scen(1.0), ControllerConfig(), "fine", MONITOR)]
+    eps = [Episode(arm, _scen(1.0), Controller.of("haipc"), "control", MONITOR, FaultConfig(nan_control_at_s=0.25)),
+           Episode(arm, _scen(1.0), Controller.of("haipc"), "state", MONITOR, FaultConfig(nan_state_at_s=0.4)),
+           Episode(arm, _scen(1.0), Controller.of("haipc"), "fine", MONITOR)]
     r = simulate(eps)
     assert r.diverged.tolist() == [True, True, False]
     assert r.diverged_time_s[0] == 0.25 and r.diverged_reason[0] == "non-finite motor torque from the controller"
@@ -102,7 +102,7 @@ def test_nan_control_and_state_are_detected_at_their_tick(arm):
 ])
 def test_bad_faults(arm, fault, needle):
     with pytest.raises(ConfigError) as info:
-        simulate([Episode(arm, _scen(0.1), ControllerConfig(), "x", MONITOR, fault)])
+        simulate([Episode(arm, _scen(0.1), Controller.of("haipc"), "x", MONITOR, fault)])
     assert needle in str(info.value)
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from exosim.anthropometry import CuffConfig, write_coupled_model
 from exosim.arm import load_arm
-from exosim.controllers import ControllerConfig, ControllerKind
+from exosim.controllers import Controller, ControllerKind
 from exosim.errors import ConfigError
 from exosim.humans import HumanConfig
 from exosim.paper import comparison_episodes
@@ -134,7 +134,7 @@ def test_misalignment_grows_with_rotation_from_donning(coupled):
 
 def test_misalignment_loads_the_cuffs_as_the_arm_moves(coupled):
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=3.0)
-    r = simulate([Episode(coupled[n], scen, ControllerConfig(), n, MONITOR) for n in ("c", "mis")])
+    r = simulate([Episode(coupled[n], scen, Controller.of("haipc"), n, MONITOR) for n in ("c", "mis")])
     par = r.cuff_metrics["cuff_parasitic_rms_n"]
     assert par[1, 0] > 3 * par[0, 0]
     assert r.cuff_metrics["cuff_force_rms_n"][1, 0] > r.cuff_metrics["cuff_force_rms_n"][0, 0]
@@ -162,7 +162,7 @@ def test_rigid_cuffs_reproduce_the_lumped_arm(coupled):
 def _person(arm, human, scen=None, duration=2.0):
     scen = scen or dataclasses.replace(paper_scenario("isotonic"), duration_s=duration,
                                        human_torque=(TorqueWindow(0.5, 1.5, 3.0),))
-    return simulate([Episode(arm, scen, ControllerConfig(kind=ControllerKind.HIPC), "x", MONITOR, human=human)])
+    return simulate([Episode(arm, scen, Controller.of("hipc"), "x", MONITOR, human=human)])
 
 
 def test_weakness_scales_the_scripted_torque(arm):
@@ -379,7 +379,7 @@ def test_the_readmes_human_example_runs_to_its_end_under_the_default_supervisor(
     entry = json.loads(r.stdout)["scenarios"]["active-assistive"]["haipc"]
     assert not entry["safety_stop"] and entry["metrics_until_s"] == 20.0
     arm = load_arm(tmp_path / "coupled.xml")
-    eps = [Episode(arm, paper_scenario(s), ControllerConfig(kind=k), f"{s}/{k.value}")
+    eps = [Episode(arm, paper_scenario(s), Controller.of(k.value), f"{s}/{k.value}")
            for s in ("isotonic", "active-assistive") for k in (ControllerKind.HAIPC, ControllerKind.HIPC)]
     res = simulate(eps, record=False)
     assert not res.safety_stop.any() and not res.diverged.any()
@@ -411,7 +411,7 @@ def test_delay_rings_are_sized_to_the_persons_delays(arm):
     people = [HumanConfig(), HumanConfig(model="volitional", reaction_delay_ms=500.0),
               HumanConfig(spasticity_reflex_stiffness_nm_per_rad=2.0, reflex_delay_ms=40.0)]
     short = dataclasses.replace(scen, duration_s=2.0, human_torque=(TorqueWindow(0.5, 1.5, 2.0),))
-    eps = [Episode(arm, short, ControllerConfig(), str(i), MONITOR, human=h) for i, h in enumerate(people)]
+    eps = [Episode(arm, short, Controller.of("haipc"), str(i), MONITOR, human=h) for i, h in enumerate(people)]
     together = simulate(eps)
     for i, e in enumerate(eps):
         alone = simulate([e])

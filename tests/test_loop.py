@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from exosim.arm import PAPER_MODEL, arm_from_model, load_arm
-from exosim.controllers import ControllerConfig, ControllerKind, default_config, resolve
+from exosim.controllers import Controller, resolve
 from exosim.humans import HumanConfig
 from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
@@ -30,7 +30,7 @@ def test_split_step_equals_mj_step_bit_for_bit(arm):
     """Replaying the loop's recorded motor and human torques through plain mj_step from the same
     initial state gives the loop's trajectory exactly: the split step, the saved and restored
     state (with warm start) and the torque routing change nothing."""
-    r = simulate([Episode(arm, _scen(), ControllerConfig(kind=ControllerKind.HIPC_SW), "x", MONITOR)])
+    r = simulate([Episode(arm, _scen(), Controller.of("hipcsw"), "x", MONITOR)])
     m, d = arm.model, mujoco.MjData(arm.model)
     mujoco.mj_forward(m, d)
     tau, human, q = r.traces["tau"][0], r.traces["tau_human"][0], r.traces["q"][0]
@@ -48,12 +48,12 @@ def _mixed_batch(arm):
     heavy = arm_from_model(heavy_model, arm.path)
     user = resolve(USER)
     return [
-        Episode(arm, _scen(), ControllerConfig(kind=ControllerKind.HAIPC), "a", MONITOR),
-        Episode(heavy, _scen("active-assistive"), ControllerConfig(kind=ControllerKind.HIPC, kp=(500.0, 450.0)), "b", MONITOR),
-        Episode(arm, _scen("active-assistive"), ControllerConfig(kind=ControllerKind.HIPC_SW, switch_period_s=0.02),
+        Episode(arm, _scen(), Controller.of("haipc"), "a", MONITOR),
+        Episode(heavy, _scen("active-assistive"), Controller.of("hipc", kp=(500.0, 450.0)), "b", MONITOR),
+        Episode(arm, _scen("active-assistive"), Controller.of("hipcsw", switch_period_s=0.02),
                 "c", MONITOR, human=HumanConfig(model="spring", intent_rad=(0.2, 0.1))),
-        Episode(heavy, _scen(), default_config(user), "d", MONITOR),
-        Episode(arm, _scen(duration=1.2), ControllerConfig(observer_model="coupled"), "short", MONITOR,
+        Episode(heavy, _scen(), Controller(user, user.config_type()), "d", MONITOR),
+        Episode(arm, _scen(duration=1.2), Controller.of("haipc", observer_model="coupled"), "short", MONITOR,
                 human=HumanConfig(model="volitional", tremor_amplitude_nm=0.5, spasticity_reflex_stiffness_nm_per_rad=2.0)),
     ]
 
@@ -90,7 +90,7 @@ def test_passive_joints_are_simulated_not_controlled():
     assert arm.joint_names == ("shoulder", "elbow") and arm.passive_joints == ("human_shoulder", "human_elbow")
     assert (arm.model.nq, arm.model.nv, arm.model.nu) == (4, 4, 2)
     nominal = load_arm(PAPER_MODEL)
-    r = simulate([Episode(arm, _scen(duration=2.0), ControllerConfig(), "x", MONITOR, controller_model=nominal)])
+    r = simulate([Episode(arm, _scen(duration=2.0), Controller.of("haipc"), "x", MONITOR, controller_model=nominal)])
     assert r.joint_names == ("shoulder", "elbow") and r.traces["q"].shape[-1] == 2
     assert not r.diverged.any()
     # the controller's gravity compensation is the lumped arm's, at the measured angles
@@ -103,7 +103,7 @@ def test_the_plants_own_model_knows_only_the_exoskeleton_links():
     """Without a controller model, the passive arm's weight is not compensated: gravity torque of
     the light links only (what the controller of that model knows)."""
     arm = load_arm(PASSIVE_MODEL)
-    r = simulate([Episode(arm, _scen(duration=0.2), ControllerConfig(), "x", MONITOR)])
+    r = simulate([Episode(arm, _scen(duration=0.2), Controller.of("haipc"), "x", MONITOR)])
     np.testing.assert_allclose(r.traces["tau_gravity"][0, 0], arm.terms(np.zeros((1, 2)))[0][0], rtol=1e-12)
     assert abs(r.traces["tau_gravity"][0, 0, 0]) < 0.2 * abs(load_arm(PAPER_MODEL).terms(np.zeros((1, 2)))[0][0, 0])
 
@@ -116,8 +116,8 @@ def test_rk4_runs_on_mj_step_with_the_controllers_own_data(tmp_path):
     rk4 = load_arm(tmp_path / "rk4.xml")
     assert not rk4.split_step
     euler = load_arm(PAPER_MODEL)
-    a = simulate([Episode(rk4, _scen(), ControllerConfig(), "x", MONITOR)])
-    b = simulate([Episode(euler, _scen(), ControllerConfig(), "x", MONITOR)])
+    a = simulate([Episode(rk4, _scen(), Controller.of("haipc"), "x", MONITOR)])
+    b = simulate([Episode(euler, _scen(), Controller.of("haipc"), "x", MONITOR)])
     assert not a.diverged.any()
     # the same controller on another integrator: close, not equal
     diff = np.abs(a.traces["q"] - b.traces["q"]).max()
@@ -132,5 +132,5 @@ def test_a_controller_model_missing_a_joint_is_refused(tmp_path):
     (tmp_path / "common" / "visual.xml").write_text((PAPER_MODEL.parent / "common" / "visual.xml").read_text())
     (tmp_path / "other.xml").write_text(text)
     with pytest.raises(ModelError, match="has no joint 'elbow'"):
-        simulate([Episode(load_arm(PAPER_MODEL), _scen(duration=0.1), ControllerConfig(), "x",
+        simulate([Episode(load_arm(PAPER_MODEL), _scen(duration=0.1), Controller.of("haipc"), "x",
                           controller_model=load_arm(tmp_path / "other.xml"))])

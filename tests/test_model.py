@@ -90,9 +90,9 @@ def test_terms_on_the_plants_data_equal_a_posed_second_data(arm, rng):
         out_a = (np.empty(2), np.empty((2, 2)), np.empty((2, 2)))
         out_b = (np.empty(2), np.empty((2, 2)), np.empty((2, 2)))
         terms.terms_at(m._address, plant._address, m.nv, terms.addresses(m, plant), j.joint, j.body, j.qpos, j.dof,
-                       m.opt.gravity.copy(), q.copy(), False, *work(), *out_a)
+                       m.opt.gravity.copy(), q.copy(), False, terms.ALL_TERMS, *work(), *out_a)
         terms.terms_at(m._address, posed._address, m.nv, terms.addresses(m, posed), j.joint, j.body, j.qpos, j.dof,
-                       m.opt.gravity.copy(), q.copy(), True, *work(), *out_b)
+                       m.opt.gravity.copy(), q.copy(), True, terms.ALL_TERMS, *work(), *out_b)
         for a, b in zip(out_a, out_b):
             np.testing.assert_array_equal(a, b)
 

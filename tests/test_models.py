@@ -8,6 +8,7 @@ import pytest
 
 from exosim.anthropometry import DE_LEVA_1996, arm_links, write_model
 from exosim.arm import PAPER_MODEL, load_arm
+from exosim.controllers import Controller
 from exosim.controllers.hybrid import ControllerConfig, ControllerKind, default_gains
 from exosim.errors import ConfigError, ModelError
 from exosim.scenarios import paper_scenario
@@ -86,7 +87,7 @@ def test_every_controller_runs_on_other_arms(model, tmp_path):
         write_model(path, 1.62, 60.0, "female", 2)
     arm = load_arm(path)
     scen = dataclasses.replace(paper_scenario("isotonic", arm.ndof), duration_s=3.0)
-    r = simulate([Episode(arm, scen, ControllerConfig(kind=k), k.value) for k in ControllerKind])
+    r = simulate([Episode(arm, scen, Controller.of(k.value), k.value) for k in ControllerKind])
     assert not r.diverged.any()
     for i in range(3):
         assert np.all(np.isfinite(r.traces["tau"][i]))
@@ -178,7 +179,7 @@ def test_impedance_scales_with_effective_inertia_unless_told_not_to():
     def packed(arm, cfg):
         ctx = PackContext(arm.joint_names, arm.rest_mass_matrix, arm.torque_limits, np.zeros(arm.ndof),
                           np.zeros(arm.ndof), 1e-3)
-        return pack(cfg, ctx).params
+        return pack(cfg, ctx, adaptive=True).params
     for arm in (paper, wrist):
         scaled = packed(arm, ControllerConfig())
         plain = packed(arm, ControllerConfig(impedance_scaling="none"))
@@ -229,7 +230,7 @@ def test_light_coupled_distal_joints_get_gains_inside_the_1khz_margin(tmp_path):
     m = arm.rest_mass_matrix
     damping = default_gains("kd", m) + PAPER_DAMPING * inertia_ratio(m) * coupling_scale(m)
     assert damping_margin(m, damping) == pytest.approx(1.364, abs=2e-3)
-    r = simulate([Episode(arm, paper_scenario("isotonic", 3), ControllerConfig(), "isotonic/haipc", SafetyConfig())],
+    r = simulate([Episode(arm, paper_scenario("isotonic", 3), Controller.of("haipc"), "isotonic/haipc", SafetyConfig())],
                  record=True)
     assert not r.safety_stop[0] and np.abs(r.traces["qd"][0]).max() < np.pi
 
@@ -242,14 +243,14 @@ def test_generated_arms_run_both_exercises_without_a_stop(tmp_path):
     arms' elbow range."""
     from exosim.safety import SafetyConfig
     paper_arm = load_arm()
-    eps = [Episode(paper_arm, paper_scenario(s), ControllerConfig(kind=k), f"{s}/{k.value}", SafetyConfig())
+    eps = [Episode(paper_arm, paper_scenario(s), Controller.of(k.value), f"{s}/{k.value}", SafetyConfig())
            for s in ("isotonic", "active-assistive") for k in ControllerKind]
     for h, m in ((1.50, 50.0), (1.65, 60.0), (1.80, 75.0), (1.95, 84.0)):
         for dof in (2, 3):
             path = tmp_path / f"{h}-{dof}.xml"
             write_model(path, h, m, "male", dof)
             a = load_arm(path)
-            eps += [Episode(a, paper_scenario(s, dof), ControllerConfig(kind=k), f"{s}/{k.value}", SafetyConfig())
+            eps += [Episode(a, paper_scenario(s, dof), Controller.of(k.value), f"{s}/{k.value}", SafetyConfig())
                     for s in ("isotonic", "active-assistive") for k in ControllerKind]
     by_dof = {}
     for e in eps:

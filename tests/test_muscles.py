@@ -15,7 +15,7 @@ import pytest
 from scipy.optimize import lsq_linear
 
 from exosim.arm import load_arm
-from exosim.controllers import ControllerConfig, ControllerKind, resolve
+from exosim.controllers import Controller, ControllerKind, resolve
 from exosim.humans import HumanConfig
 from exosim.muscles import muscle_driven, pack_muscles
 from exosim.muscles.stage import (MUSCLE_FLOAT, TORQUE_WEIGHT, excitation_for, next_activation, solve_activations,
@@ -144,7 +144,7 @@ def test_the_activation_inverse_is_mujocos_dynamics(arm):
 def _episode(arm, human=HumanConfig(), kind=ControllerKind.HAIPC, scenario="isotonic", duration=20.0, name="e",
              controller=None, safety="monitor"):
     sc = dataclasses.replace(paper_scenario(scenario, 2), duration_s=duration)
-    return Episode(arm, sc, controller or ControllerConfig(kind=kind), name, SafetyConfig(mode=safety), human=human)
+    return Episode(arm, sc, controller or Controller.of(kind.value), name, SafetyConfig(mode=safety), human=human)
 
 
 def test_a_healthy_person_gets_the_torque_they_want(arm):
@@ -209,7 +209,7 @@ def test_motors_off_the_arm_stays_in_range(arm):
     in its range (MuJoCo's joint limits are soft: the falling arm presses up to 0.1 rad into a stop)
     and the episode runs to the end."""
     spec = resolve(str(ROOT / "experiments" / "unpowered.py") + ":Unpowered")
-    r = simulate([_episode(arm, controller=spec.config_type(), duration=5.0, safety="off")])
+    r = simulate([_episode(arm, controller=Controller(spec, spec.config_type()), duration=5.0, safety="off")])
     assert not r.diverged[0]
     q = r.qpos_traces[0]
     m = arm.model
@@ -389,7 +389,7 @@ def test_the_arm_model_delivers_the_wanted_torque_at_both_joints(arm_model):
     """A healthy person in the arm model: the muscles make the shoulder's and the elbow's wanted
     torque (no applied residual), outside the torque steps within 0.05 Nm RMS."""
     sc = dataclasses.replace(paper_scenario("isotonic", 2), duration_s=8.0)
-    r = simulate([Episode(arm_model, sc, ControllerConfig(), "arm", SafetyConfig(mode="monitor"))])
+    r = simulate([Episode(arm_model, sc, Controller.of("haipc"), "arm", SafetyConfig(mode="monitor"))])
     assert not r.diverged[0]
     t = r.time_s
     away = (t > 0.2) & (np.abs(t - 7.0) > 0.1)
@@ -420,7 +420,7 @@ def test_the_arm_model_starts_settled_in_the_straps(arm_model):
     """The person on MyoSuite's arm starts where the straps carry their arm (its scapula following),
     so the default protective stop does not fire as they drop in (it did, at 76 ms, before)."""
     sc = dataclasses.replace(paper_scenario("isotonic", 2), duration_s=0.5, human_torque=())
-    r = simulate([Episode(arm_model, sc, ControllerConfig(), "settled")])
+    r = simulate([Episode(arm_model, sc, Controller.of("haipc"), "settled")])
     assert not r.safety_stop[0] and not r.diverged[0]
     qh = r.traces["q_human"][0]
     assert np.max(np.abs(qh[50] - qh[0])) < 0.01, qh[[0, 50]]

@@ -6,7 +6,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from exosim.controllers import ControllerConfig, default_config, resolve
+from exosim.controllers import Controller, resolve
 from exosim.errors import ConfigError
 from exosim.humans import HumanConfig
 from exosim.safety import SafetyConfig
@@ -28,7 +28,7 @@ def test_reference_csv_is_interpolated_to_1khz_and_sets_the_duration(arm, tmp_pa
     t = np.arange(0, 2.0001, 0.02)
     f = _csv(tmp_path / "ref.csv", ["time_s", "elbow", "shoulder"], [(x, 0.1 * x, 0.3 * x) for x in t])
     scen = dataclasses.replace(paper_scenario("isotonic"), reference_csv=f, human_torque=())
-    r = simulate([Episode(arm, scen, ControllerConfig(), "x", MONITOR)])
+    r = simulate([Episode(arm, scen, Controller.of("haipc"), "x", MONITOR)])
     assert r.nstep == 2000
     ticks = np.arange(2000) * 1e-3
     np.testing.assert_allclose(r.traces["q_reference"][0], np.stack([0.3 * ticks, 0.1 * ticks], 1), atol=1e-12)
@@ -38,7 +38,7 @@ def test_reference_csv_is_interpolated_to_1khz_and_sets_the_duration(arm, tmp_pa
     assert r.traces["q_desired"][0][-1, 0] == pytest.approx(0.6 - 2 * 0.3 / np.sqrt(10), abs=0.02)
     assert np.abs(r.traces["q"][0][300:] - r.traces["q_desired"][0][300:]).max() < np.radians(0.5)
     # scenario.duration_s wins over the file; after the file the reference holds
-    longer = simulate([Episode(arm, dataclasses.replace(scen, duration_s=2.5), ControllerConfig(), "x", MONITOR)])
+    longer = simulate([Episode(arm, dataclasses.replace(scen, duration_s=2.5), Controller.of("haipc"), "x", MONITOR)])
     assert longer.nstep == 2500
     np.testing.assert_allclose(longer.traces["q_reference"][0][-1], [0.6, 0.2], atol=1e-12)
 
@@ -46,7 +46,7 @@ def test_reference_csv_is_interpolated_to_1khz_and_sets_the_duration(arm, tmp_pa
 def test_human_torque_csv_reaches_the_joints(arm, tmp_path):
     f = _csv(tmp_path / "tau.csv", ["time_s", "shoulder", "elbow"], [(0.0, 0.0, 0.0), (0.5, 2.0, -1.0), (1.0, 0.0, 0.0)])
     scen = dataclasses.replace(paper_scenario("isotonic"), human_torque_csv=f, duration_s=1.0)
-    r = simulate([Episode(arm, scen, ControllerConfig(), "x", MONITOR)])
+    r = simulate([Episode(arm, scen, Controller.of("haipc"), "x", MONITOR)])
     np.testing.assert_allclose(r.traces["tau_human"][0][500], [2.0, -1.0], atol=1e-12)
     np.testing.assert_allclose(r.traces["tau_human"][0][250], [1.0, -0.5], atol=1e-12)
     assert abs(r.traces["tau_hat"][0][600, 0] - r.traces["tau_human"][0][600, 0]) < 0.3  # the ESO sees it
@@ -72,7 +72,7 @@ def test_bad_csv_files_name_file_row_and_column(arm, tmp_path, text, needle):
     (tmp_path / "bad.csv").write_text(text)
     scen = dataclasses.replace(paper_scenario("isotonic"), reference_csv=str(tmp_path / "bad.csv"))
     with pytest.raises(ConfigError) as info:
-        simulate([Episode(arm, scen, ControllerConfig(), "x")])
+        simulate([Episode(arm, scen, Controller.of("haipc"), "x")])
     assert needle in str(info.value) and "bad.csv" in str(info.value)
 
 
@@ -82,7 +82,7 @@ def test_spring_human_depends_on_the_arms_state(arm):
     base = dataclasses.replace(paper_scenario("isotonic"), duration_s=3.0, human_torque=(TorqueWindow(1.0, 3.0, 2.0),))
     person = HumanConfig(model="spring", intent_rad=(1.2, 0.75), spring_stiffness_nm_per_rad=20.0,
                          spring_damping_nm_s_per_rad=1.0)
-    r = simulate([Episode(arm, base, ControllerConfig(), "x", MONITOR, human=person)])
+    r = simulate([Episode(arm, base, Controller.of("haipc"), "x", MONITOR, human=person)])
     tau, q, qd = r.traces["tau_human"][0], r.traces["q"][0], r.traces["qd"][0]
     assert np.all(tau[:1000] == 0.0)
     want = np.clip(20.0 * (np.array([1.2, 0.75]) - q[1000:]) - 1.0 * qd[1000:], -2.0, 2.0)
@@ -93,14 +93,14 @@ def test_spring_human_depends_on_the_arms_state(arm):
 
 def test_spring_needs_an_intent(arm):
     with pytest.raises(ConfigError, match="human.intent_rad"):
-        simulate([Episode(arm, paper_scenario("isotonic"), ControllerConfig(), "x", human=HumanConfig(model="spring"))])
+        simulate([Episode(arm, paper_scenario("isotonic"), Controller.of("haipc"), "x", human=HumanConfig(model="spring"))])
 
 
 def test_user_controller_from_a_file_runs_in_the_loop(arm):
     spec = resolve(f"{EXAMPLE}:CompliantPD")
     assert spec.name == "compliant_pd" and resolve(f"{EXAMPLE}:CompliantPD") is spec
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=3.0, human_torque=(TorqueWindow(2.0, 2.5, 3.0),))
-    cfg = dataclasses.replace(default_config(spec), stiffness=(150.0, 80.0))
+    cfg = Controller(spec, spec.config_type()).replace(stiffness=(150.0, 80.0))
     r = simulate([Episode(arm, scen, cfg, "isotonic/compliant_pd", MONITOR)])
     assert not r.diverged.any()
     # spring about the prefiltered reference plus gravity: tau - tau_G = its own signal
@@ -153,9 +153,10 @@ def pack(config, ctx):
 
 
 @compiled_step
-def step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals):
+def step(k, inputs, params, state, out, signals):
+    meas, ref = inputs.meas, inputs.ref
     for j in range(meas.shape[0]):
-        out[j, OUT.command] = gravity[j] + 50.0 * (ref[j, 0] - meas[j, 0]) - 5.0 * meas[j, 1]
+        out[j, OUT.command] = inputs.gravity[j] + 50.0 * (ref[j, 0] - meas[j, 0]) - 5.0 * meas[j, 1]
         out[j, OUT.tau_hat] = 0.0
         out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = ref[j, 0], ref[j, 1]
         out[j, OUT.stable] = 1.0
@@ -167,7 +168,7 @@ def step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals)
 
 
 @compiled_commit
-def commit(tau, gravity, mass, mass_inv, params, state):
+def commit(tau, inputs, params, state):
     pass
 
 
@@ -181,10 +182,10 @@ def test_a_non_finite_estimate_or_desired_trajectory_is_a_divergence(arm, tmp_pa
     (tmp_path / "nan_out.py").write_text(NAN_CONTROLLER)
     spec = resolve(f"{tmp_path / 'nan_out.py'}:X")
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=1.0)
-    cfg = default_config(spec)
+    cfg = Controller(spec, spec.config_type())
     r = simulate([Episode(arm, scen, cfg, "a", SafetyConfig()),
-                  Episode(arm, scen, dataclasses.replace(cfg, which=1), "b", SafetyConfig()),
-                  Episode(arm, scen, dataclasses.replace(cfg, at_tick=10**6), "c", SafetyConfig())])
+                  Episode(arm, scen, cfg.replace(which=1), "b", SafetyConfig()),
+                  Episode(arm, scen, cfg.replace(at_tick=10**6), "c", SafetyConfig())])
     assert r.diverged.tolist() == [True, True, False]
     assert r.diverged_time_s[:2].tolist() == [0.5, 0.5]
     assert r.diverged_reason[0] == "non-finite torque estimate or desired trajectory from the controller"
@@ -194,21 +195,21 @@ def test_a_non_finite_estimate_or_desired_trajectory_is_a_divergence(arm, tmp_pa
 def test_csv_with_a_byte_order_mark_is_read_a_directory_is_named(arm, tmp_path):
     (tmp_path / "bom.csv").write_text("\ufefftime_s,shoulder,elbow\n0,0,0\n0.5,0.1,0.2\n", encoding="utf-8")
     scen = dataclasses.replace(paper_scenario("isotonic"), reference_csv=str(tmp_path / "bom.csv"))
-    r = simulate([Episode(arm, scen, ControllerConfig(), "x", MONITOR)])
+    r = simulate([Episode(arm, scen, Controller.of("haipc"), "x", MONITOR)])
     assert r.traces["q_reference"][0][-1].tolist() == pytest.approx([0.0998, 0.1996])  # the last tick, 499 ms
     scen = dataclasses.replace(paper_scenario("isotonic"), reference_csv=str(tmp_path))
     with pytest.raises(ConfigError, match="is a directory, not a profile CSV file"):
-        simulate([Episode(arm, scen, ControllerConfig(), "x")])
+        simulate([Episode(arm, scen, Controller.of("haipc"), "x")])
 
 
 def test_a_human_torque_beyond_a_person_is_refused(arm, tmp_path):
     (tmp_path / "push.csv").write_text("time_s,shoulder,elbow\n0,0,0\n1,1e6,0\n")
     scen = dataclasses.replace(paper_scenario("isotonic"), human_torque_csv=str(tmp_path / "push.csv"))
     with pytest.raises(ConfigError, match="push.csv: row 3, column 'shoulder': 1e.06 Nm .x scale 1. is beyond a person's 500 Nm"):
-        simulate([Episode(arm, scen, ControllerConfig(), "x")])
+        simulate([Episode(arm, scen, Controller.of("haipc"), "x")])
     scen = dataclasses.replace(paper_scenario("isotonic"), human_torque=(TorqueWindow(1.0, 2.0, 600.0),))
     with pytest.raises(ConfigError, match="beyond a person's 500 Nm"):
-        simulate([Episode(arm, scen, ControllerConfig(), "x")])
+        simulate([Episode(arm, scen, Controller.of("haipc"), "x")])
 
 
 def _user_file(tmp_path, name, old, new):
@@ -270,3 +271,70 @@ def test_no_window_warning_when_a_csv_replaces_the_windows(tmp_path):
                 f"scenario.human_torque_csv={tmp_path / 'push.csv'}")
     assert r.returncode == 0, r.stderr
     assert "lies outside" not in r.stderr
+
+
+TERMS_PROBE = '''
+import dataclasses
+import numpy as np
+from exosim.controllers import OUT, ControllerSpec, Packed, compiled_commit, compiled_step
+
+
+@dataclasses.dataclass(frozen=True)
+class C:
+    needs: tuple = ("mass", "mass_inv")
+
+
+def pack(config, ctx):
+    return Packed(np.zeros((ctx.ndof, 1)), np.zeros((ctx.ndof, 1)), np.full(ctx.ndof, 5.0), needs=config.needs)
+
+
+@compiled_step
+def step(k, inputs, params, state, out, signals):
+    for j in range(out.shape[0]):
+        out[j, OUT.command] = inputs.gravity[j]
+        out[j, OUT.tau_hat], out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = 0.0, inputs.ref[j, 0], inputs.ref[j, 1]
+        out[j, OUT.stable] = -1.0
+        signals[j, 0], signals[j, 1] = inputs.mass[j, j], inputs.mass_inv[j, j]
+
+
+@compiled_commit
+def commit(tau, inputs, params, state):
+    pass
+
+
+Probe = ControllerSpec("terms_probe", C, pack, step, commit, signals=("m_jj", "minv_jj"))
+'''
+
+
+def test_a_controller_gets_only_the_model_terms_it_needs(arm, tmp_path):
+    """Packed.needs: M and M^-1 are computed for a controller that names them, and read as NaN
+    where it does not (exosim.terms skips mj_fullM / mj_solveM); both equal Arm.terms."""
+    (tmp_path / "probe.py").write_text(TERMS_PROBE)
+    probe = Controller.of(f"{tmp_path / 'probe.py'}:Probe")
+    scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=0.01)
+    r = simulate([Episode(arm, scen, probe.replace(needs=n), str(n), MONITOR)
+                  for n in (("mass", "mass_inv"), ("mass",), ())])
+    _, mass, mass_inv = arm.terms(r.traces["q"][0][:1])
+    np.testing.assert_allclose(r.traces["m_jj"][0][0], np.diagonal(mass[0]), rtol=1e-12)
+    np.testing.assert_allclose(r.traces["minv_jj"][0][0], np.diagonal(mass_inv[0]), rtol=1e-12)
+    np.testing.assert_array_equal(r.traces["m_jj"][1], r.traces["m_jj"][0])
+    assert np.isnan(r.traces["minv_jj"][1]).all() and np.isnan(r.traces["m_jj"][2]).all()
+    assert np.isnan(r.traces["minv_jj"][2]).all()
+    with pytest.raises(ConfigError, match="needs must name some of mass, mass_inv"):
+        simulate([Episode(arm, scen, probe.replace(needs=("gravity",)), "x", MONITOR)])
+
+
+def test_an_episode_takes_a_controller_not_a_bare_config(arm):
+    """Episode(controller=Controller(spec, config)): the spec chooses, the config sets; a bare
+    config (which once chose its spec through a registry) is refused in one line, as is a config of
+    another spec's type."""
+    from exosim.controllers import BUILTIN, ControllerConfig
+    scen = paper_scenario("isotonic")
+    with pytest.raises(ConfigError, match=r"controller must be a Controller\(spec, config\)"):
+        Episode(arm, scen, ControllerConfig(), "x")
+    user = resolve(f"{EXAMPLE}:CompliantPD")
+    with pytest.raises(ConfigError, match="controller 'compliant_pd' takes a CompliantPDConfig, got ControllerConfig"):
+        Controller(user, ControllerConfig())
+    sw = Controller(BUILTIN["hipcsw"], ControllerConfig(switch_duty=0.3))
+    assert sw.name == "hipcsw" and sw == Controller.of("hipcsw", switch_duty=0.3)
+    assert sw.as_dict()["kind"] == "hipcsw" and sw.as_dict()["switch_duty"] == 0.3

@@ -165,7 +165,7 @@ def test_a_sweeps_controller_tables_and_safety_keys(tmp_path):
     (tmp_path / "s.toml").write_text(text)
     plan = load_plan(tmp_path / "s.toml")
     eps = [_episode(plan, spec, 2) for spec in plan.episodes]
-    kp = {(e.name, e.safety.interaction_limit_nm): e.controller.kp for e in eps}
+    kp = {(e.name, e.safety.interaction_limit_nm): e.controller.config.kp for e in eps}
     assert kp == {("isotonic/hipc", 4.0): (300.0, 250.0), ("isotonic/hipc", 6.0): (300.0, 250.0),
                   ("isotonic/haipc", 4.0): (500.0, 450.0), ("isotonic/haipc", 6.0): (500.0, 450.0)}
     assert {e.safety.mode for e in eps} == {"monitor"}
@@ -188,6 +188,7 @@ def test_the_python_api_exports_what_its_doc_names():
     import exosim.api as api
     for name in api.__all__:
         assert hasattr(api, name), name
-    e = api.Episode(api.load_arm(), api.paper_scenario("isotonic"), api.ControllerConfig(), "x")
+    e = api.Episode(api.load_arm(), api.paper_scenario("isotonic"), api.Controller.of("hipc"), "x")
     e = api.apply_settings(e, {"kp": [500, 450], "faults.seed": 3, "safety.mode": "monitor"}, "mine")
-    assert (e.controller.kp, e.faults.seed, e.safety.mode) == ((500.0, 450.0), 3, "monitor")
+    assert (e.controller.config.kp, e.faults.seed, e.safety.mode) == ((500.0, 450.0), 3, "monitor")
+    assert e.controller.name == "hipc"

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from exosim.arm import PAPER_MODEL, load_arm
 from exosim.config import all_keys
-from exosim.controllers.hybrid import ControllerConfig
+from exosim.controllers import Controller
 from exosim.errors import ExosimError
 from exosim.safety import SafetyConfig
 from exosim.scenarios import paper_scenario
@@ -94,7 +94,7 @@ def test_mutated_models(data):
             return
         scen = dataclasses.replace(paper_scenario("isotonic", arm.ndof), duration_s=0.05)
         try:
-            r = simulate([Episode(arm, scen, ControllerConfig(), "x", SafetyConfig())], record=False)
+            r = simulate([Episode(arm, scen, Controller.of("haipc"), "x", SafetyConfig())], record=False)
         except ExosimError as exc:
             assert str(exc) and "\n" not in str(exc)
             return

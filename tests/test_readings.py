@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from exosim.control.eso import eso_gains
-from exosim.controllers import ControllerConfig, ControllerKind, PackContext
+from exosim.controllers import Controller, ControllerConfig, ControllerKind, PackContext
 from exosim.controllers.hybrid import P, pack
 from exosim.errors import ConfigError
 from exosim.safety import SafetyConfig
@@ -19,15 +19,15 @@ MONITOR = SafetyConfig(mode="monitor")
 def _run(arm, **kw):
     kind = kw.pop("kind", ControllerKind.HIPC)
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=2.0, human_torque=(TorqueWindow(1.0, 1.6, 3.0),))
-    return simulate([Episode(arm, scen, ControllerConfig(kind=kind, **kw), "x", MONITOR)])
+    return simulate([Episode(arm, scen, Controller.of(kind.value, **kw), "x", MONITOR)])
 
 
 def test_observer_bandwidth_in_rad_s_sets_the_gains(arm):
     ctx = PackContext(arm.joint_names, arm.rest_mass_matrix, arm.torque_limits, np.zeros(2), np.zeros(2), 1e-3)
-    p = pack(ControllerConfig(observer_bandwidth_rad_s=(7.0, 8.0)), ctx).params
+    p = pack(ControllerConfig(observer_bandwidth_rad_s=(7.0, 8.0)), ctx, adaptive=True).params
     np.testing.assert_array_equal(p[:, P.l1], eso_gains(np.array([7.0, 8.0]), 1e-3)[0])
     with pytest.raises(ConfigError, match="observer_bandwidth_rad_s must have 2 values"):
-        pack(ControllerConfig(observer_bandwidth_rad_s=(7.0,)), ctx)
+        pack(ControllerConfig(observer_bandwidth_rad_s=(7.0,)), ctx, adaptive=True)
 
 
 def test_feedforward_off_drops_the_estimate_from_the_command(arm):
@@ -87,7 +87,7 @@ def test_every_controller_reports_its_error_against_the_reference(arm):
     = mean |theta - theta_d| against each one's admittance trajectory, for HIPC_SW the shadow one
     that is never reset (against the reset theta_d it would be ~0 by construction)."""
     r = simulate([Episode(arm, dataclasses.replace(paper_scenario("isotonic"), duration_s=2.0),
-                          ControllerConfig(kind=k), "x", MONITOR) for k in ControllerKind])
+                          Controller.of(k.value), "x", MONITOR) for k in ControllerKind])
     for i in range(3):
         tr = {k: v[i] for k, v in r.traces.items()}
         want = np.degrees(np.abs(tr["q"] - tr["q_reference"]).mean(axis=0))
@@ -97,7 +97,7 @@ def test_every_controller_reports_its_error_against_the_reference(arm):
     sw = 2  # HIPC_SW without the reset (its default): the theta_d its PD tracks is the admittance's
     np.testing.assert_array_equal(r.traces["q_desired_applied"][sw], r.traces["q_desired"][sw])
     reset = simulate([Episode(arm, dataclasses.replace(paper_scenario("isotonic"), duration_s=2.0),
-                              ControllerConfig(kind=ControllerKind.HIPC_SW, switch_reset=True), "x", MONITOR)])
+                              Controller.of("hipcsw", switch_reset=True), "x", MONITOR)])
     applied = np.degrees(np.abs(reset.traces["q"][0] - reset.traces["q_desired_applied"][0]).mean(axis=0))
     assert reset.metrics["position_mae_deg"][0].min() > 10 * applied.max()  # the reset hides its error
 

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from exosim.controllers.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers import Controller
+from exosim.controllers.hybrid import ControllerKind
 from exosim.recording import signals_of, SIGNALS, recording_id, write_recording
 from exosim.scenarios import TorqueWindow, paper_scenario
 from exosim.simulate import Episode, simulate
@@ -22,7 +23,7 @@ NTICK = 1500
 def recorded(arm, tmp_path_factory):
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=NTICK / 1000,
                                human_torque=(TorqueWindow(0.5, 1.0, 3.0),))
-    ep = Episode(arm, scen, ControllerConfig(kind=ControllerKind.HAIPC), "isotonic/haipc")
+    ep = Episode(arm, scen, Controller.of("haipc"), "isotonic/haipc")
     result = simulate([ep], record=True)
     path = write_recording(result, 0, ep, tmp_path_factory.mktemp("rec") / "ep.rrd")
     return ep, result, path
@@ -134,7 +135,7 @@ def test_same_run_same_recording(recorded, tmp_path):
     r = subprocess.run([str(rerun_cli), "rrd", "compare", "--unordered", str(path), str(again)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
-    other = dataclasses.replace(ep, controller=dataclasses.replace(ep.controller, kp=(500.0, 400.0)))
+    other = dataclasses.replace(ep, controller=ep.controller.replace(kp=(500.0, 400.0)))
     assert recording_id(other) != recording_id(ep)
 
 
@@ -152,7 +153,7 @@ def test_written_atomically(recorded, tmp_path, monkeypatch):
 
 
 def test_file_size_of_a_20s_episode_under_10mb(arm, tmp_path):
-    ep = Episode(arm, paper_scenario("active-assistive"), ControllerConfig(), "active-assistive/haipc")
+    ep = Episode(arm, paper_scenario("active-assistive"), Controller.of("haipc"), "active-assistive/haipc")
     path = write_recording(simulate([ep], record=True), 0, ep, tmp_path / "full.rrd")
     assert path.stat().st_size < 10 * 1024 * 1024
 
@@ -164,7 +165,7 @@ def test_a_coupled_recording_shows_the_human_arm_and_the_cuff_forces(tmp_path):
     write_coupled_model(tmp_path / "c.xml", 1.741, 73.0, cuffs=CuffConfig(misalignment_mm=(10.0, 0.0, 0.0)))
     arm = load_arm(tmp_path / "c.xml")
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=0.5, human_torque=(TorqueWindow(0.2, 0.4, 3.0),))
-    ep = Episode(arm, scen, ControllerConfig(), "isotonic/haipc", SafetyConfig(mode="monitor"))
+    ep = Episode(arm, scen, Controller.of("haipc"), "isotonic/haipc", SafetyConfig(mode="monitor"))
     result = simulate([ep], record=True)
     store = _store(write_recording(result, 0, ep, tmp_path / "c.rrd"))
     # the human arm moves by its own joints (recorded in full): its pose is MuJoCo's at that tick
@@ -212,7 +213,7 @@ def test_a_long_recording_streams_in_bounded_memory(arm):
     """The trace window, not the episode, sets the traces' memory."""
     from exosim.simulate import Batch
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=30.0)
-    ep = Episode(arm, scen, ControllerConfig(), "isotonic/haipc")
+    ep = Episode(arm, scen, Controller.of("haipc"), "isotonic/haipc")
     windows = []
     with Batch([ep], record=True, trace_window=7000) as batch:
         assert batch.window == 7000
@@ -225,7 +226,7 @@ def test_events_mark_the_stability_condition_and_hipcsw_records_its_phase(arm, t
     """#24: HAIPC's recording marks where the Section 4.4 condition stops and starts holding (the
     impedance's rise at a push); HIPC_SW's records its phase, HAIPC's does not."""
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=9.0)
-    eps = [Episode(arm, scen, ControllerConfig(kind=k), f"isotonic/{k.value}") for k in (ControllerKind.HAIPC,
+    eps = [Episode(arm, scen, Controller.of(k.value), f"isotonic/{k.value}") for k in (ControllerKind.HAIPC,
                                                                                          ControllerKind.HIPC_SW)]
     result = simulate(eps, record=True)
     haipc = _store(write_recording(result, 0, eps[0], tmp_path / "a.rrd"))

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from exosim.controllers.hybrid import ControllerConfig, ControllerKind
+from exosim.controllers import Controller
 from exosim.errors import ConfigError
 from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
@@ -18,7 +18,7 @@ def _push(torque, start=2.0, end=2.6, duration=4.0):
 
 
 def _run(arm, scenario, safety):
-    ep = Episode(arm, scenario, ControllerConfig(kind=ControllerKind.HAIPC), "isotonic/haipc", safety)
+    ep = Episode(arm, scenario, Controller.of("haipc"), "isotonic/haipc", safety)
     return simulate([ep], record=True)
 
 
@@ -70,7 +70,7 @@ def test_the_hold_keeps_every_joint_in_range_whatever_the_person_does(arm, tmp_p
         for sign in (1.0, -1.0):
             scen = dataclasses.replace(paper_scenario("isotonic", n), duration_s=6.0,
                                        human_torque=(TorqueWindow(0.5, 5.5, sign * 3.0),))
-            r = simulate([Episode(model, scen, ControllerConfig(), "isotonic/haipc", SafetyConfig(speed_limit_rad_s=0.05))])
+            r = simulate([Episode(model, scen, Controller.of("haipc"), "isotonic/haipc", SafetyConfig(speed_limit_rad_s=0.05))])
             assert r.safety_stop[0] and r.safety_stop_time_s[0] < 0.5
             q = r.traces["q"][0]
             lo, hi = SafetyConfig().limits(model.joint_ranges).T
@@ -95,8 +95,8 @@ def test_monitor_counts_without_stopping_and_off_ignores(arm):
 def test_a_stop_does_not_depend_on_the_batch(arm):
     scen = _push((12.0, 0.0), duration=2.5)
     alone = _run(arm, scen, SafetyConfig())
-    ep = Episode(arm, scen, ControllerConfig(kind=ControllerKind.HAIPC), "isotonic/haipc", SafetyConfig())
-    batch = simulate([Episode(arm, _push((0.0, 0.0), duration=2.5), ControllerConfig(), "other"), ep], record=True)
+    ep = Episode(arm, scen, Controller.of("haipc"), "isotonic/haipc", SafetyConfig())
+    batch = simulate([Episode(arm, _push((0.0, 0.0), duration=2.5), Controller.of("haipc"), "other"), ep], record=True)
     assert batch.safety_stop.tolist() == [False, True]
     assert batch.safety_stop_time_s[1] == alone.safety_stop_time_s[0]
     np.testing.assert_array_equal(batch.traces["tau"][1], alone.traces["tau"][0])
@@ -125,7 +125,7 @@ def test_a_stopped_episodes_metrics_cover_only_the_ticks_before_the_stop(arm):
     not look better for the 20 s of protective hold that follow (exosim run once reported 0.0009 deg)."""
     from exosim.paper import result_json
     ep = Episode(arm, paper_scenario("isotonic"),
-                 ControllerConfig(kind=ControllerKind.HIPC_SW, switch_impedance_target="reference", switch_reset=True),
+                 Controller.of("hipcsw", switch_impedance_target="reference", switch_reset=True),
                  "isotonic/hipcsw", SafetyConfig())
     r = simulate([ep], record=True)
     assert r.safety_stop[0] and r.metrics_until_s[0] == pytest.approx(r.safety_stop_time_s[0])

@@ -19,9 +19,9 @@ Layout (one module per concept; the loop's stages and each kind of plug-in have 
 
 The Python API is `exosim.api` (README, "Python API"):
 
-    from exosim.api import ControllerConfig, Episode, load_arm, paper_scenario, simulate
+    from exosim.api import Controller, Episode, load_arm, paper_scenario, simulate
     arm = load_arm()
-    result = simulate([Episode(arm, paper_scenario("isotonic"), ControllerConfig(), "isotonic/haipc")])
+    result = simulate([Episode(arm, paper_scenario("isotonic"), Controller.of("haipc"), "isotonic/haipc")])
     result.metrics["control_mav_nm"]      # (nbatch, ndof)
     result.traces["tau_hat"]              # (nbatch, nstep, ndof)
 """

@@ -1,23 +1,25 @@
 """exosim's Python API in one import: build episodes, run a batch, read metrics and traces.
 
-    from exosim.api import ControllerConfig, Episode, load_arm, paper_scenario, simulate
+    from exosim.api import Controller, Episode, load_arm, paper_scenario, simulate
 
     arm = load_arm()                                   # the paper's arm (or load_arm("my.xml"))
-    episodes = [Episode(arm, paper_scenario(s), ControllerConfig(kind=k), f"{s}/{k.value}")
-                for s in ("isotonic", "active-assistive") for k in ControllerKind]
+    episodes = [Episode(arm, paper_scenario(s), Controller.of(k), f"{s}/{k}")
+                for s in ("isotonic", "active-assistive") for k in ("haipc", "hipc", "hipcsw")]
     result = simulate(episodes)                        # one batch through the compiled loop
     result.metrics["control_mav_nm"]                   # (nbatch, ndof) per episode and joint
     result.traces["tau_hat"]                           # (nbatch, nstep, ndof) per tick
 
-A user's controller: `resolve_controller("my_controller.py:Name")` gives its spec and
-`default_config(spec)` the config to put in an `Episode` (change it with dataclasses.replace, or
-`apply_settings(episode, {"kp": [500, 450], "faults.seed": 3, "safety.mode": "monitor"}, "mine")`,
-which takes the `--set` keys). The person: `Episode(..., human=HumanConfig(...))`.
+An episode's controller is a `Controller(spec, config)`: which plug-in runs and how it is set.
+`Controller.of("hipc", kp=(500.0, 450.0))` is a named one (a built-in or "my_controller.py:Name")
+at its default config with some fields replaced; `resolve_controller(name)` gives the spec alone;
+`controller.replace(field=...)` changes its config; `apply_settings(episode, {"kp": [500, 450],
+"faults.seed": 3, "safety.mode": "monitor"}, "mine")` takes the `--set` keys. The paper's three share
+one config type, `ControllerConfig`. The person: `Episode(..., human=HumanConfig(...))`.
 """
 
 from exosim.arm import PAPER_MODEL, Arm, load_arm
 from exosim.config import apply_settings
-from exosim.controllers import ControllerConfig, ControllerKind, ControllerSpec, default_config
+from exosim.controllers import Controller, ControllerConfig, ControllerKind, ControllerSpec
 from exosim.controllers import resolve as resolve_controller
 from exosim.faults import FaultConfig
 from exosim.humans import HumanConfig
@@ -26,6 +28,6 @@ from exosim.safety import SafetyConfig
 from exosim.scenarios import Scenario, TorqueWindow, paper_scenario
 from exosim.simulate import BatchResult, Episode, simulate
 
-__all__ = ["Arm", "BatchResult", "ControllerConfig", "ControllerKind", "ControllerSpec", "Episode", "FaultConfig",
-           "HumanConfig", "PAPER_MODEL", "SafetyConfig", "Scenario", "TorqueWindow", "apply_settings", "comparison_episodes",
-           "default_config", "load_arm", "paper_scenario", "resolve_controller", "result_json", "simulate"]
+__all__ = ["Arm", "BatchResult", "Controller", "ControllerConfig", "ControllerKind", "ControllerSpec", "Episode",
+           "FaultConfig", "HumanConfig", "PAPER_MODEL", "SafetyConfig", "Scenario", "TorqueWindow", "apply_settings",
+           "comparison_episodes", "load_arm", "paper_scenario", "resolve_controller", "result_json", "simulate"]

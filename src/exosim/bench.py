@@ -56,8 +56,7 @@ import mujoco.rollout
 import numpy as np
 
 from exosim.arm import Arm
-from exosim.controllers import (OUT, ControllerConfig, ControllerKind, ControllerSpec, Packed, compiled_commit,
-                                compiled_step)
+from exosim.controllers import OUT, Controller, ControllerSpec, Packed, compiled_commit, compiled_step
 from exosim.scenarios import paper_scenario
 from exosim.simulate import Batch, Episode, simulate
 
@@ -74,19 +73,20 @@ class _HoldConfig:
 
 
 def _hold_pack(config, ctx) -> Packed:
-    return Packed(np.zeros((ctx.ndof, 1)), np.zeros((ctx.ndof, 1)), np.zeros(ctx.ndof))
+    return Packed(np.zeros((ctx.ndof, 1)), np.zeros((ctx.ndof, 1)), np.zeros(ctx.ndof), needs=())
 
 
 @compiled_step
-def _hold_step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals):
-    """tau = tau_G(theta): the arm held where it is, the least a controller does."""
-    for j in range(meas.shape[0]):
-        out[j, OUT.command], out[j, OUT.tau_hat] = gravity[j], 0.0
-        out[j, OUT.q_desired], out[j, OUT.q_desired_dot], out[j, OUT.stable] = ref[j, 0], ref[j, 1], -1.0
+def _hold_step(k, inputs, params, state, out, signals):
+    """tau = tau_G(theta): the arm held where it is, the least a controller does (reads no M)."""
+    for j in range(out.shape[0]):
+        out[j, OUT.command], out[j, OUT.tau_hat] = inputs.gravity[j], 0.0
+        out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = inputs.ref[j, 0], inputs.ref[j, 1]
+        out[j, OUT.stable] = -1.0
 
 
 @compiled_commit
-def _hold_commit(tau, gravity, mass, mass_inv, params, state):
+def _hold_commit(tau, inputs, params, state):
     """Nothing to observe."""
 
 
@@ -174,10 +174,10 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
     from exosim.arm import load_arm
     nthread = nthread or os.cpu_count() or 1
     scenario = paper_scenario("isotonic", arm.ndof)
-    haipc = ControllerConfig(kind=ControllerKind.HAIPC)
+    haipc = Controller.of("haipc")
     short = dataclasses.replace(scenario, duration_s=closed_loop_ticks * 1e-3)
     batch = [Episode(arm, short, haipc, f"bench/{i}") for i in range(batch_size)]
-    held = [Episode(arm, short, _HoldConfig(), f"bench/hold/{i}") for i in range(batch_size)]
+    held = [Episode(arm, short, Controller(_HoldSpec, _HoldConfig()), f"bench/hold/{i}") for i in range(batch_size)]
     single = [Episode(arm, scenario, haipc, "bench/single")]
     rest = arm.terms(arm.model.qpos0[arm.joints.qpos][None])[0][0]
     still = _OpenLoop(arm, _holding(arm, rest, batch_size, closed_loop_ticks), nthread)

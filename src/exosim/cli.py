@@ -76,12 +76,12 @@ def _apply_settings(args, episode, command_specs=None):
     keys) and is applied to the controllers whose config has it; a [controller.NAME] table must
     name a controller of the command or a built-in one, and its keys must be that one's."""
     from exosim.config import apply_settings, check_key, controller_keys, group_of
-    from exosim.controllers import BUILTIN, spec_of
+    from exosim.controllers import BUILTIN
 
-    spec = spec_of(episode.controller)
+    spec = episode.controller.spec
     specs = {**BUILTIN, **(command_specs or {spec.name: spec})}
     types = [s.config_type for s in (command_specs or {spec.name: spec}).values()]
-    own_keys = set(controller_keys(type(episode.controller)))
+    own_keys = set(controller_keys(spec.config_type))
 
     def shared(values, where):
         for key in values:
@@ -247,10 +247,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _base_config(args, ndof, spec=None, joint_names=None):
     """The controller config of `spec` (default HAIPC) with --gains, --kp, --kd applied."""
-    from exosim.controllers import BUILTIN, default_config
+    from exosim.controllers import BUILTIN
 
     spec = spec or BUILTIN["haipc"]
-    cfg = default_config(spec)
+    cfg = spec.config_type()
     gains = {}
     if getattr(args, "gains", None) is not None:
         from exosim.gains import read_gains
@@ -333,7 +333,7 @@ def _describe_run(data: dict, args, safety) -> None:
 
 
 def cmd_run(args) -> int:
-    from exosim.controllers import resolve
+    from exosim.controllers import Controller, resolve
     from exosim.paper import result_json
     from exosim.safety import SafetyConfig
     from exosim.scenarios import ScenarioName, paper_scenario
@@ -344,7 +344,7 @@ def cmd_run(args) -> int:
     arm, nominal = _load_models(args)
     _check_rk4(arm)
     cfg = _base_config(args, arm.ndof, spec, arm.joint_names)
-    ep = _apply_settings(args, Episode(arm, paper_scenario(scenario_name, arm.ndof), cfg,
+    ep = _apply_settings(args, Episode(arm, paper_scenario(scenario_name, arm.ndof), Controller(spec, cfg),
                                        f"{scenario_name.value}/{spec.name}", SafetyConfig(mode="stop"),
                                        controller_model=nominal))
     scenario, safety = ep.scenario, ep.safety
@@ -386,7 +386,7 @@ def cmd_run(args) -> int:
         if entry["safety_stop"]:
             print(f"  SAFETY STOP at {entry['safety_stop_time_s']:.3f} s: {entry['safety_stop_reason']} "
                   "(the motors hold the arm where it stopped, a compliant position hold, from then on)")
-            if getattr(ep.controller, "switch_impedance_target", None) == "reference" and spec.name == "hipcsw" \
+            if getattr(ep.controller.config, "switch_impedance_target", None) == "reference" and spec.name == "hipcsw" \
                     and entry["safety_stop_time_s"] < 0.1:
                 print("  HIPC_SW's impedance phase pulls on the raw reference step at start-up "
                       "(switch_impedance_target=reference); the default, desired, pulls on the admittance's "
@@ -428,7 +428,7 @@ def cmd_paper(args) -> int:
             episodes.append(_apply_settings(args, dataclasses.replace(e, controller_model=nominal), command_specs))
         for spec in user_specs:  # your own controllers, on the same exercise, with their own settings
             episodes.append(_apply_settings(args, Episode(arm, paper_scenario(name, arm.ndof),
-                                                          _user_config(args, arm.ndof, spec), f"{name.value}/{spec.name}",
+                                                          _user_controller(args, arm.ndof, spec), f"{name.value}/{spec.name}",
                                                           monitor, controller_model=nominal), command_specs))
     safety = episodes[0].safety
     want_figures = not args.no_figures
@@ -478,16 +478,16 @@ def cmd_paper(args) -> int:
     return 1 if result.diverged.any() else 0
 
 
-def _user_config(args, ndof, spec):
-    """A user controller's config beside the paper's in `exosim paper`: --kp/--kd/--gains apply
-    if it has kp and kd fields."""
-    from exosim.controllers import default_config
+def _user_controller(args, ndof, spec):
+    """A user's controller beside the paper's in `exosim paper`: --kp/--kd/--gains apply if its
+    config has kp and kd fields."""
+    from exosim.controllers import Controller
 
-    cfg = default_config(spec)
+    cfg = spec.config_type()
     fields = {f.name for f in dataclasses.fields(cfg)}
     if {"kp", "kd"} <= fields:
-        return _base_config(args, ndof, spec)
-    return cfg
+        cfg = _base_config(args, ndof, spec)
+    return Controller(spec, cfg)
 
 
 def cmd_tune(args) -> int:

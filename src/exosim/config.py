@@ -195,29 +195,29 @@ def apply_settings(episode, values: Mapping[str, Any], where: str):
     field's annotation and the configs validated; ConfigError naming `where` and the key."""
     from exosim.safety import safety_from_table
 
-    ctype = type(episode.controller)
+    ctype = episode.controller.spec.config_type
     over: dict[str, dict] = {"controller": {}, **{g: {} for g in GROUPS}}
     for key, value in values.items():
         check_key(key, where, ctype)
         group = group_of(key)
         name = key if group == "controller" else key[len(group) + 1:]
         over[group][name] = value if group == "safety" else coerce(value, key_annotation(key, ctype), key, where)
-    controller = dataclasses.replace(episode.controller, **over["controller"])
+    controller = episode.controller.replace(**over["controller"])
     scenario = dataclasses.replace(episode.scenario, **over["scenario"])
     faults = dataclasses.replace(episode.faults, **over["faults"])
     human = dataclasses.replace(episode.human, **over["human"])
     safety = (safety_from_table(over["safety"], where, [episode.arm.joint_ranges], episode.safety)
               if over["safety"] else episode.safety)
     try:
-        if hasattr(controller, "validate"):
-            controller.validate()
+        if hasattr(controller.config, "validate"):
+            controller.config.validate()
         faults.validate()
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
     except Exception as exc:  # a user's validate that raises something else: one line all the same
-        from exosim.controllers.spec import SOURCES, spec_for_config_type
-        source = SOURCES.get(id(spec_for_config_type(type(controller))), ("",))[0]
-        raise ConfigError(f"{source + ': ' if source else ''}{type(controller).__name__}.validate raised "
+        from exosim.controllers.spec import SOURCES
+        source = SOURCES.get(id(controller.spec), ("",))[0]
+        raise ConfigError(f"{source + ': ' if source else ''}{type(controller.config).__name__}.validate raised "
                           f"{type(exc).__name__}: {exc}") from None
     return dataclasses.replace(episode, controller=controller, scenario=scenario, faults=faults, human=human,
                                safety=safety)
@@ -267,7 +267,7 @@ def keys_markdown() -> str:
              "says its meaning. Values are TOML (`kp=[600, 570]`, `observer_model=\"coupled\"`);",
              "per-joint fields take one value per joint. A user controller's keys are its own config's fields.", ""]
     for title, cls, prefix, where in (
-            ("The paper's controllers (HAIPC, HIPC, HIPC_SW)", ControllerConfig, "", "src/exosim/controllers/hybrid.py"),
+            ("The paper's controllers (HAIPC, HIPC, HIPC_SW)", ControllerConfig, "", "src/exosim/controllers/hybrid/config.py"),
             ("The exercise", Scenario, "scenario.", "src/exosim/scenarios.py"),
             ("The person", HumanConfig, "human.", "src/exosim/humans.py; docs/human.md"),
             ("Device faults", FaultConfig, "faults.", "src/exosim/faults.py"),

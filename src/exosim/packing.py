@@ -155,7 +155,7 @@ def prepare(episodes: Sequence["Episode"], dt: float) -> list[Prepared]:
                 e = dataclasses.replace(e, arm=arm)
             person = memo.get_or(("person", e.human, id(arm)), lambda: muscles.person_for_muscles(e.human, arm))
             muscle_pack = memo.get_or(("muscles", id(arm), e.human), lambda: muscles.pack_muscles(arm, e.human, dt))
-        spec = controllers.spec_of(e.controller)
+        spec, config = e.controller.spec, e.controller.config
         nstep = e.scenario.nstep(dt)
         if nstep < 1:
             raise ConfigError(f"episode '{e.name}': the exercise lasts less than one 1 ms tick")
@@ -176,8 +176,8 @@ def prepare(episodes: Sequence["Episode"], dt: float) -> list[Prepared]:
         ctx = PackContext(joint_names=arm.joint_names, rest_mass_matrix=rest, torque_limits=limits,
                           theta0=q0.copy(), theta_dot0=np.zeros(arm.ndof), dt=dt)
         try:
-            packed = memo.get_or(("pack", id(spec), e.controller, id(nominal), q0.tobytes(), limits.tobytes()),
-                                 lambda: spec.pack_checked(e.controller, ctx))
+            packed = memo.get_or(("pack", id(spec), config, id(nominal), q0.tobytes(), limits.tobytes()),
+                                 lambda: spec.pack_checked(config, ctx))
         except ConfigError as exc:
             raise ConfigError(f"episode '{e.name}': {exc}") from None
         ref_plugin, human_plugin = references.plugin_for(e.scenario), humans.plugin_for(person, e.scenario)
@@ -370,7 +370,8 @@ class PackedBatch:
                               self.signal_names.index(DRIVE_SIGNALS[0]) if arm.drive is not None else -1,
                               len(p.muscles.names) if p.muscles is not None else 0,
                               self.signal_names.index(MUSCLE_SIGNALS[0]) if p.muscles is not None else -1,
-                              p.muscles.reflex_delay if p.muscles is not None else 0, d.actuator_moment.shape[0]]
+                              p.muscles.reflex_delay if p.muscles is not None else 0, d.actuator_moment.shape[0],
+                              terms.needs_mask(p.packed.needs)]
         lay.episode_float[i] = [f.dropout_probability, *m.opt.gravity, *carm.model.opt.gravity]
         self.device.state[i] = 0.0
         self.device.state[i, :len(p.state)] = p.state

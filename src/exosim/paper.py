@@ -8,16 +8,14 @@ printed beside exosim's results; nothing in the simulation reads them.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import math
-import pathlib
 from typing import Sequence
 
 import numpy as np
 
 from exosim.arm import Arm
-from exosim.controllers import ControllerConfig, ControllerKind
+from exosim.controllers import SPECS, Controller, ControllerConfig, ControllerKind
 from exosim.metrics import reduction_percent
 from exosim.safety import SafetyConfig
 from exosim.scenarios import Scenario, ScenarioName, paper_scenario
@@ -50,13 +48,13 @@ CONTROLLER_LABELS = {"haipc": "HAIPC", "hipc": "HIPC", "hipcsw": "HIPC_SW"}
 def comparison_episodes(arm: Arm, scenarios: Sequence[Scenario] | None = None,
                         base: ControllerConfig = ControllerConfig(),
                         safety: SafetyConfig = SafetyConfig(mode="monitor")) -> list[Episode]:
-    """Every scenario (default: Case I and Case II) with each of the three controllers.
+    """Every scenario (default: Case I and Case II) with each of the three controllers, all set by `base`.
 
     The safety supervisor only monitors by default here: the paper's simulations had none, and a
     protective stop would end HIPC_SW's Case I in its first 10 ms (its start-up estimate exceeds
     the 8 Nm interaction limit)."""
     scenarios = scenarios or [paper_scenario(s, arm.ndof) for s in ScenarioName]
-    return [Episode(arm, s, dataclasses.replace(base, kind=k), f"{s.name}/{k.value}", safety)
+    return [Episode(arm, s, Controller(SPECS[k], base), f"{s.name}/{k.value}", safety)
             for s in scenarios for k in ControllerKind]
 
 

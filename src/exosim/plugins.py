@@ -99,7 +99,7 @@ def run_plugins(k, dt, e, w, reference, human, step):
     metric, so the episode ends there with nothing applied. e: EpisodeRows; w: Tick."""
     reference(k, dt, e.rp, e.rtab, w.ref)
     human(k, dt, w.qh, w.qdh, w.ref, e.hp, e.htab, e.hs, w.tau_human)
-    step(k, dt, w.meas, w.ref, w.gravity, w.mass, w.mass_inv, e.cp, e.cs, w.out, w.sig)
+    step(k, w.inputs, e.cp, e.cs, w.out, w.sig)
     for j in range(w.out.shape[0]):
         if not (math.isfinite(w.out[j, OUT.tau_hat]) and math.isfinite(w.out[j, OUT.q_desired])
                 and math.isfinite(w.out[j, OUT.q_desired_dot])):

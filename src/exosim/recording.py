@@ -122,8 +122,7 @@ def signals_of(episode: Episode) -> list[str]:
     """The signal entities an episode has: the platform's, its controller's (HIPC_SW's phase only
     for HIPC_SW), a coupled model's, a drive's, a muscle-driven person's (per joint; the muscles'
     activations are their own entity)."""
-    from exosim.controllers import spec_of
-    spec = spec_of(episode.controller)
+    spec = episode.controller.spec
     out = []
     for name, sig in SIGNALS.items():
         if name in CONTROLLER_SIGNALS and (sig.key not in spec.signals or (name == "switch_state" and spec.name != "hipcsw")):
@@ -155,7 +154,7 @@ _NAMESPACE = uuid.UUID("6d1f6e58-2b8f-4c1e-9a43-5e0c8f2a7b10")
 
 def recording_id(episode: Episode) -> str:
     """A deterministic id: the same episode (name, model, parameters) gives the same id."""
-    key = json.dumps([episode.name, str(episode.arm.path), _jsonable(dataclasses.asdict(episode.controller)),
+    key = json.dumps([episode.name, str(episode.arm.path), _jsonable(episode.controller.as_dict()),
                       _jsonable(dataclasses.asdict(episode.scenario))], sort_keys=True)
     return str(uuid.uuid5(_NAMESPACE, key))
 
@@ -500,7 +499,7 @@ class Recorder:
         episode, joints, rec = self.episode, self.joints, self.rec
         params = {"episode": result.names[i], "model": str(episode.arm.path),
                   "safety": _jsonable(dataclasses.asdict(episode.safety)),
-                  "controller": _jsonable(dataclasses.asdict(episode.controller)),
+                  "controller": _jsonable(episode.controller.as_dict()),
                   "scenario": _jsonable(dataclasses.asdict(episode.scenario))}
         metrics = {k: float(v[i]) if np.ndim(v[i]) == 0 else dict(zip(joints, map(float, v[i])))
                    for k, v in result.metrics.items()}

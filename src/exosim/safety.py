@@ -160,5 +160,5 @@ def supervise(k, e, w, mode, commit):
                                         jf[j, JOINT_FLOAT.hold_stiffness], jf[j, JOINT_FLOAT.hold_damping])
         w.tau[j] = min(max(command, jf[j, JOINT_FLOAT.tau_lo]), jf[j, JOINT_FLOAT.tau_hi])
         w.saturated[j] = 1 if w.tau[j] != command else 0
-    commit(w.tau, w.gravity, w.mass, w.mass_inv, e.cp, e.cs)
+    commit(w.tau, w.inputs, e.cp, e.cs)
     return stopped

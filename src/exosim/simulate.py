@@ -22,7 +22,7 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import os
-from typing import Any, Callable, Sequence
+from typing import Callable, Sequence
 
 import numba
 import numpy as np
@@ -30,7 +30,7 @@ import threadpoolctl
 
 from exosim import safety
 from exosim.arm import CONTROL_TIMESTEP_S, Arm
-from exosim.controllers import ControllerConfig
+from exosim.controllers import BUILTIN, Controller, ControllerConfig
 from exosim.errors import ConfigError, ExosimError
 from exosim.faults import SENSOR, FaultConfig, FaultNoise
 from exosim.humans import HumanConfig
@@ -61,8 +61,8 @@ class Episode:
     Attributes:
       arm: the simulated arm (the plant).
       scenario: the exercise (reference and human).
-      controller: the controller's config: a `ControllerConfig` (HAIPC, HIPC, HIPC_SW) or the
-        config of a user's controller spec (exosim.controllers).
+      controller: which controller runs and how it is set: a `Controller(spec, config)`
+        (exosim.controllers; `Controller.of("hipc")`, `Controller.of("my.py:Name", gain=2.0)`).
       name: "scenario/controller", as results are keyed.
       safety, faults: the supervisor and the device faults.
       controller_model: the controller's own nominal model (its gravity compensation, inertias);
@@ -75,13 +75,18 @@ class Episode:
 
     arm: Arm
     scenario: Scenario
-    controller: Any = ControllerConfig()
+    controller: Controller = Controller(BUILTIN["haipc"], ControllerConfig())
     name: str = ""
     safety: SafetyConfig = SafetyConfig()
     faults: FaultConfig = FaultConfig()
     controller_model: Arm | None = None
     human: HumanConfig = HumanConfig()
     action_port: str | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.controller, Controller):
+            raise ConfigError(f"episode '{self.name}': controller must be a Controller(spec, config) (e.g. "
+                              f"Controller.of('haipc')), got {type(self.controller).__name__}")
 
 
 @dataclasses.dataclass(frozen=True)

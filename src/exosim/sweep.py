@@ -407,12 +407,13 @@ def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
     own_keys = set(controller_keys(cspec.config_type))
     values = {k: v for k, v in {**plan.fixed, **plan.per_controller.get(cspec.name, {}), **spec.values}.items()
               if group_of(k) != "controller" or k in own_keys}
-    base = Episode(arm, paper_scenario(spec.scenario, arm.ndof), controllers.default_config(cspec),
+    base = Episode(arm, paper_scenario(spec.scenario, arm.ndof), controllers.Controller(cspec, cspec.config_type()),
                    f"{spec.scenario}/{cspec.name}", plan.safety)
     episode = apply_settings(base, values, str(plan.path))
     try:
-        if isinstance(episode.controller, ControllerConfig):
-            episode.controller.per_joint("kp", arm.rest_mass_matrix), episode.controller.per_joint("kd", arm.rest_mass_matrix)
+        config = episode.controller.config
+        if isinstance(config, ControllerConfig):
+            config.per_joint("kp", arm.rest_mass_matrix), config.per_joint("kd", arm.rest_mass_matrix)
         episode.scenario.validate(ndof, arm.joint_names, arm.joint_ranges)
         episode.human.validate(ndof)
     except ConfigError as exc:

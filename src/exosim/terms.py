@@ -14,6 +14,9 @@ torque scale, Section 4.2) and M^-1 (the coupled observer). MuJoCo computes all 
             M^-1 of the whole model there (with passive joints free; for a model whose joints are
             all motorized, the inverse of `mass`)
 
+M and M^-1 are computed only for a controller that reads them (`Packed.needs`, the bits NEED_MASS
+and NEED_MASS_INV of `needs`): a controller that reads no M^-1 does not pay for `mj_solveM`.
+
 They are read from the plant's own mjData right after `mj_step1` (which computed the kinematics
 and factorized M) when the controller's model is the plant's and it measures the true state;
 otherwise from a second mjData of the controller's model, posed at the measured angles by
@@ -33,6 +36,13 @@ from exosim.mj import address, f64, mj_comPos, mj_crb, mj_factorM, mj_fullM, mj_
 TermAddresses = collections.namedtuple("TermAddresses", "subtree_com xanchor xaxis subtreemass qpos stiffness springref")
 ADDR = TermAddresses(*range(7))
 """Columns of the address vector `terms_at` reads: fields of one mjData and its mjModel."""
+NEED_MASS, NEED_MASS_INV = 1, 2
+ALL_TERMS = NEED_MASS | NEED_MASS_INV
+
+
+def needs_mask(needs) -> int:
+    """The `needs` bits of a controller's Packed.needs (names of exosim.controllers.spec.OPTIONAL_TERMS)."""
+    return (NEED_MASS if "mass" in needs else 0) | (NEED_MASS_INV if "mass_inv" in needs else 0)
 
 
 def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
@@ -69,7 +79,7 @@ def gravity_at(addr, joint, body, qpos, gravity_vec, gravity):
 
 
 @numba.njit(cache=True, nogil=True)
-def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pose, full, unit, solved,
+def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pose, needs, full, unit, solved,
              gravity, mass, mass_inv):
     """The model terms over the controller's joints (see the module doc).
 
@@ -81,6 +91,7 @@ def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pos
       q: (ndof,) angles to pose the model at, rad; used only if `pose`.
       pose: write q into the data's qpos and run the position stages first (a second mjData);
         False: the data already holds them (the plant's, after mj_step1).
+      needs: which of mass (NEED_MASS) and mass_inv (NEED_MASS_INV) to compute; the other is not written.
       full: (nv * nv,), unit, solved: (ndof * nv,) float64 workspace.
       gravity: (ndof,) Nm; mass, mass_inv: (ndof, ndof): outputs.
     """
@@ -94,10 +105,13 @@ def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pos
         mj_crb(m_ptr, d_ptr)
         mj_factorM(m_ptr, d_ptr)
     gravity_at(addr, joint, body, qpos, gravity_vec, gravity)
-    mj_fullM(m_ptr, d_ptr, full.ctypes.data)
-    for a in range(ndof):
-        for c in range(ndof):
-            mass[a, c] = full[dof[a] * nv + dof[c]]
+    if needs & NEED_MASS:
+        mj_fullM(m_ptr, d_ptr, full.ctypes.data)
+        for a in range(ndof):
+            for c in range(ndof):
+                mass[a, c] = full[dof[a] * nv + dof[c]]
+    if not needs & NEED_MASS_INV:
+        return
     for x in range(ndof * nv):
         unit[x] = 0.0
     for a in range(ndof):
@@ -119,23 +133,24 @@ def evaluate(arm, q: np.ndarray):
     work = (np.empty(m.nv * m.nv), np.empty(ndof * m.nv), np.empty(ndof * m.nv))
     for i in range(n):
         terms_at(m._address, d._address, m.nv, addresses(m, d), j.joint, j.body, j.qpos, j.dof,
-                 m.opt.gravity.copy(), q[i].copy(), True, *work, gravity[i], mass[i], mass_inv[i])
+                 m.opt.gravity.copy(), q[i].copy(), True, ALL_TERMS, *work, gravity[i], mass[i], mass_inv[i])
     return gravity, mass, mass_inv
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def controller_terms(e, w, own, split, nv, controller_nv):
+def controller_terms(e, w, own, split, nv, controller_nv, needs):
     """Stage `terms` of the loop (exosim.loop): tau_G, M and M^-1 of the controller's model at the
     measured angles into w.gravity, w.mass, w.mass_inv (from the plant's data after mj_step1 when
     `own`, else from the controller's data, posed), and the interaction torque as the controller's
     model defines it into w.tau_int: the straps' torque, less the part that carries what the model
-    adds to the exoskeleton (a nominal arm's weight). e: exosim.loop.records.EpisodeRows; w: Tick."""
+    adds to the exoskeleton (a nominal arm's weight); M and M^-1 only as the controller `needs` them.
+    e: exosim.loop.records.EpisodeRows; w: Tick."""
     if own:
-        terms_at(e.m_ptr, e.d_ptr, nv, e.paddr, w.pj, w.pb, w.pq, w.pdof, w.g_plant, w.q_measured, False,
+        terms_at(e.m_ptr, e.d_ptr, nv, e.paddr, w.pj, w.pb, w.pq, w.pdof, w.g_plant, w.q_measured, False, needs,
                  w.full, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
     else:
         terms_at(e.cm_ptr, e.cd_ptr, controller_nv, e.caddr, w.cj, w.cb, w.cq, w.cdof, w.g_ctrl, w.q_measured, True,
-                 w.full, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
+                 needs, w.full, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
     if own or not split:
         for j in range(w.q.shape[0]):
             w.tau_int[j] = w.tau_strap[j]

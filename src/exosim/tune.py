@@ -29,7 +29,7 @@ import numpy as np
 import scipy.optimize
 
 from exosim.arm import Arm
-from exosim.controllers import ControllerConfig, ControllerKind
+from exosim.controllers import SPECS, Controller, ControllerConfig, ControllerKind
 from exosim.errors import ConfigError
 from exosim.scenarios import ScenarioName, paper_scenario
 from exosim.simulate import Episode, simulate
@@ -80,8 +80,8 @@ def episode_cost(metrics: dict, diverged: np.ndarray, s: TuneSettings, stopped: 
 def _episodes(arm: Arm, s: TuneSettings, gains: np.ndarray, base: ControllerConfig):
     ndof = arm.ndof
     scenario = paper_scenario(s.scenario, ndof)
-    kind = ControllerKind.parse(s.controller)
-    return [Episode(arm, scenario, dataclasses.replace(base, kind=kind, kp=tuple(g[:ndof]), kd=tuple(g[ndof:])),
+    spec = SPECS[ControllerKind.parse(s.controller)]
+    return [Episode(arm, scenario, Controller(spec, dataclasses.replace(base, kp=tuple(g[:ndof]), kd=tuple(g[ndof:]))),
                     f"{s.scenario}/{s.controller}") for g in gains]
 
 

@@ -4,12 +4,12 @@
   hybrid   HAIPC, HIPC and HIPC_SW (the paper's), built from the blocks of exosim.control
 
 `resolve("haipc")` gives a built-in spec; `resolve("path/to/file.py:Name")` loads `Name` from a
-user's file (a `ControllerSpec`); `default_config(spec)` is the config an episode starts from.
+user's file (a `ControllerSpec`). An episode holds a `Controller(spec, config)`: `Controller.of(name,
+**fields)` is one at its spec's default config.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import importlib.util
 import os
@@ -18,17 +18,18 @@ import sys
 import typing
 
 from exosim.controllers.hybrid import SPECS, ControllerConfig, ControllerKind
-from exosim.controllers.spec import (ACT_SIGNATURE, COMMIT_SIGNATURE, MEAS, OUT, REF, STEP_SIGNATURE, ActionPort,
-                                     ControllerSpec, SOURCES, PackContext, Packed, compiled_act, compiled_commit,
-                                     compiled_step, fields, no_action, spec_for_config_type)
+from exosim.controllers.spec import (ACT_SIGNATURE, COMMIT_SIGNATURE, MEAS, OPTIONAL_TERMS, OUT, REF, STEP_SIGNATURE,
+                                     ActionPort, Controller, ControllerInputs, ControllerSpec, SOURCES, PackContext,
+                                     Packed, compiled_act, compiled_commit, compiled_step, fields, no_action)
 from exosim.errors import ConfigError
 
 BUILTIN = {spec.name: spec for spec in SPECS.values()}
 _LOADED: dict[str, ControllerSpec] = {}
 
-__all__ = ["ACT_SIGNATURE", "ActionPort", "BUILTIN", "COMMIT_SIGNATURE", "compiled_act", "no_action", "ControllerConfig", "ControllerKind", "ControllerSpec", "MEAS", "OUT",
-           "PackContext", "Packed", "REF", "STEP_SIGNATURE", "compiled_commit", "compiled_step", "default_config",
-           "fields", "resolve", "spec_of"]
+__all__ = ["ACT_SIGNATURE", "ActionPort", "BUILTIN", "COMMIT_SIGNATURE", "Controller", "ControllerConfig",
+           "ControllerInputs", "ControllerKind", "ControllerSpec", "MEAS", "OPTIONAL_TERMS", "OUT", "PackContext",
+           "Packed", "REF", "STEP_SIGNATURE", "compiled_act", "compiled_commit", "compiled_step", "fields",
+           "no_action", "resolve"]
 
 
 def resolve(name: str) -> ControllerSpec:
@@ -102,27 +103,3 @@ def load_shipped(path: str, attr: str, source: str) -> ControllerSpec:
             tmp.write_text(source)
             tmp.replace(p)
     return load_file(str(p), attr)
-
-
-def default_config(spec: ControllerSpec):
-    """The config an episode of `spec` starts from (the built-ins: their kind set)."""
-    if spec.config_type is ControllerConfig:
-        return ControllerConfig(kind=ControllerKind.parse(spec.name))
-    return spec.config_type()
-
-
-def spec_of(config) -> ControllerSpec:
-    """The spec an episode's controller config belongs to."""
-    if isinstance(config, ControllerConfig):
-        return SPECS[config.kind]
-    spec = getattr(config, "spec", None)
-    if isinstance(spec, ControllerSpec):
-        return spec
-    found = spec_for_config_type(type(config))
-    if found is not None:
-        return found
-    raise ConfigError(f"no controller spec for a config of type {type(config).__name__}")
-
-
-def is_config(obj) -> bool:
-    return dataclasses.is_dataclass(obj) and not isinstance(obj, type)

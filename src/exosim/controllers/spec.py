@@ -3,23 +3,27 @@
 The compiled loop (exosim.loop) calls, at every 1 ms tick and for every episode, the `step` of the
 episode's controller, then (after the platform's safety supervisor and torque saturation) its
 `commit` with the torque the motors were told to apply. Both are numba functions compiled for the
-exact signatures below, so the loop holds the controllers of a batch as a tuple of first-class
-functions and one batch can mix them. Everything a controller needs crosses as arrays:
+exact signatures below, so the loop holds the controllers of a batch as first-class functions and
+one batch can mix them. What the platform hands a controller at a tick is one record, `inputs` (a
+`ControllerInputs`, read by name: an input added to it changes no controller's code):
 
-  step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals)
-    k         int, the tick (time k * dt); dt: s
-    meas      (ndof, len(MEAS)) measured [theta, theta'] (after the sensing faults), rad, rad/s, and
-              the torque a compliant drive's transmission passes, its deflection times its stiffness
-              (plus its damping), Nm: a joint torque sensor (exosim.drive; NaN without one): MEAS
-    ref       (ndof, 2) the exercise's [theta_r, theta_r'], rad, rad/s: REF
-    gravity   (ndof,) tau_G(theta) of the controller's model at the measured angles, Nm
-    mass      (ndof, ndof) M(theta), kg m^2; mass_inv: (ndof, ndof) M^-1 at those joints
+  step(k, inputs, params, state, out, signals)
+    k         int, the tick (time k * inputs.dt)
+    inputs    ControllerInputs:
+      dt        the control period, s
+      meas      (ndof, len(MEAS)) measured [theta, theta'] (after the sensing faults), rad, rad/s, and
+                the torque a compliant drive's transmission passes, its deflection times its stiffness
+                (plus its damping), Nm: a joint torque sensor (exosim.drive; NaN without one): MEAS
+      ref       (ndof, 2) the exercise's [theta_r, theta_r'], rad, rad/s: REF
+      gravity   (ndof,) tau_G(theta) of the controller's model at the measured angles, Nm
+      mass      (ndof, ndof) M(theta), kg m^2; mass_inv: (ndof, ndof) M^-1 at those joints; each
+                computed only if `Packed.needs` names it (NaN otherwise: exosim.terms)
     params    (ndof, nparam) what `pack` made; state: (ndof, nstate), updated in place
     out       (ndof, len(OUT)) write every column: the command (before saturation), the human
               torque estimate, the desired trajectory the position error is measured against,
               and whether a stability condition holds (1.0 / 0.0; -1.0 where no impedance acts)
     signals   (ndof, len(spec.signals)) the controller's own trace signals, in its order
-  commit(tau, gravity, mass, mass_inv, params, state)
+  commit(tau, inputs, params, state)
     tau       (ndof,) the saturated torque the motors are commanded (the protective stop's hold
               torque during a stop), Nm: what an observer should take as its input
   act(action, params, state)   (an `ActionPort`'s, optional)
@@ -32,6 +36,7 @@ A controller reads joint states and model terms and never calls the simulator (s
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import pathlib
 import warnings
@@ -48,9 +53,15 @@ warnings.filterwarnings("ignore", category=numba.NumbaExperimentalFeatureWarning
 
 _V = types.float64[::1]
 _M = types.float64[:, ::1]
-STEP_SIGNATURE = types.void(types.int64, types.float64, _M, _M, _V, _M, _M, _M, _M, _M, _M)
-COMMIT_SIGNATURE = types.void(_V, _V, _M, _M, _M, _M)
+ControllerInputs = collections.namedtuple("ControllerInputs", "dt meas ref gravity mass mass_inv")
+"""What the platform hands a controller at every tick (the module doc)."""
+INPUTS_TYPE = types.NamedTuple((types.float64, _M, _M, _V, _M, _M), ControllerInputs)
+STEP_SIGNATURE = types.void(types.int64, INPUTS_TYPE, _M, _M, _M, _M)
+COMMIT_SIGNATURE = types.void(_V, INPUTS_TYPE, _M, _M)
 ACT_SIGNATURE = types.void(_M, _M, _M)
+OPTIONAL_TERMS = ("mass", "mass_inv")
+"""The model terms a controller reads only if its `Packed.needs` names them (each costs MuJoCo
+work every tick: `mj_fullM`, `mj_solveM`); tau_G is always computed (the platform uses it)."""
 
 
 MEAS = fields("theta", "theta_dot", "tau_transmission")
@@ -132,15 +143,15 @@ class Packed:
       hold_damping: (ndof,) Nm s/rad, the damping of the protective stop's hold (exosim.safety).
       hold_stiffness: (ndof,) Nm/rad, its stiffness about the pose where the stop latched (None:
         hold_damping^2 / (4 M_ii), a critically damped hold).
+      needs: which of OPTIONAL_TERMS this episode's step and commit read (the others are not
+        computed, and read as NaN).
     """
 
     params: np.ndarray
     state: np.ndarray
     hold_damping: np.ndarray
     hold_stiffness: np.ndarray | None = None
-
-
-_BY_CONFIG_TYPE: dict[type, "ControllerSpec"] = {}
+    needs: tuple[str, ...] = OPTIONAL_TERMS
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -168,10 +179,6 @@ class ControllerSpec:
     description: str = ""
     actions: tuple[ActionPort, ...] = ()
     observations: tuple[str, ...] = ()
-
-    def __post_init__(self):
-        # the config type names its spec, so an episode's config is enough to find its controller
-        _BY_CONFIG_TYPE.setdefault(self.config_type, self)
 
     def __reduce_ex__(self, protocol):
         """A user's spec travels (to a Ray worker, say) as its file's path, attribute and source:
@@ -235,7 +242,11 @@ class ControllerSpec:
                  else np.asarray(p.hold_stiffness, dtype=float))
         if stiff.shape != (ctx.ndof,) or not np.all(np.isfinite(stiff)) or np.any(stiff < 0):
             raise ConfigError(f"controller '{self.name}': pack's hold_stiffness must be {ctx.ndof} non-negative numbers")
-        return Packed(params, state, hold, stiff)
+        unknown = [x for x in p.needs if x not in OPTIONAL_TERMS]
+        if isinstance(p.needs, str) or unknown:
+            raise ConfigError(f"controller '{self.name}': pack's needs must name some of {', '.join(OPTIONAL_TERMS)}, "
+                              f"got {p.needs!r}")
+        return Packed(params, state, hold, stiff, tuple(p.needs))
 
 
 SOURCES: dict[int, tuple[str, str, str]] = {}
@@ -243,6 +254,40 @@ SOURCES: dict[int, tuple[str, str, str]] = {}
 (exosim.controllers.load_file)."""
 
 
-def spec_for_config_type(config_type: type) -> "ControllerSpec | None":
-    """The spec created with this config type (the first one, if several share it)."""
-    return _BY_CONFIG_TYPE.get(config_type)
+
+@dataclasses.dataclass(frozen=True)
+class Controller:
+    """An episode's controller: which plug-in runs (`spec`) and how it is set (`config`, an instance of
+    `spec.config_type`). The paper's three share one config type; the spec alone chooses among them.
+
+    `Controller.of("hipc", kp=(400.0, 390.0))` is a named controller (exosim.controllers.resolve: a
+    built-in or FILE.py:NAME) at its default config with some fields replaced.
+    """
+
+    spec: ControllerSpec
+    config: Any
+
+    def __post_init__(self):
+        if not isinstance(self.spec, ControllerSpec):
+            raise ConfigError(f"Controller(spec, config): spec must be a ControllerSpec, got {type(self.spec).__name__}")
+        if type(self.config) is not self.spec.config_type:
+            raise ConfigError(f"Controller(spec, config): controller '{self.spec.name}' takes a "
+                              f"{self.spec.config_type.__name__}, got {type(self.config).__name__}")
+
+    @classmethod
+    def of(cls, name: str, **fields) -> "Controller":
+        from exosim.controllers import resolve
+        spec = resolve(name)
+        return cls(spec, dataclasses.replace(spec.config_type(), **fields))
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def replace(self, **fields) -> "Controller":
+        """The same controller with some config fields replaced."""
+        return Controller(self.spec, dataclasses.replace(self.config, **fields))
+
+    def as_dict(self) -> dict:
+        """What results and recordings write of it: {"kind": the spec's name, **the config's fields}."""
+        return {"kind": self.spec.name, **dataclasses.asdict(self.config)}

@@ -53,7 +53,6 @@ import numpy as np
 from exosim import controllers
 from exosim.arm import PAPER_MODEL, load_arm
 from exosim.config import apply_settings
-from exosim.controllers import ControllerConfig, ControllerKind
 from exosim.controllers.hybrid import ADMITTANCE_BOUNDS
 from exosim.errors import ConfigError
 from exosim.faults import FaultConfig
@@ -170,12 +169,11 @@ class ExoBatch:
         self.arm = load_arm(config.model or PAPER_MODEL, notify=lambda msg: None)
         self.ndof = ndof = self.arm.ndof
         spec = config.spec()
-        if spec.config_type is ControllerConfig and config.action == "impedance":
-            base = ControllerConfig(kind=ControllerKind.HIPC)  # the agent's D, K in place of RLS
-        else:
-            base = controllers.default_config(spec)
+        if spec is controllers.BUILTIN["haipc"] and config.action == "impedance":
+            spec = controllers.BUILTIN["hipc"]  # the agent's D, K in place of HAIPC's RLS
         self.port = None if config.action == TORQUE else spec.action_port(config.action)
-        template = apply_settings(Episode(self.arm, paper_scenario(config.scenario, ndof), base,
+        template = apply_settings(Episode(self.arm, paper_scenario(config.scenario, ndof),
+                                          controllers.Controller(spec, spec.config_type()),
                                           safety=SafetyConfig(mode=config.safety)),
                                   dict(config.settings), "environment settings")
         template.scenario.validate(ndof, self.arm.joint_names, self.arm.joint_ranges)

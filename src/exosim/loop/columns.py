@@ -16,7 +16,7 @@ PLUGIN = fields("step", "step_jit", "commit", "commit_jit", "reference", "refere
 EPISODE_INT = fields("reference_table", "human_table", "nstep", "own_terms", "split_step", "safety",
                      "sensor_delay", "actuator_delay", "nan_control", "nan_state", "nq", "nv", "na", "nstate",
                      "controller_nv", "start", "ncuff", "nu", "drive", "drive_trace", "nmuscle", "muscle_trace",
-                     "reflex_delay", "nmoment")
+                     "reflex_delay", "nmoment", "terms_needed")
 """Per-episode integers (nbatch, len(EPISODE_INT)): table indices (-1: none), the episode's length in
 ticks, flags, fault ticks (-1: none), the model's sizes, and the batch tick at which the episode
 started (its own tick is the batch's minus `start`: an environment restarts episodes); `drive`: the
@@ -24,7 +24,8 @@ model's drive train (exosim.drive: 0 none, 1 rigid, 2 compliant: a rotor joint),
 trace column of its first signal (-1: none); `nmuscle`: the person's muscles (0: a torque-driven
 person; exosim.muscles), `muscle_trace` the trace column of the first of their signals (-1: none),
 `reflex_delay` the stretch reflex's latency in ticks, `nmoment` MuJoCo's nJmom (the actuators'
-sparse moment arms)."""
+sparse moment arms); `terms_needed` the model terms the controller reads (exosim.terms.NEED_MASS,
+NEED_MASS_INV bits)."""
 DRIVE_NONE, DRIVE_RIGID, DRIVE_COMPLIANT = 0, 1, 2
 
 EPISODE_FLOAT = fields("dropout", "gravity_x", "gravity_y", "gravity_z", "controller_gravity_x",

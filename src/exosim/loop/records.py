@@ -17,7 +17,7 @@ import collections
 import numba
 import numpy as np
 
-from exosim.controllers.spec import MEAS, OUT
+from exosim.controllers.spec import MEAS, OUT, ControllerInputs
 from exosim.loop.columns import ADDRESS, EPISODE_FLOAT, EPISODE_INT, JOINT_INT
 from exosim.mj import f64, f64_view, i32_view, i64_view
 
@@ -61,8 +61,9 @@ EpisodeRows = collections.namedtuple("EpisodeRows", (
 
 Tick = collections.namedtuple("Tick", (
     "meas ref gravity mass mass_inv out sig q qd q_measured qh qdh qs qds tau_strap tau_int g_exo tau_human tau "
-    "applied g_plant g_ctrl full unit solved saturated breach pj pb pq pdof cj cb cq cdof"))
-"""One tick's values of the episode being run (views into one work buffer)."""
+    "applied g_plant g_ctrl full unit solved saturated breach pj pb pq pdof cj cb cq cdof inputs"))
+"""One tick's values of the episode being run (views into one work buffer); `inputs`, the
+controller's ControllerInputs record of them (exosim.controllers.spec)."""
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -84,14 +85,15 @@ def tick_buffers(ndof, nsig, nv_max):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def tick_record(floats, ints, ndof, nsig, nv_max):
-    """A `Tick` of views into `floats` and `ints` (tick_buffers)."""
+def tick_record(floats, ints, ndof, nsig, nv_max, dt):
+    """A `Tick` of views into `floats` and `ints` (tick_buffers); dt: the control period, s."""
     sizes = _tick_sizes(ndof, nsig, nv_max)
     at = np.cumsum(np.array((0,) + sizes[:-1])) * 8 + floats.ctypes.data
     b = ints.ctypes.data
     n = 8 * ndof
-    return Tick(f64_view(at[0], (ndof, len(MEAS))), f64_view(at[1], (ndof, 2)), f64_view(at[2], (ndof,)),
-                f64_view(at[3], (ndof, ndof)), f64_view(at[4], (ndof, ndof)), f64_view(at[5], (ndof, len(OUT))),
+    meas, ref, gravity = f64_view(at[0], (ndof, len(MEAS))), f64_view(at[1], (ndof, 2)), f64_view(at[2], (ndof,))
+    mass, mass_inv = f64_view(at[3], (ndof, ndof)), f64_view(at[4], (ndof, ndof))
+    return Tick(meas, ref, gravity, mass, mass_inv, f64_view(at[5], (ndof, len(OUT))),
                 f64_view(at[6], (ndof, nsig)), f64_view(at[7], (ndof,)), f64_view(at[8], (ndof,)),
                 f64_view(at[9], (ndof,)), f64_view(at[10], (ndof,)), f64_view(at[11], (ndof,)),
                 f64_view(at[12], (ndof,)), f64_view(at[13], (ndof,)), f64_view(at[14], (ndof,)),
@@ -102,7 +104,7 @@ def tick_record(floats, ints, ndof, nsig, nv_max):
                 i64_view(b, (ndof,)), i64_view(b + n, (ndof,)), i64_view(b + 2 * n, (ndof,)),
                 i64_view(b + 3 * n, (ndof,)), i64_view(b + 4 * n, (ndof,)), i64_view(b + 5 * n, (ndof,)),
                 i64_view(b + 6 * n, (ndof,)), i64_view(b + 7 * n, (ndof,)), i64_view(b + 8 * n, (ndof,)),
-                i64_view(b + 9 * n, (ndof,)))
+                i64_view(b + 9 * n, (ndof,)), ControllerInputs(dt, meas, ref, gravity, mass, mass_inv))
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

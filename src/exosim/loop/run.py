@@ -25,7 +25,7 @@ from exosim.muscles.stage import muscle_buffers, muscle_tick
 from exosim.mj import STATE_SPEC, mj_getState, mj_setState, mj_step, mj_step1, mj_step2
 from exosim.plugins import as_function, run_plugins
 from exosim.safety import supervise
-from exosim.terms import controller_terms
+from exosim.terms import NEED_MASS, NEED_MASS_INV, controller_terms
 
 _step = as_function(STEP_SIGNATURE)
 _commit = as_function(COMMIT_SIGNATURE)
@@ -58,6 +58,17 @@ def _read_state(e, w, split):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _unread_terms(w, needs):
+    """NaN in the model terms this episode's controller does not read (exosim.terms: not computed)."""
+    for a in range(w.mass.shape[0]):
+        for c in range(w.mass.shape[1]):
+            if not needs & NEED_MASS:
+                w.mass[a, c] = math.nan
+            if not needs & NEED_MASS_INV:
+                w.mass_inv[a, c] = math.nan
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _tick(k, n, kt, rec, dt, speed_limit, e, w, mt, step, commit, reference, human):
     """One 1 ms tick of one episode, stage by stage (exosim.loop). Returns R_NONE, or why the
     episode ends here (exosim.loop.columns: R_OUTPUT, R_TORQUE before anything is applied;
@@ -71,7 +82,8 @@ def _tick(k, n, kt, rec, dt, speed_limit, e, w, mt, step, commit, reference, hum
           ep[EPISODE_INT.sensor_delay], e.hist, e.measured, w.meas)
     for j in range(w.q.shape[0]):
         w.q_measured[j] = w.meas[j, 0]
-    controller_terms(e, w, ep[EPISODE_INT.own_terms] != 0, split, ep[EPISODE_INT.nv], ep[EPISODE_INT.controller_nv])
+    controller_terms(e, w, ep[EPISODE_INT.own_terms] != 0, split, ep[EPISODE_INT.nv], ep[EPISODE_INT.controller_nv],
+                     ep[EPISODE_INT.terms_needed])
     if not run_plugins(k, dt, e, w, reference, human, step):
         return R_OUTPUT
     humans.carry_own_weight(e, w)
@@ -120,6 +132,7 @@ def _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt, step, comm
                                                 e.ji[j, JOINT_INT.qpos], e.ji[j, JOINT_INT.dof])
         w.cj[j], w.cb[j] = e.ji[j, JOINT_INT.controller_joint], e.ji[j, JOINT_INT.controller_body]
         w.cq[j], w.cdof[j] = e.ji[j, JOINT_INT.controller_qpos], e.ji[j, JOINT_INT.controller_dof]
+    _unread_terms(w, ep[EPISODE_INT.terms_needed])
     mj_setState(e.m_ptr, e.d_ptr, e.state.ctypes.data, STATE_SPEC)
     for tick in range(k0, k1):
         k = tick - start  # the episode's own tick
@@ -149,7 +162,7 @@ def run_chunk(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout,
     ndof, fn = layout.joint_int.shape[1], layout.plugin
     nsig = max(1, layout.signal_column.shape[1])
     floats, ints = tick_buffers(ndof, nsig, nv_max)
-    w = tick_record(floats, ints, ndof, nsig, nv_max)
+    w = tick_record(floats, ints, ndof, nsig, nv_max, dt)
     nm = layout.muscle_int.shape[1]
     mfloats = muscle_buffers(ndof, nm)
     mt = muscle_tick(mfloats, ndof, nm)
