@@ -40,8 +40,9 @@ The force-velocity factor (Hill 1938; curvature 0.25) scales the muscles' torque
 reflex: shortening, (1 - v) / (1 + v / 0.25) with v = |theta'| / `max_speed_rad_s` (0 at the maximum
 speed: no person's joint is driven past it); lengthening, up to 1.5 (at 10 % of the maximum).
 
-Each plug-in is `fn(k, dt, q, qd, ref, params, table, state, out)`, compiled; q, qd are the true
-state of the person's joints (the person feels the real arm), ref the exercise's reference.
+Each plug-in is `fn(k, inputs, params, table (rows, ndof, 1), state, out (ndof,))`, compiled: the
+plug-in protocol of exosim.plugins; inputs.q, inputs.qd are the true state of the person's joints
+(the person feels the real arm), inputs.ref the exercise's reference.
 """
 
 from __future__ import annotations
@@ -51,16 +52,14 @@ import math
 
 import numba
 import numpy as np
-from numba import types
 
 from exosim.bounds import bounded, check_fields, choice
 from exosim.errors import ConfigError
 from exosim.layout import fields
-from exosim.plugins import Plugin
+from exosim.plugins import Plugin, signature
 from exosim.scenarios import MAX_HUMAN_TORQUE_NM, Scenario, read_profile_csv, resample
 
-SIGNATURE = types.void(types.int64, types.float64, types.float64[::1], types.float64[::1], types.float64[:, ::1],
-                       types.float64[:, ::1], types.float64[:, ::1], types.float64[:, ::1], types.float64[::1])
+SIGNATURE = signature(table_ndim=3, out_ndim=1)
 MODELS = ("scripted", "spring", "volitional")
 MAX_DELAY_MS = 500.0
 TREMOR_BANDS_HZ = {"physiological": (8.0, 12.0), "essential": (4.0, 12.0), "parkinsonian": (3.0, 8.0)}
@@ -227,25 +226,28 @@ def _involuntary(k, dt, q, qd, params, state, j):
 
 
 @numba.njit(SIGNATURE, cache=True, nogil=True)
-def scripted_torque(k, dt, q, qd, ref, params, table, state, out):
+def scripted_torque(k, inputs, params, table, state, out):
     """The windows' torques (times the weakness), plus the involuntary torques."""
+    dt, q, qd = inputs.dt, inputs.q, inputs.qd
     for j in range(out.shape[0]):
         tau, _ = _window_torque(k, params, j)
         out[j] = params[j, HUMAN_PARAM.weakness] * tau + _involuntary(k, dt, q, qd, params, state, j)
 
 
 @numba.njit(SIGNATURE, cache=True, nogil=True)
-def table_torque(k, dt, q, qd, ref, params, table, state, out):
+def table_torque(k, inputs, params, table, state, out):
     """Row k of the 1 kHz table (the last row after its end), times the weakness, plus the
     involuntary torques."""
+    dt, q, qd = inputs.dt, inputs.q, inputs.qd
     row = min(k, int(params[0, HUMAN_PARAM.rows]) - 1)
     for j in range(out.shape[0]):
-        out[j] = params[j, HUMAN_PARAM.weakness] * table[row, j] + _involuntary(k, dt, q, qd, params, state, j)
+        out[j] = params[j, HUMAN_PARAM.weakness] * table[row, j, 0] + _involuntary(k, dt, q, qd, params, state, j)
 
 
 @numba.njit(SIGNATURE, cache=True, nogil=True)
-def spring_torque(k, dt, q, qd, ref, params, table, state, out):
+def spring_torque(k, inputs, params, table, state, out):
     """In a window: K (theta_int - theta) - D theta', capped at +-|window torque| x weakness."""
+    dt, q, qd = inputs.dt, inputs.q, inputs.qd
     for j in range(out.shape[0]):
         tau, inside = _window_torque(k, params, j)
         voluntary = 0.0
@@ -257,8 +259,9 @@ def spring_torque(k, dt, q, qd, ref, params, table, state, out):
 
 
 @numba.njit(SIGNATURE, cache=True, nogil=True)
-def volitional_torque(k, dt, q, qd, ref, params, table, state, out):
+def volitional_torque(k, inputs, params, table, state, out):
     """The torque generator of the module doc, plus the involuntary torques."""
+    dt, q, qd, ref = inputs.dt, inputs.q, inputs.qd, inputs.ref
     for j in range(out.shape[0]):
         n = _ring_length(params, j)
         tau_w, inside = _window_torque(k, params, j)
@@ -358,7 +361,7 @@ def pack(human: HumanConfig, s: Scenario, joint_names, nstep: int, dt: float, of
     if s.human_torque_csv is not None:
         t, v = read_profile_csv(s.human_torque_csv, joint_names)
         p[:, HUMAN_PARAM.rows] = nstep
-        table = s.human_torque_scale * resample(t, v, nstep, dt)
+        table = (s.human_torque_scale * resample(t, v, nstep, dt))[:, :, None]  # (rows, ndof, 1)
     # the delay rings hold what the person reads late: a delay of n ticks reads n ticks back (n + 1
     # slots); only the delays this person has (the voluntary loop's, the reflex's)
     delay = round(human.reaction_delay_ms * 1e-3 / dt) if volitional else 0

@@ -105,6 +105,7 @@ class Prepared:
     reference: Any
     rparams: np.ndarray
     rtable: np.ndarray | None
+    rstate: np.ndarray
     human: Any
     hparams: np.ndarray
     htable: np.ndarray | None
@@ -187,12 +188,12 @@ def prepare(episodes: Sequence["Episode"], dt: float) -> list[Prepared]:
         rkey = ("ref", sc.reference_csv, nstep, arm.joint_names) if sc.reference_csv else ("ref", sc, arm.joint_names)
         hkey = (("human", person, sc.human_torque_csv, sc.human_torque_scale, nstep, arm.joint_names, id(arm))
                 if sc.human_torque_csv else ("human", person, sc, arm.joint_names, id(arm)))
-        rparams, rtable = memo.get_or(rkey, lambda: ref_plugin.pack(sc, arm.joint_names, nstep, dt))
+        rparams, rtable, rstate = memo.get_or(rkey, lambda: ref_plugin.pack(sc, arm.joint_names, nstep, dt))
         hparams, htable, hstate = memo.get_or(hkey, lambda: human_plugin.pack(person, sc, arm.joint_names, nstep, dt,
                                                                              arm.human_offset))
         rom = memo.get_or(("rom", e.safety, id(arm)), lambda: e.safety.limits(arm.joint_ranges))
         out.append(Prepared(e, spec, nominal, cjoints, own_terms, nstep, state, packed, ref_plugin.fn, rparams, rtable,
-                             human_plugin.fn, hparams, htable, hstate, limits,
+                             rstate, human_plugin.fn, hparams, htable, hstate, limits,
                              (rom, e.safety.speed_limit_rad_s, e.safety.interaction_limit_nm,
                               int(safety.SafetyMode.parse(e.safety.mode))),
                              spec.action_port(e.action_port) if e.action_port else None, muscle_pack))
@@ -210,7 +211,7 @@ def _packs_alike(p: Prepared) -> tuple:
     """What an episode's rows are made from: episodes with equal keys (alive together: ids are
     unique) have equal rows in a chunk."""
     return (tuple(id(x) for x in (p.episode.arm, p.controller_arm, p.spec, p.packed, p.state, p.rparams, p.rtable,
-                                   p.hparams, p.htable, p.hstate, p.reference, p.human, p.port, p.safety[0],
+                                   p.rstate, p.hparams, p.htable, p.hstate, p.reference, p.human, p.port, p.safety[0],
                                    p.muscles))
             + (p.nstep, p.own_terms, p.episode.faults, p.limits.tobytes(), p.safety[1:],
                p.episode.scenario.initial_angle_rad))
@@ -243,7 +244,7 @@ class PackedBatch:
         self._datas: list[dict] = [{} for _ in range(nthread)]
         self._keep_alive: list = []
         rtables, rt_index = pool_tables([p.rtable for p in prepared], (ndof, 2))
-        htables, ht_index = pool_tables([p.htable for p in prepared], (ndof,))
+        htables, ht_index = pool_tables([p.htable for p in prepared], (ndof, 1))
         self._table_index = (rt_index, ht_index)
         names = list(PLATFORM_SIGNALS)  # then a drive's, then every controller's own, by name
         if any(p.episode.arm.drive is not None for p in prepared):
@@ -282,6 +283,7 @@ class PackedBatch:
         self.plugins = PluginData(
             cparams=_padded([p.packed.params for p in prepared]), cstate=_padded([p.packed.state for p in prepared]),
             rparams=_padded([p.rparams for p in prepared]), rtables=rtables,
+            rstate=_padded([p.rstate for p in prepared]),
             hparams=_padded([p.hparams for p in prepared]), htables=htables,
             hstate=_padded([p.hstate for p in prepared]),
             action=np.zeros((nbatch, ndof, max([1] + [len(p.port.columns) for p in prepared if p.port]))),
@@ -332,7 +334,8 @@ class PackedBatch:
             if len(members) > 1:
                 rest = np.asarray(members[1:])
                 pl, dev, out = self.plugins, self.device, self.outputs
-                for arr in (*self.layout, pl.cparams, pl.cstate, pl.rparams, pl.hparams, pl.hstate, pl.action,
+                for arr in (*self.layout, pl.cparams, pl.cstate, pl.rparams, pl.rstate, pl.hparams, pl.hstate,
+                            pl.action,
                             pl.torque_action, dev.state, dev.sensor_hist, dev.measured, dev.act_hist,
                             dev.muscle_hist, out.acc, out.cuff_sum, out.observed, out.observed_signals, out.status,
                             out.muscle_sum):
@@ -426,7 +429,7 @@ class PackedBatch:
         """The controller's, reference's and person's parameters and state; no action yet."""
         pl = self.plugins
         for arr, value in ((pl.cparams, p.packed.params), (pl.cstate, p.packed.state), (pl.rparams, p.rparams),
-                           (pl.hparams, p.hparams), (pl.hstate, p.hstate)):
+                           (pl.rstate, p.rstate), (pl.hparams, p.hparams), (pl.hstate, p.hstate)):
             if value.shape[1] > arr.shape[2]:
                 raise ConfigError("an episode restarted in a batch must pack into the batch's arrays "
                                   "(same controller and exercise kinds)")

@@ -7,13 +7,22 @@ code (`as_function`), so one batch mixes plug-ins freely, nothing is retyped or 
 batch holds new ones, and the loop itself stays cached on disk. Passing the functions themselves
 would make numba resolve every one of them with the GIL held, at each call of the loop.
 
-A reference or human plug-in packs an episode into per-joint parameters (ndof, n) and, optionally,
-a table (rows, ndof[, 2]) sampled at the loop's 1 kHz; tables are pooled per batch, one copy per
-distinct table.
+References and humans share one protocol (`Plugin`): `pack(...) -> (params (ndof, n), table
+(rows, ndof, width) sampled at the loop's 1 kHz or None, state (ndof, m))`, and one compiled
+
+  fn(k, inputs, params, table, state, out)
+
+with `inputs` a `PluginInputs` record read by name (an input added to it changes no plug-in):
+the control period `dt`, s, the person's true joint state `q`, `qd` (ndof,) (the person feels the
+real arm) and this tick's reference `ref` (ndof, 2) (written by the reference plug-in first).
+`out` is the plug-in's output: the reference's [theta_r, theta_r'] (ndof, 2), the person's torque
+(ndof,). Tables are pooled per batch, one copy per distinct table. A controller is a plug-in of the
+same shape with a commit and ports (exosim.controllers.spec).
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 from typing import Any, Callable
@@ -28,13 +37,25 @@ from numba.extending import intrinsic
 from exosim.controllers.spec import OUT
 
 
+PluginInputs = collections.namedtuple("PluginInputs", "dt q qd ref")
+"""What the platform hands a reference or a person at every tick (the module doc)."""
+INPUTS_TYPE = types.NamedTuple((types.float64, types.float64[::1], types.float64[::1], types.float64[:, ::1]),
+                               PluginInputs)
+
+
+def signature(table_ndim: int, out_ndim: int):
+    """The compiled signature fn(k, inputs, params, table, state, out) of a plug-in kind."""
+    array = {1: types.float64[::1], 2: types.float64[:, ::1], 3: types.float64[:, :, ::1]}
+    return types.void(types.int64, INPUTS_TYPE, array[2], array[table_ndim], array[2], array[out_ndim])
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Plugin:
-    """One kind of reference or human: its name, compiled function and `pack`."""
+    """One kind of reference or human: its name, compiled function and `pack` (the module doc)."""
 
     name: str
     fn: Any
-    pack: Callable[..., tuple[np.ndarray, np.ndarray | None]]
+    pack: Callable[..., tuple[np.ndarray, np.ndarray | None, np.ndarray]]
     description: str = ""
 
 
@@ -92,13 +113,13 @@ def pool_tables(tables, shape_tail) -> tuple[np.ndarray, np.ndarray]:
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def run_plugins(k, dt, e, w, reference, human, step):
+def run_plugins(k, e, w, reference, human, step):
     """Stage `plug-ins` of the loop (exosim.loop): the reference into w.ref, the person's torque into
     w.tau_human, the controller's step into w.out and w.sig. False if the controller's torque
     estimate or desired trajectory is not finite: a NaN would blind the supervisor and every
     metric, so the episode ends there with nothing applied. e: EpisodeRows; w: Tick."""
-    reference(k, dt, e.rp, e.rtab, w.ref)
-    human(k, dt, w.qh, w.qdh, w.ref, e.hp, e.htab, e.hs, w.tau_human)
+    reference(k, w.plugin_inputs, e.rp, e.rtab, e.rs, w.ref)
+    human(k, w.plugin_inputs, e.hp, e.htab, e.hs, w.tau_human)
     step(k, w.inputs, e.cp, e.cs, w.out, w.sig)
     for j in range(w.out.shape[0]):
         if not (math.isfinite(w.out[j, OUT.tau_hat]) and math.isfinite(w.out[j, OUT.q_desired])

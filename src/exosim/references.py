@@ -7,7 +7,8 @@
            of the 1 kHz samples (one-sided at the ends); after the file's last sample the
            reference holds.
 
-Each is `fn(k, dt, params (ndof, n), table (rows, ndof, 2), out (ndof, 2))`, compiled.
+Each is `fn(k, inputs, params (ndof, n), table (rows, ndof, 2), state (ndof, 1), out (ndof, 2))`,
+compiled: the plug-in protocol of exosim.plugins (neither keeps a state).
 """
 
 from __future__ import annotations
@@ -16,32 +17,30 @@ import math
 
 import numba
 import numpy as np
-from numba import types
 
 from exosim.controllers.spec import REF
 from exosim.layout import fields
-from exosim.plugins import Plugin
+from exosim.plugins import Plugin, signature
 from exosim.scenarios import Scenario, read_profile_csv, resample
 
-SIGNATURE = types.void(types.int64, types.float64, types.float64[:, ::1], types.float64[:, :, ::1],
-                       types.float64[:, ::1])
+SIGNATURE = signature(table_ndim=3, out_ndim=2)
 PROFILE = fields("step", "half_amplitude", "omega")
 TABLE = fields("rows")
 
 
 @numba.njit(SIGNATURE, cache=True, nogil=True)
-def profile_reference(k, dt, params, table, out):
+def profile_reference(k, inputs, params, table, state, out):
     """theta_r = step + (A/2)(1 - cos(w t)), theta_r' = (A/2) w sin(w t), t = k dt."""
     for j in range(out.shape[0]):
         omega = params[j, PROFILE.omega]
-        phase = omega * (k * dt)
+        phase = omega * (k * inputs.dt)
         half = params[j, PROFILE.half_amplitude]
         out[j, REF.theta] = params[j, PROFILE.step] + half * (1.0 - math.cos(phase))
         out[j, REF.theta_dot] = half * omega * math.sin(phase)
 
 
 @numba.njit(SIGNATURE, cache=True, nogil=True)
-def table_reference(k, dt, params, table, out):
+def table_reference(k, inputs, params, table, state, out):
     """Row k of the 1 kHz table (the last row after the table's end)."""
     row = min(k, int(params[0, TABLE.rows]) - 1)
     for j in range(out.shape[0]):
@@ -54,7 +53,7 @@ def _pack_profile(s: Scenario, joint_names, nstep: int, dt: float):
     p[:, PROFILE.step] = s.step_rad
     p[:, PROFILE.half_amplitude] = 0.5 * np.asarray(s.sine_amplitude_rad, dtype=float)
     p[:, PROFILE.omega] = 2 * math.pi / s.sine_period_s
-    return p, None
+    return p, None, np.zeros((len(joint_names), 1))
 
 
 def _pack_table(s: Scenario, joint_names, nstep: int, dt: float):
@@ -63,7 +62,7 @@ def _pack_table(s: Scenario, joint_names, nstep: int, dt: float):
     table = np.stack([theta, np.gradient(theta, dt, axis=0) if nstep > 1 else np.zeros_like(theta)], axis=-1)
     p = np.zeros((len(joint_names), len(TABLE)))
     p[:, TABLE.rows] = nstep
-    return p, table
+    return p, table, np.zeros((len(joint_names), 1))
 
 
 PLUGINS = {"profile": Plugin("profile", profile_reference, _pack_profile, "step + raised cosine"),

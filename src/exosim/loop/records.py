@@ -18,6 +18,7 @@ import numba
 import numpy as np
 
 from exosim.controllers.spec import MEAS, OUT, ControllerInputs
+from exosim.plugins import PluginInputs
 from exosim.loop.columns import ADDRESS, EPISODE_FLOAT, EPISODE_INT, JOINT_INT
 from exosim.mj import f64, f64_view, i32_view, i64_view
 
@@ -31,10 +32,10 @@ nmuscle_max, n): a muscle-driven person's muscles (exosim.muscles.stage: MUSCLE_
 human_coupling (nbatch, ndof, n, 2): per human joint, the dofs that move with it and by how much
 (exosim.arm.Arm.human_coupling; dof -1: none)."""
 
-PluginData = collections.namedtuple("PluginData", "cparams cstate rparams rtables hparams htables hstate action "
-                                                  "torque_action")
+PluginData = collections.namedtuple("PluginData", "cparams cstate rparams rtables rstate hparams htables hstate "
+                                                  "action torque_action")
 """The plug-ins' parameters and state (nbatch, ndof, n; states updated in place), the pooled tables
-(rtables (ntab, rows, ndof, 2), htables (ntab, rows, ndof)), the action of each episode's action
+(rtables (ntab, rows, ndof, 2), htables (ntab, rows, ndof, 1)), the action of each episode's action
 port (nbatch, ndof, n: exosim.controllers.ActionPort) and the platform's additive motor torque
 (nbatch, ndof), Nm."""
 
@@ -52,7 +53,7 @@ Outputs = collections.namedtuple("Outputs", "acc cuff_sum observed observed_sign
 person's sums (nbatch, len(MUSCLE_SUM)) and activations (nbatch, window, nmuscle)."""
 
 EpisodeRows = collections.namedtuple("EpisodeRows", (
-    "ep ef jf ji cp cs rp rtab hp htab hs action torque_action noise uniform hist measured act_hist acc cuff_sum "
+    "ep ef jf ji cp cs rp rtab rs hp htab hs action torque_action noise uniform hist measured act_hist acc cuff_sum "
     "observed observed_signals status traces cuff_traces qpos_traces cuffs signals state paddr caddr "
     "m_ptr d_ptr cm_ptr cd_ptr ctrl qfrc passive sensordata qpos qvel act warm actuator_force "
     "mi mf muscle_sum muscle_hist muscle_traces actuator_length actuator_velocity moment moment_rownnz moment_rowadr "
@@ -61,9 +62,10 @@ EpisodeRows = collections.namedtuple("EpisodeRows", (
 
 Tick = collections.namedtuple("Tick", (
     "meas ref gravity mass mass_inv out sig q qd q_measured qh qdh qs qds tau_strap tau_int g_exo tau_human tau "
-    "applied g_plant g_ctrl full unit solved saturated breach pj pb pq pdof cj cb cq cdof inputs"))
+    "applied g_plant g_ctrl full unit solved saturated breach pj pb pq pdof cj cb cq cdof inputs plugin_inputs"))
 """One tick's values of the episode being run (views into one work buffer); `inputs`, the
-controller's ControllerInputs record of them (exosim.controllers.spec)."""
+controller's ControllerInputs record of them (exosim.controllers.spec), `plugin_inputs` the
+reference's and person's PluginInputs (exosim.plugins)."""
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -93,9 +95,10 @@ def tick_record(floats, ints, ndof, nsig, nv_max, dt):
     n = 8 * ndof
     meas, ref, gravity = f64_view(at[0], (ndof, len(MEAS))), f64_view(at[1], (ndof, 2)), f64_view(at[2], (ndof,))
     mass, mass_inv = f64_view(at[3], (ndof, ndof)), f64_view(at[4], (ndof, ndof))
+    qh, qdh = f64_view(at[10], (ndof,)), f64_view(at[11], (ndof,))
     return Tick(meas, ref, gravity, mass, mass_inv, f64_view(at[5], (ndof, len(OUT))),
                 f64_view(at[6], (ndof, nsig)), f64_view(at[7], (ndof,)), f64_view(at[8], (ndof,)),
-                f64_view(at[9], (ndof,)), f64_view(at[10], (ndof,)), f64_view(at[11], (ndof,)),
+                f64_view(at[9], (ndof,)), qh, qdh,
                 f64_view(at[12], (ndof,)), f64_view(at[13], (ndof,)), f64_view(at[14], (ndof,)),
                 f64_view(at[15], (ndof,)), f64_view(at[16], (ndof,)), f64_view(at[17], (ndof,)),
                 f64_view(at[18], (ndof,)), f64_view(at[19], (ndof,)),
@@ -104,7 +107,8 @@ def tick_record(floats, ints, ndof, nsig, nv_max, dt):
                 i64_view(b, (ndof,)), i64_view(b + n, (ndof,)), i64_view(b + 2 * n, (ndof,)),
                 i64_view(b + 3 * n, (ndof,)), i64_view(b + 4 * n, (ndof,)), i64_view(b + 5 * n, (ndof,)),
                 i64_view(b + 6 * n, (ndof,)), i64_view(b + 7 * n, (ndof,)), i64_view(b + 8 * n, (ndof,)),
-                i64_view(b + 9 * n, (ndof,)), ControllerInputs(dt, meas, ref, gravity, mass, mass_inv))
+                i64_view(b + 9 * n, (ndof,)), ControllerInputs(dt, meas, ref, gravity, mass, mass_inv),
+                PluginInputs(dt, qh, qdh, ref))
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -133,7 +137,8 @@ def episode_rows(i, layout, plugins, device, outputs, record):
         _irow(layout.joint_int, i, (ndof, len(JOINT_INT))),
         _row(p.cparams, i, (ndof, p.cparams.shape[2])), _row(p.cstate, i, (ndof, p.cstate.shape[2])),
         _row(p.rparams, i, (ndof, p.rparams.shape[2])), _row(p.rtables, rt, (p.rtables.shape[1], ndof, 2)),
-        _row(p.hparams, i, (ndof, p.hparams.shape[2])), _row(p.htables, ht, (p.htables.shape[1], ndof)),
+        _row(p.rstate, i, (ndof, p.rstate.shape[2])),
+        _row(p.hparams, i, (ndof, p.hparams.shape[2])), _row(p.htables, ht, (p.htables.shape[1], ndof, 1)),
         _row(p.hstate, i, (ndof, p.hstate.shape[2])), _row(p.action, i, (ndof, p.action.shape[2])),
         _row(p.torque_action, i, (ndof,)),
         _row(d.noise, i, (d.noise.shape[1], ndof, 2)), _row(d.uniform, i, (d.uniform.shape[1],)),

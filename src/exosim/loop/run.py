@@ -84,7 +84,7 @@ def _tick(k, n, kt, rec, dt, speed_limit, e, w, mt, step, commit, reference, hum
         w.q_measured[j] = w.meas[j, 0]
     controller_terms(e, w, ep[EPISODE_INT.own_terms] != 0, split, ep[EPISODE_INT.nv], ep[EPISODE_INT.controller_nv],
                      ep[EPISODE_INT.terms_needed])
-    if not run_plugins(k, dt, e, w, reference, human, step):
+    if not run_plugins(k, e, w, reference, human, step):
         return R_OUTPUT
     humans.carry_own_weight(e, w)
     stopped = supervise(k, e, w, ep[EPISODE_INT.safety], commit)
