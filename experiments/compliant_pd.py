@@ -43,9 +43,9 @@ class CompliantPDConfig:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)!r}")
 
 
-P = fields("k", "d", "l1", "l2", "l3", "phi00", "phi01", "phi10", "phi11", "gamma0", "gamma1", "ka")
+PARAM = fields("k", "d", "l1", "l2", "l3", "phi00", "phi01", "phi10", "phi11", "gamma0", "gamma1", "ka")
 """Parameter columns, per joint: the impedance, the ESO's gains, the prefilter's transition."""
-S = fields("z1", "z2", "z3", "accel_in", "xd", "vd")
+STATE = fields("z1", "z2", "z3", "accel_in", "xd", "vd")
 """State columns: the ESO, its next input, the prefiltered reference theta_d, theta_d'."""
 SIGNALS = ("tau_spring",)                     # this controller's own trace signal
 
@@ -57,18 +57,18 @@ def pack(config: CompliantPDConfig, ctx) -> Packed:
     k = np.full(ctx.ndof, 100.0) if config.stiffness is None else np.asarray(config.stiffness, dtype=float)
     if k.shape != (ctx.ndof,) or np.any(k <= 0):
         raise ConfigError(f"stiffness must have {ctx.ndof} positive values (one per joint)")
-    params = np.zeros((ctx.ndof, len(P)))
-    params[:, P.k] = k
-    params[:, P.d] = 2.0 * config.damping_ratio * np.sqrt(k * m)
-    params[:, P.l1], params[:, P.l2], params[:, P.l3] = eso_gains(np.full(ctx.ndof, config.observer_bandwidth_rad_s), ctx.dt)
+    params = np.zeros((ctx.ndof, len(PARAM)))
+    params[:, PARAM.k] = k
+    params[:, PARAM.d] = 2.0 * config.damping_ratio * np.sqrt(k * m)
+    params[:, PARAM.l1], params[:, PARAM.l2], params[:, PARAM.l3] = eso_gains(np.full(ctx.ndof, config.observer_bandwidth_rad_s), ctx.dt)
     w = config.prefilter_rad_s  # theta_d'' + 2 w theta_d' + w^2 (theta_d - theta_r) = 0
     for name, value in zoh_transition(1.0, 2.0 * w, w * w, ctx.dt).items():
-        params[:, getattr(P, name)] = value
-    params[:, P.ka] = w * w
-    state = np.zeros((ctx.ndof, len(S)))
-    state[:, S.z1], state[:, S.z2] = ctx.theta0, ctx.theta_dot0
-    state[:, S.xd], state[:, S.vd] = ctx.theta0, ctx.theta_dot0
-    return Packed(params=params, state=state, hold_damping=params[:, P.d], needs=("mass",))  # reads M_ii, no M^-1
+        params[:, getattr(PARAM, name)] = value
+    params[:, PARAM.ka] = w * w
+    state = np.zeros((ctx.ndof, len(STATE)))
+    state[:, STATE.z1], state[:, STATE.z2] = ctx.theta0, ctx.theta_dot0
+    state[:, STATE.xd], state[:, STATE.vd] = ctx.theta0, ctx.theta_dot0
+    return Packed(params=params, state=state, hold_damping=params[:, PARAM.d], needs=("mass",))  # reads M_ii, no M^-1
 
 
 @compiled_step
@@ -77,26 +77,26 @@ def step(k, inputs, params, state, out, signals):
     meas, ref = inputs.meas, inputs.ref
     for j in range(meas.shape[0]):
         theta, theta_dot = meas[j, MEAS.theta], meas[j, MEAS.theta_dot]
-        state[j, S.z1], state[j, S.z2], state[j, S.z3] = eso_update(
-            state[j, S.z1], state[j, S.z2], state[j, S.z3], theta, state[j, S.accel_in],
-            params[j, P.l1], params[j, P.l2], params[j, P.l3], inputs.dt)
-        theta_d, theta_d_dot = state[j, S.xd], state[j, S.vd]
-        spring = params[j, P.k] * (theta_d - theta) + params[j, P.d] * (theta_d_dot - theta_dot)
+        state[j, STATE.z1], state[j, STATE.z2], state[j, STATE.z3] = eso_update(
+            state[j, STATE.z1], state[j, STATE.z2], state[j, STATE.z3], theta, state[j, STATE.accel_in],
+            params[j, PARAM.l1], params[j, PARAM.l2], params[j, PARAM.l3], inputs.dt)
+        theta_d, theta_d_dot = state[j, STATE.xd], state[j, STATE.vd]
+        spring = params[j, PARAM.k] * (theta_d - theta) + params[j, PARAM.d] * (theta_d_dot - theta_dot)
         out[j, OUT.command] = inputs.gravity[j] + spring
-        out[j, OUT.tau_hat] = inputs.mass[j, j] * state[j, S.z3]
+        out[j, OUT.tau_hat] = inputs.mass[j, j] * state[j, STATE.z3]
         out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = theta_d, theta_d_dot
         out[j, OUT.stable] = 1.0  # constant positive impedance
         signals[j, 0] = spring
-        state[j, S.xd], state[j, S.vd] = admittance_update(  # the prefilter, fed no torque
-            theta_d, theta_d_dot, ref[j, REF.theta], 0.0, params[j, P.phi00], params[j, P.phi01],
-            params[j, P.phi10], params[j, P.phi11], params[j, P.gamma0], params[j, P.gamma1], params[j, P.ka])
+        state[j, STATE.xd], state[j, STATE.vd] = admittance_update(  # the prefilter, fed no torque
+            theta_d, theta_d_dot, ref[j, REF.theta], 0.0, params[j, PARAM.phi00], params[j, PARAM.phi01],
+            params[j, PARAM.phi10], params[j, PARAM.phi11], params[j, PARAM.gamma0], params[j, PARAM.gamma1], params[j, PARAM.ka])
 
 
 @compiled_commit
 def commit(tau, inputs, params, state):
     """The torque the motors were commanded (after saturation or a protective stop): the ESO's input."""
     for j in range(tau.shape[0]):
-        state[j, S.accel_in] = (tau[j] - inputs.gravity[j]) / inputs.mass[j, j]
+        state[j, STATE.accel_in] = (tau[j] - inputs.gravity[j]) / inputs.mass[j, j]
 
 
 CompliantPD = ControllerSpec(name="compliant_pd", config_type=CompliantPDConfig, pack=pack, step=step,

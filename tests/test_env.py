@@ -118,14 +118,14 @@ def test_torque_action_adds_to_the_command_before_saturation(arm):
 
 def test_admittance_action_changes_the_discretization():
     from exosim.control.admittance import zoh_transition
-    from exosim.controllers.hybrid import P
+    from exosim.controllers.hybrid import PARAM
     core = ExoBatch(1, config_from_kwargs({"action": "admittance", **SHORT}), nthread=1)
     core.reset([0])
     core.step(np.zeros((1, 6)))  # the middle of each range
     want = zoh_transition(2.6, 15.25, 25.5, 1e-3)
     params = core.batch.packed.plugins.cparams
-    np.testing.assert_array_equal(params[0, :, P.phi01], want["phi01"])
-    assert params[0, 0, P.ka] == 25.5
+    np.testing.assert_array_equal(params[0, :, PARAM.phi01], want["phi01"])
+    assert params[0, 0, PARAM.ka] == 25.5
 
 
 def test_the_impedance_action_replaces_haipcs_rls_and_drives_the_others_as_they_are():

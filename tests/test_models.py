@@ -173,7 +173,7 @@ def test_model_command_rejects_bad_values():
 
 def test_impedance_scales_with_effective_inertia_unless_told_not_to():
     from exosim.controllers import PackContext
-    from exosim.controllers.hybrid import P, coupling_scale, inertia_ratio, pack
+    from exosim.controllers.hybrid import PARAM, coupling_scale, inertia_ratio, pack
     paper, wrist = load_arm(PAPER_MODEL), load_arm(WRIST_MODEL)
 
     def packed(arm, cfg):
@@ -184,10 +184,10 @@ def test_impedance_scales_with_effective_inertia_unless_told_not_to():
         scaled = packed(arm, ControllerConfig())
         plain = packed(arm, ControllerConfig(impedance_scaling="none"))
         c = coupling_scale(arm.rest_mass_matrix)
-        np.testing.assert_allclose(scaled[:, P.k_fixed], 200.0 * inertia_ratio(arm.rest_mass_matrix) * c, rtol=1e-15)
-        np.testing.assert_allclose(scaled[:, P.k_max], 200.0 * inertia_ratio(arm.rest_mass_matrix) * c, rtol=1e-15)
-        assert plain[:, P.k_fixed].tolist() == [200.0] * arm.ndof
-    assert packed(paper, ControllerConfig())[:, P.k_fixed].tolist() == [200.0, 200.0]
+        np.testing.assert_allclose(scaled[:, PARAM.k_fixed], 200.0 * inertia_ratio(arm.rest_mass_matrix) * c, rtol=1e-15)
+        np.testing.assert_allclose(scaled[:, PARAM.k_max], 200.0 * inertia_ratio(arm.rest_mass_matrix) * c, rtol=1e-15)
+        assert plain[:, PARAM.k_fixed].tolist() == [200.0] * arm.ndof
+    assert packed(paper, ControllerConfig())[:, PARAM.k_fixed].tolist() == [200.0, 200.0]
 
 
 def test_models_that_would_break_the_controllers_assumptions(tmp_path):

@@ -7,7 +7,7 @@ import pytest
 
 from exosim.control.eso import eso_gains
 from exosim.controllers import Controller, ControllerConfig, ControllerKind, PackContext
-from exosim.controllers.hybrid import P, pack
+from exosim.controllers.hybrid import PARAM, pack
 from exosim.errors import ConfigError
 from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
@@ -25,7 +25,7 @@ def _run(arm, **kw):
 def test_observer_bandwidth_in_rad_s_sets_the_gains(arm):
     ctx = PackContext(arm.joint_names, arm.rest_mass_matrix, arm.torque_limits, np.zeros(2), np.zeros(2), 1e-3)
     p = pack(ControllerConfig(observer_bandwidth_rad_s=(7.0, 8.0)), ctx, adaptive=True).params
-    np.testing.assert_array_equal(p[:, P.l1], eso_gains(np.array([7.0, 8.0]), 1e-3)[0])
+    np.testing.assert_array_equal(p[:, PARAM.l1], eso_gains(np.array([7.0, 8.0]), 1e-3)[0])
     with pytest.raises(ConfigError, match="observer_bandwidth_rad_s must have 2 values"):
         pack(ControllerConfig(observer_bandwidth_rad_s=(7.0,)), ctx, adaptive=True)
 

@@ -388,7 +388,7 @@ def stribeck(e, w):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def account(e, w, kt, rec, stopped, dt):
+def account(e, w, row, rec, stopped, dt):
     """Stage `drive` of the loop, after the step (exosim.loop): per joint the torque the motor
     delivered at the output this tick (MuJoCo's actuator force after the current loop, times the
     gear), its current i = tau / (N K_t), and into the metric sums i^2, the electrical energy
@@ -425,5 +425,5 @@ def account(e, w, kt, rec, stopped, dt):
             e.acc[j, ACC.friction_work] += (coulomb * abs(speed) + jf[j, JOINT_FLOAT.drive_viscous] * speed * speed) * dt
             e.acc[j, ACC.deflection_sq] += deflection * deflection
         if rec and column >= 0:
-            e.traces[kt, j, column], e.traces[kt, j, column + 1] = torque, current
-            e.traces[kt, j, column + 2], e.traces[kt, j, column + 3] = speed, deflection
+            e.traces[row, j, column], e.traces[row, j, column + 1] = torque, current
+            e.traces[row, j, column + 2], e.traces[row, j, column + 3] = speed, deflection

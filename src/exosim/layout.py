@@ -1,7 +1,7 @@
 """Named columns for the arrays that cross into compiled code.
 
 `fields("kp", "kd")` is a namedtuple of column indices (`.kp == 0`, `.kd == 1`); compiled code
-reads a module-level one as constants, so `params[j, P.kp]` costs what `params[j, 0]` does and
+reads a module-level one as constants, so `params[j, PARAM.kp]` costs what `params[j, 0]` does and
 says what it reads.
 """
 

@@ -234,17 +234,17 @@ class Batch:
     def advance(self, k1: int, progress: Callable[[int], None] | None = None) -> None:
         """Run every episode from the batch's tick `k` to `k1` (blocks of BLOCK_TICKS)."""
         while self.k < k1:
-            k0, kb = self.k, min(k1, self.k + BLOCK_TICKS)
-            noise, uniform = self.noise_source.block(kb - k0)
+            k0, k_end = self.k, min(k1, self.k + BLOCK_TICKS)
+            noise, uniform = self.noise_source.block(k_end - k0)
             device = self.packed.device._replace(noise=noise, uniform=uniform)
             if self._pool is None:
-                self._run(0, k0, kb, device)
+                self._run(0, k0, k_end, device)
             else:
-                for f in [self._pool.submit(self._run, c, k0, kb, device) for c in range(self.nthread)]:
+                for f in [self._pool.submit(self._run, c, k0, k_end, device) for c in range(self.nthread)]:
                     f.result()
-            self.k = kb
+            self.k = k_end
             if progress is not None:
-                progress(kb)
+                progress(k_end)
 
     def stream(self, consume: Callable[[TraceWindow, int, int], None],
                progress: Callable[[int], None] | None = None) -> None:

@@ -138,20 +138,20 @@ def evaluate(arm, q: np.ndarray):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def controller_terms(e, w, own, split, nv, controller_nv, needs):
+def controller_terms(e, w, own_terms, split_step, nv, controller_nv, needs):
     """Stage `terms` of the loop (exosim.loop): tau_G, M and M^-1 of the controller's model at the
     measured angles into w.gravity, w.mass, w.mass_inv (from the plant's data after mj_step1 when
-    `own`, else from the controller's data, posed), and the interaction torque as the controller's
+    `own_terms`, else from the controller's data, posed), and the interaction torque as the controller's
     model defines it into w.tau_int: the straps' torque, less the part that carries what the model
     adds to the exoskeleton (a nominal arm's weight); M and M^-1 only as the controller `needs` them.
     e: exosim.loop.records.EpisodeRows; w: Tick."""
-    if own:
+    if own_terms:
         terms_at(e.m_ptr, e.d_ptr, nv, e.paddr, w.pj, w.pb, w.pq, w.pdof, w.g_plant, w.q_measured, False, needs,
                  w.full, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
     else:
         terms_at(e.cm_ptr, e.cd_ptr, controller_nv, e.caddr, w.cj, w.cb, w.cq, w.cdof, w.g_ctrl, w.q_measured, True,
                  needs, w.full, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
-    if own or not split:
+    if own_terms or not split_step:
         for j in range(w.q.shape[0]):
             w.tau_int[j] = w.tau_strap[j]
     else:

@@ -30,7 +30,7 @@ one batch can mix them. What the platform hands a controller at a tick is one re
     action    (ndof, len(port.columns)) an agent's action in the port's units, written into the
               controller's own parameters (or state) before the next tick the loop runs
 
-Columns are named: `params[j, P.kp]` with `P = fields("kp", "kd")`, never bare integers.
+Columns are named: `params[j, PARAM.kp]` with `PARAM = fields("kp", "kd")`, never bare integers.
 A controller reads joint states and model terms and never calls the simulator (style rule 4).
 """
 

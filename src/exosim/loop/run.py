@@ -35,7 +35,7 @@ _human = as_function(humans.SIGNATURE)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _read_state(e, w, split):
+def _read_state(e, w, split_step):
     """The true state of the controller's and the person's joints, the angle the encoder reads (the
     link's, or a compliant drive's rotor), the transmission's torque into w.meas (MEAS.
     tau_transmission, NaN without a compliant drive; sense fills the other columns), and the
@@ -46,14 +46,14 @@ def _read_state(e, w, split):
         w.q[j], w.qd[j] = e.qpos[w.pq[j]], e.qvel[w.pdof[j]]
         w.qh[j], w.qdh[j] = e.qpos[e.ji[j, JOINT_INT.human_qpos]], e.qvel[e.ji[j, JOINT_INT.human_dof]]
         w.qs[j], w.qds[j] = w.q[j], w.qd[j]
-        w.tau_strap[j] = e.passive[w.pdof[j]] if split else 0.0
+        w.tau_strap[j] = e.passive[w.pdof[j]] if split_step else 0.0
         w.meas[j, MEAS.tau_transmission] = math.nan
         if compliant:
             rq, rd = e.qpos[e.ji[j, JOINT_INT.rotor_qpos]], e.qvel[e.ji[j, JOINT_INT.rotor_dof]]
             if e.jf[j, JOINT_FLOAT.drive_motor_encoder] != 0.0:
                 w.qs[j], w.qds[j] = rq, rd
             w.meas[j, MEAS.tau_transmission] = transmission_torque(rq - w.q[j], rd - w.qd[j], e.jf, j)
-            if split:
+            if split_step:
                 w.tau_strap[j] -= w.meas[j, MEAS.tau_transmission]
 
 
@@ -69,20 +69,20 @@ def _unread_terms(w, needs):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _tick(k, n, kt, rec, dt, speed_limit, e, w, mt, step, commit, reference, human):
+def _tick(k, n, row, rec, dt, speed_limit, e, w, mt, step, commit, reference, human):
     """One 1 ms tick of one episode, stage by stage (exosim.loop). Returns R_NONE, or why the
     episode ends here (exosim.loop.columns: R_OUTPUT, R_TORQUE before anything is applied;
     R_STATE, R_SPEED after the step)."""
     ep = e.ep
-    split = ep[EPISODE_INT.split_step] != 0
-    if split:
+    split_step = ep[EPISODE_INT.split_step] != 0
+    if split_step:
         mj_step1(e.m_ptr, e.d_ptr)
-    _read_state(e, w, split)
+    _read_state(e, w, split_step)
     sense(k, n, w.qs, w.qds, e.jf, JOINT_FLOAT.encoder_noise, dt, e.noise, e.uniform[n] < e.ef[EPISODE_FLOAT.dropout],
           ep[EPISODE_INT.sensor_delay], e.hist, e.measured, w.meas)
     for j in range(w.q.shape[0]):
         w.q_measured[j] = w.meas[j, 0]
-    controller_terms(e, w, ep[EPISODE_INT.own_terms] != 0, split, ep[EPISODE_INT.nv], ep[EPISODE_INT.controller_nv],
+    controller_terms(e, w, ep[EPISODE_INT.own_terms] != 0, split_step, ep[EPISODE_INT.nv], ep[EPISODE_INT.controller_nv],
                      ep[EPISODE_INT.terms_needed])
     if not run_plugins(k, e, w, reference, human, step):
         return R_OUTPUT
@@ -96,8 +96,8 @@ def _tick(k, n, kt, rec, dt, speed_limit, e, w, mt, step, commit, reference, hum
         muscle_drive(k, e, w, mt, dt)
     account(e, w, stopped)
     if rec:
-        record_tick(kt, e, w)
-    if split:
+        record_tick(row, e, w)
+    if split_step:
         mj_step2(e.m_ptr, e.d_ptr)
     else:
         mj_step(e.m_ptr, e.d_ptr)
@@ -108,11 +108,11 @@ def _tick(k, n, kt, rec, dt, speed_limit, e, w, mt, step, commit, reference, hum
         if not stopped:  # like the other metrics: the ticks before a protective stop
             accumulate_cuff(e.cuff_sum, c, reading)
         if rec:
-            record_cuff(kt, e, c, reading)
+            record_cuff(row, e, c, reading)
     if ep[EPISODE_INT.drive] != 0:
-        drive_account(e, w, kt, rec, stopped, dt)
+        drive_account(e, w, row, rec, stopped, dt)
     if ep[EPISODE_INT.nmuscle] > 0:
-        muscle_account(e, w, mt, kt, rec, stopped, dt)
+        muscle_account(e, w, mt, row, rec, stopped, dt)
     return check_state(k, e, w, speed_limit)
 
 
@@ -138,8 +138,8 @@ def _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt, step, comm
         k = tick - start  # the episode's own tick
         if k >= nstep:
             break
-        kt = k - trace_k0  # its row in the trace window
-        reason = _tick(k, tick - k0, kt, record and 0 <= kt < e.traces.shape[0], dt, speed_limit, e, w, mt,
+        row = k - trace_k0  # its row in the trace window
+        reason = _tick(k, tick - k0, row, record and 0 <= row < e.traces.shape[0], dt, speed_limit, e, w, mt,
                        step, commit, reference, human)
         if reason != R_NONE:
             status[STATUS.diverged], status[STATUS.reason] = 1, reason

@@ -377,7 +377,7 @@ def metabolic_power(mf, i, excitation, act, norm_length, fiso, velocity, active_
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def account(e, w, mt, kt, rec, stopped, dt):
+def account(e, w, mt, row, rec, stopped, dt):
     """After the step: the metric sums (none once a protective stop holds) and the traces."""
     nm, mf = e.ep[EPISODE_INT.nmuscle], e.mf
     effort, power = 0.0, 0.0
@@ -393,7 +393,7 @@ def account(e, w, mt, kt, rec, stopped, dt):
                                _prm(e, i, GAIN)) / mf[i, GAIN + 2]
         power += metabolic_power(mf, i, mt.excitation[i], act, norm_length, fiso, velocity, -mt.gain[i] * act)
         if rec:
-            e.muscle_traces[kt, i] = act
+            e.muscle_traces[row, i] = act
     column = e.ep[EPISODE_INT.muscle_trace]
     for j in range(w.q.shape[0]):  # MuJoCo's muscle forces of this step: their torque, what is missing
         flex, ext, tau_muscle = 0.0, 0.0, 0.0
@@ -418,8 +418,8 @@ def account(e, w, mt, kt, rec, stopped, dt):
             e.acc[j, ACC.joint_reaction] += reaction
             e.acc[j, ACC.muscle_residual_sq] += mt.residual[j] * mt.residual[j]
         if rec and column >= 0:
-            e.traces[kt, j, column], e.traces[kt, j, column + 1] = mt.tau_muscle[j], mt.residual[j]
-            e.traces[kt, j, column + 2], e.traces[kt, j, column + 3] = reaction, cci
+            e.traces[row, j, column], e.traces[row, j, column + 1] = mt.tau_muscle[j], mt.residual[j]
+            e.traces[row, j, column + 2], e.traces[row, j, column + 3] = reaction, cci
     if not stopped:
         e.muscle_sum[MUSCLE_SUM.effort] += effort
         e.muscle_sum[MUSCLE_SUM.metabolic_energy] += power * dt

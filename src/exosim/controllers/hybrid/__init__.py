@@ -18,7 +18,7 @@ Each is a `ControllerSpec` (controllers.spec) sharing one config type, one `pack
 
   config   ControllerKind (the names) and ControllerConfig (the settings)
   gains    the paper's gains on any arm, the loop's damping margins, the delay rule
-  pack     the parameter and state columns (P, S, SIG) and `pack`
+  pack     the parameter and state columns (PARAM, STATE, SIGNAL) and `pack`
   step     the compiled step and commit
   ports    the action ports (impedance, admittance)
 """
@@ -31,7 +31,7 @@ from exosim.controllers.hybrid.config import OBSERVER_MODELS, ControllerConfig, 
 from exosim.controllers.hybrid.gains import (PAPER_DAMPING, PAPER_KD, PAPER_KP, coupling_scale, damping_margin,
                                              default_gains, delay_limit, delay_tolerant, effective_inertia,
                                              inertia_ratio)
-from exosim.controllers.hybrid.pack import SIG, SIGNALS, UNBOUNDED, P, S, pack
+from exosim.controllers.hybrid.pack import PARAM, SIGNAL, SIGNALS, STATE, UNBOUNDED, pack
 from exosim.controllers.hybrid.ports import ACTION_PORTS, ADMITTANCE_BOUNDS, set_admittance, set_impedance
 from exosim.controllers.hybrid.step import haipc_step, hipc_step, hipcsw_step, hybrid_commit
 from exosim.controllers.spec import ControllerSpec
@@ -46,7 +46,7 @@ SPECS = {
         (ControllerKind.HIPC_SW, hipcsw_step, "impedance and admittance switched in time, parallel"))
 }
 
-__all__ = ["ACTION_PORTS", "ADMITTANCE_BOUNDS", "OBSERVER_MODELS", "PAPER_DAMPING", "PAPER_KD", "PAPER_KP", "SIG",
-           "SIGNALS", "SPECS", "UNBOUNDED", "ControllerConfig", "ControllerKind", "P", "S", "coupling_scale",
+__all__ = ["ACTION_PORTS", "ADMITTANCE_BOUNDS", "OBSERVER_MODELS", "PAPER_DAMPING", "PAPER_KD", "PAPER_KP", "SIGNAL",
+           "SIGNALS", "SPECS", "UNBOUNDED", "ControllerConfig", "ControllerKind", "PARAM", "STATE", "coupling_scale",
            "damping_margin", "default_gains", "delay_limit", "delay_tolerant", "effective_inertia", "haipc_step",
            "hipc_step", "hipcsw_step", "hybrid_commit", "inertia_ratio", "pack", "set_admittance", "set_impedance"]

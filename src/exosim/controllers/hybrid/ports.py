@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from exosim.control.admittance import zoh_step
-from exosim.controllers.hybrid.pack import P
+from exosim.controllers.hybrid.pack import PARAM
 from exosim.controllers.spec import ActionPort, compiled_act
 
 
@@ -13,16 +13,16 @@ from exosim.controllers.spec import ActionPort, compiled_act
 def set_impedance(action, params, state):
     """The impedance port: D, K of the fixed impedance (HIPC's Di, Ki; HIPC_SW's impedance phase)."""
     for j in range(action.shape[0]):
-        params[j, P.d_fixed], params[j, P.k_fixed] = action[j, 0], action[j, 1]
+        params[j, PARAM.d_fixed], params[j, PARAM.k_fixed] = action[j, 0], action[j, 1]
 
 
 @compiled_act
 def set_admittance(action, params, state):
     """The admittance port: Ma, Da, Ka of Eq. 14, discretized exactly (ZOH) at the loop's period."""
     for j in range(action.shape[0]):
-        (params[j, P.phi00], params[j, P.phi01], params[j, P.phi10], params[j, P.phi11], params[j, P.gamma0],
-         params[j, P.gamma1]) = zoh_step(action[j, 0], action[j, 1], action[j, 2], params[j, P.dt])
-        params[j, P.ka] = action[j, 2]
+        (params[j, PARAM.phi00], params[j, PARAM.phi01], params[j, PARAM.phi10], params[j, PARAM.phi11], params[j, PARAM.gamma0],
+         params[j, PARAM.gamma1]) = zoh_step(action[j, 0], action[j, 1], action[j, 2], params[j, PARAM.dt])
+        params[j, PARAM.ka] = action[j, 2]
 
 
 ADMITTANCE_BOUNDS = {"mass": (0.2, 5.0), "damping": (0.5, 30.0), "stiffness": (1.0, 50.0)}
@@ -32,7 +32,7 @@ ADMITTANCE_BOUNDS = {"mass": (0.2, 5.0), "damping": (0.5, 30.0), "stiffness": (1
 def _impedance_bounds(params: np.ndarray) -> np.ndarray:
     """[0, D_max], [0, K_max] per joint: HAIPC's own bounds (the paper's Di, Ki scaled per joint)."""
     out = np.zeros((params.shape[0], 2, 2))
-    out[:, 0, 1], out[:, 1, 1] = params[:, P.d_max], params[:, P.k_max]
+    out[:, 0, 1], out[:, 1, 1] = params[:, PARAM.d_max], params[:, PARAM.k_max]
     return out
 
 

@@ -9,7 +9,7 @@ from exosim.control.admittance import admittance_update
 from exosim.control.eso import eso_update
 from exosim.control.impedance import NO_IMPEDANCE, adaptive_impedance_update, impedance_torque, stability_state
 from exosim.control.pd import pd_torque
-from exosim.controllers.hybrid.pack import P, S, SIG
+from exosim.controllers.hybrid.pack import PARAM, SIGNAL, STATE
 from exosim.controllers.spec import MEAS, OUT, REF, compiled_commit, compiled_step
 
 
@@ -20,48 +20,48 @@ def _hybrid_step(k, inputs, params, state, out, signals, adaptive, switched):
     ndof = meas.shape[0]
     # control.eso (Eqs. 23-29, current form) for every joint first: the coupled estimate needs all of z3
     for j in range(ndof):
-        state[j, S.z1], state[j, S.z2], state[j, S.z3] = eso_update(
-            state[j, S.z1], state[j, S.z2], state[j, S.z3], meas[j, MEAS.theta], state[j, S.accel_in],
-            params[j, P.l1], params[j, P.l2], params[j, P.l3], dt)
-    coupled = params[0, P.coupled] != 0.0
-    impedance_phase = switched and (k % int(params[0, P.period])) < int(params[0, P.impedance_steps])
+        state[j, STATE.z1], state[j, STATE.z2], state[j, STATE.z3] = eso_update(
+            state[j, STATE.z1], state[j, STATE.z2], state[j, STATE.z3], meas[j, MEAS.theta], state[j, STATE.accel_in],
+            params[j, PARAM.l1], params[j, PARAM.l2], params[j, PARAM.l3], dt)
+    coupled = params[0, PARAM.coupled] != 0.0
+    impedance_phase = switched and (k % int(params[0, PARAM.period])) < int(params[0, PARAM.impedance_steps])
     for j in range(ndof):
         if coupled:  # tau_hat = M z3
             tau_hat = 0.0
             for x in range(ndof):
-                tau_hat += mass[j, x] * state[x, S.z3]
+                tau_hat += mass[j, x] * state[x, STATE.z3]
         else:  # tau_hat = M_ii z3
-            tau_hat = mass[j, j] * state[j, S.z3]
+            tau_hat = mass[j, j] * state[j, STATE.z3]
         theta, theta_dot = meas[j, MEAS.theta], meas[j, MEAS.theta_dot]
         theta_r, theta_r_dot = ref[j, REF.theta], ref[j, REF.theta_dot]
-        if impedance_phase and params[j, P.switch_reset] != 0.0:  # HIPC_SW resets the admittance state
+        if impedance_phase and params[j, PARAM.switch_reset] != 0.0:  # HIPC_SW resets the admittance state
             theta_d, theta_d_dot = theta, theta_dot
         else:
-            theta_d, theta_d_dot = state[j, S.xd], state[j, S.vd]
+            theta_d, theta_d_dot = state[j, STATE.xd], state[j, STATE.vd]
         e, e_dot = theta_d - theta, theta_d_dot - theta_dot
-        if params[j, P.target_reference] != 0.0 and not switched:  # the series impedance about theta_r
+        if params[j, PARAM.target_reference] != 0.0 and not switched:  # the series impedance about theta_r
             e_imp, e_imp_dot = theta_r - theta, theta_r_dot - theta_dot
         else:
             e_imp, e_imp_dot = e, e_dot
         if adaptive:  # control.impedance: RLS (Eqs. 34-39), rate limit, bounds
             damping, stiffness, b11, b12, b22 = adaptive_impedance_update(
-                state[j, S.d_hat], state[j, S.k_hat], state[j, S.b11], state[j, S.b12], state[j, S.b22],
-                e_imp, e_imp_dot, tau_hat, params[j, P.rls_p], params[j, P.rls_q], params[j, P.d_max],
-                params[j, P.k_max], params[j, P.d_rate], params[j, P.k_rate], dt)
-            state[j, S.b11], state[j, S.b12], state[j, S.b22] = b11, b12, b22
-            state[j, S.d_hat], state[j, S.k_hat] = damping, stiffness
+                state[j, STATE.d_hat], state[j, STATE.k_hat], state[j, STATE.b11], state[j, STATE.b12], state[j, STATE.b22],
+                e_imp, e_imp_dot, tau_hat, params[j, PARAM.rls_p], params[j, PARAM.rls_q], params[j, PARAM.d_max],
+                params[j, PARAM.k_max], params[j, PARAM.d_rate], params[j, PARAM.k_rate], dt)
+            state[j, STATE.b11], state[j, STATE.b12], state[j, STATE.b22] = b11, b12, b22
+            state[j, STATE.d_hat], state[j, STATE.k_hat] = damping, stiffness
         else:
-            damping, stiffness = params[j, P.d_fixed], params[j, P.k_fixed]
-        tau_pd = pd_torque(e, e_dot, params[j, P.kp], params[j, P.kd])  # Eq. 11
-        ff = params[j, P.feedforward]  # Eq. 10's -tau_hat (1.0) or not (0.0)
+            damping, stiffness = params[j, PARAM.d_fixed], params[j, PARAM.k_fixed]
+        tau_pd = pd_torque(e, e_dot, params[j, PARAM.kp], params[j, PARAM.kd])  # Eq. 11
+        ff = params[j, PARAM.feedforward]  # Eq. 10's -tau_hat (1.0) or not (0.0)
         if switched:
             if impedance_phase:  # the impedance law about the reference (or the admittance's theta_d)
-                if params[j, P.switch_target_desired] != 0.0:
-                    tau_imp = impedance_torque(state[j, S.xd] - theta, state[j, S.vd] - theta_dot, damping, stiffness)
+                if params[j, PARAM.switch_target_desired] != 0.0:
+                    tau_imp = impedance_torque(state[j, STATE.xd] - theta, state[j, STATE.vd] - theta_dot, damping, stiffness)
                 else:
                     tau_imp = impedance_torque(theta_r - theta, theta_r_dot - theta_dot, damping, stiffness)
                 tau_pd = 0.0
-                ff = ff * params[j, P.switch_cancel]
+                ff = ff * params[j, PARAM.switch_cancel]
             else:
                 tau_imp = 0.0
         else:
@@ -69,28 +69,28 @@ def _hybrid_step(k, inputs, params, state, out, signals, adaptive, switched):
         out[j, OUT.command] = tau_pd + tau_imp - ff * tau_hat + gravity[j]  # Eq. 10 + tau_G
         out[j, OUT.tau_hat] = tau_hat
         if switched:  # HIPC_SW's position error: against the never-reset admittance trajectory
-            out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = state[j, S.xs], state[j, S.vs]
-            state[j, S.xs], state[j, S.vs] = admittance_update(
-                state[j, S.xs], state[j, S.vs], theta_r, tau_hat, params[j, P.phi00], params[j, P.phi01],
-                params[j, P.phi10], params[j, P.phi11], params[j, P.gamma0], params[j, P.gamma1], params[j, P.ka])
+            out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = state[j, STATE.xs], state[j, STATE.vs]
+            state[j, STATE.xs], state[j, STATE.vs] = admittance_update(
+                state[j, STATE.xs], state[j, STATE.vs], theta_r, tau_hat, params[j, PARAM.phi00], params[j, PARAM.phi01],
+                params[j, PARAM.phi10], params[j, PARAM.phi11], params[j, PARAM.gamma0], params[j, PARAM.gamma1], params[j, PARAM.ka])
         else:
             out[j, OUT.q_desired], out[j, OUT.q_desired_dot] = theta_d, theta_d_dot
         # control.impedance.stability_state (Section 4.4), with the impedance inertia Mi
-        k_rate = (stiffness - state[j, S.prev_k]) / dt
-        d_rate = (damping - state[j, S.prev_d]) / dt
+        k_rate = (stiffness - state[j, STATE.prev_k]) / dt
+        d_rate = (damping - state[j, STATE.prev_d]) / dt
         if switched and not impedance_phase:
             out[j, OUT.stable] = NO_IMPEDANCE  # the admittance phase applies no impedance
         else:
-            out[j, OUT.stable] = stability_state(stiffness, k_rate, damping, d_rate, params[j, P.mi])
-        state[j, S.prev_d], state[j, S.prev_k] = damping, stiffness
+            out[j, OUT.stable] = stability_state(stiffness, k_rate, damping, d_rate, params[j, PARAM.mi])
+        state[j, STATE.prev_d], state[j, STATE.prev_k] = damping, stiffness
         # control.admittance (Eq. 14, zero-order hold)
-        state[j, S.xd], state[j, S.vd] = admittance_update(
-            theta_d, theta_d_dot, theta_r, tau_hat, params[j, P.phi00], params[j, P.phi01],
-            params[j, P.phi10], params[j, P.phi11], params[j, P.gamma0], params[j, P.gamma1], params[j, P.ka])
-        signals[j, SIG.tau_pd], signals[j, SIG.tau_impedance] = tau_pd, tau_imp
-        signals[j, SIG.damping], signals[j, SIG.stiffness] = damping, stiffness
-        signals[j, SIG.switch_state] = 1.0 if impedance_phase else 0.0
-        signals[j, SIG.q_desired_applied] = theta_d
+        state[j, STATE.xd], state[j, STATE.vd] = admittance_update(
+            theta_d, theta_d_dot, theta_r, tau_hat, params[j, PARAM.phi00], params[j, PARAM.phi01],
+            params[j, PARAM.phi10], params[j, PARAM.phi11], params[j, PARAM.gamma0], params[j, PARAM.gamma1], params[j, PARAM.ka])
+        signals[j, SIGNAL.tau_pd], signals[j, SIGNAL.tau_impedance] = tau_pd, tau_imp
+        signals[j, SIGNAL.damping], signals[j, SIGNAL.stiffness] = damping, stiffness
+        signals[j, SIGNAL.switch_state] = 1.0 if impedance_phase else 0.0
+        signals[j, SIGNAL.q_desired_applied] = theta_d
 
 
 @compiled_step
@@ -117,12 +117,12 @@ def hybrid_commit(tau, inputs, params, state):
     gravity compensation; b0 u = u / M_ii (joint observer) or M^-1 u (coupled)."""
     gravity, mass, mass_inv = inputs.gravity, inputs.mass, inputs.mass_inv
     ndof = tau.shape[0]
-    coupled = params[0, P.coupled] != 0.0
+    coupled = params[0, PARAM.coupled] != 0.0
     for j in range(ndof):
         if coupled:
             a = 0.0
             for x in range(ndof):
                 a += mass_inv[j, x] * (tau[x] - gravity[x])
-            state[j, S.accel_in] = a
+            state[j, STATE.accel_in] = a
         else:
-            state[j, S.accel_in] = (tau[j] - gravity[j]) / mass[j, j]
+            state[j, STATE.accel_in] = (tau[j] - gravity[j]) / mass[j, j]
