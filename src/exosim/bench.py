@@ -15,6 +15,11 @@ decide the figure:
   (b'') platform_us_per_env_step    the closed loop with a controller that only compensates gravity
                                     (`_HoldSpec`): the platform's own cost (sensing, terms, plug-in
                                     calls, supervisor, metrics), without HAIPC's arithmetic
+  (s) controller_ns_per_tick        HAIPC's step and commit alone, called as the loop calls them
+                                    (through their addresses), one thread, on the inputs of a
+                                    recorded episode: the controller's own arithmetic, a floor the
+                                    loop cannot go below; controller_share = s / (nthread a), the
+                                    part of closed_over_open it accounts for
   (p) packing_s                     packing the batch of (b) (exosim.packing: models, plug-ins, arrays)
   (c) single_episode_s              one 20 s HAIPC episode alone (a batch of one), whole call
   (d) bare_step_loop_s              a bare Python loop of 20 000 `mujoco.mj_step` calls
@@ -53,9 +58,14 @@ import time
 
 import mujoco
 import mujoco.rollout
+import numba
 import numpy as np
 
 from exosim.arm import Arm
+from exosim.controllers import COMMIT_SIGNATURE, STEP_SIGNATURE, ControllerInputs, PackContext
+from exosim.loop.run import _commit, _step
+from exosim.mj import f64_view
+from exosim.plugins import addresses
 from exosim.controllers import OUT, Controller, ControllerSpec, Packed, compiled_commit, compiled_step
 from exosim.scenarios import paper_scenario
 from exosim.simulate import Batch, Episode, simulate
@@ -119,6 +129,64 @@ def _holding(arm: Arm, torque: np.ndarray, n: int, nstep: int) -> np.ndarray:
     hold = np.zeros(arm.model.nu)
     hold[arm.actuator_of_joint] = torque / arm.gear
     return np.tile(hold, (n, nstep, 1))
+
+
+@numba.njit(cache=True, nogil=True)
+def _controller_ticks(repeats, step_address, commit_address, dt, meas, ref, gravity, mass, mass_inv, params, state,
+                      nsig, work):
+    """(s): the controller's step and commit over the recorded ticks (meas (nstep, ndof, 3), ...),
+    `repeats` times, through their addresses as the loop calls them; each tick's inputs copied into
+    one record, every array a view without a reference count into `work`, as the loop's are
+    (views of counted arrays would count at every call, which the loop's do not)."""
+    step, commit = _step(step_address[0], step_address[1]), _commit(commit_address[0], commit_address[1])
+    ndof, nparam, nstate = params.shape[0], params.shape[1], state.shape[1]
+    at = np.cumsum(np.array((0, 3 * ndof, 2 * ndof, ndof, ndof * ndof, ndof * ndof, ndof * nparam, ndof * nstate,
+                             ndof * len(OUT), ndof * nsig))) * 8 + work.ctypes.data
+    inputs = ControllerInputs(dt, f64_view(at[0], (ndof, 3)), f64_view(at[1], (ndof, 2)), f64_view(at[2], (ndof,)),
+                              f64_view(at[3], (ndof, ndof)), f64_view(at[4], (ndof, ndof)))
+    p, s = f64_view(at[5], (ndof, nparam)), f64_view(at[6], (ndof, nstate))
+    out, signals, tau = f64_view(at[7], (ndof, len(OUT))), f64_view(at[8], (ndof, nsig)), f64_view(at[9], (ndof,))
+    p[:, :], s[:, :] = params, state
+    for _ in range(repeats):
+        for k in range(meas.shape[0]):
+            for j in range(ndof):
+                for c in range(3):
+                    inputs.meas[j, c] = meas[k, j, c]
+                inputs.ref[j, 0], inputs.ref[j, 1], inputs.gravity[j] = ref[k, j, 0], ref[k, j, 1], gravity[k, j]
+                for c in range(ndof):
+                    inputs.mass[j, c], inputs.mass_inv[j, c] = mass[k, j, c], mass_inv[k, j, c]
+            step(k, inputs, p, s, out, signals)
+            for j in range(ndof):
+                tau[j] = out[j, OUT.command]
+            commit(tau, inputs, p, s)
+    work[0] = work[0] + 0.0  # keeps `work` alive while its views are used
+
+
+class _ControllerAlone:
+    """(s) for one episode's controller, on the inputs its closed loop saw (a recorded run)."""
+
+    def __init__(self, episode):
+        arm, spec, dt = episode.arm, episode.controller.spec, 1e-3
+        tr = simulate([episode], record=True, nthread=1).traces
+        q, qd = tr["q"][0], tr["qd"][0]
+        meas = np.zeros((len(q), arm.ndof, 3))
+        meas[:, :, 0], meas[:, :, 1], meas[:, :, 2] = q, qd, np.nan
+        gravity, mass, mass_inv = arm.terms(q)
+        ref = np.ascontiguousarray(np.stack([tr["q_reference"][0], tr["q_reference_dot"][0]], -1))
+        ctx = PackContext(arm.joint_names, arm.rest_mass_matrix, arm.torque_limits, q[0].copy(), qd[0].copy(), dt)
+        packed = spec.pack_checked(episode.controller.config, ctx)
+        nsig = max(1, len(spec.signals))
+        self.args = (np.array(addresses(spec.step, STEP_SIGNATURE)), np.array(addresses(spec.commit, COMMIT_SIGNATURE)),
+                     dt, meas, ref, gravity, mass, mass_inv, packed.params, packed.state, nsig)
+        self.work_size = arm.ndof * (7 + 2 * arm.ndof + packed.params.shape[1] + packed.state.shape[1] + len(OUT) + nsig)
+        self.nstep = len(q)
+
+    def __call__(self, repeats: int) -> float:
+        """Seconds per tick."""
+        work = np.zeros(self.work_size)
+        t0 = time.perf_counter()
+        _controller_ticks(repeats, *self.args, work)
+        return (time.perf_counter() - t0) / (repeats * self.nstep)
 
 
 def _closed_loop(episodes, nthread: int) -> tuple[float, float]:
@@ -203,13 +271,14 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
     driven = load_arm(f"{tmp.name}/driven.xml")
     driven_open = _OpenLoop(driven, _holding(driven, rest, batch_size, closed_loop_ticks), nthread)
     dbatch = [Episode(driven, short, haipc, f"bench/driven/{i}") for i in range(batch_size)]
+    alone = _ControllerAlone(dataclasses.replace(batch[0], name="bench/controller"))
     muscle_open, mbatch, msmall = _muscle_batches(tmp.name, short, haipc, max(2 * nthread, batch_size // 16),
                                                  closed_loop_ticks, nthread, cbatch)
     rows = []
     with mujoco.rollout.Rollout(nthread=nthread) as pool:
         for warm in (lambda: still(pool), lambda: coupled_open(pool), lambda: simulate(batch[:2], record=False), lambda: simulate(held[:2], record=False),
                      lambda: simulate(cbatch[:2], record=False), lambda: simulate(dbatch[:2], record=False),
-                     lambda: driven_open(pool), loop_one, env_one):
+                     lambda: driven_open(pool), loop_one, env_one, lambda: alone(1)):
             warm()  # compile, warm up
         if mbatch:
             muscle_open(pool)
@@ -224,7 +293,8 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
             da, db = _time(lambda: driven_open(pool)), _closed_loop(dbatch, nthread)[1]
             ma, mb, mc = ((_time(lambda: muscle_open(pool)), _closed_loop(mbatch, nthread)[1],
                            _closed_loop(msmall, nthread)[1]) if mbatch else (np.nan, np.nan, np.nan))
-            rows.append((a, replayed, packing, b, platform, c, dd, e1, l1, en, pl, ca, cb, da, db, ma, mb, mc))
+            s = alone(max(1, batch_size // (4 * nthread)))
+            rows.append((a, replayed, packing, b, platform, c, dd, e1, l1, en, pl, ca, cb, da, db, ma, mb, mc, s))
     env_close()
     tmp.cleanup()
     return _report(arm, rows, batch_size, closed_loop_ticks, nsteps, nthread, repeats, len(mbatch))
@@ -250,7 +320,7 @@ def _muscle_batches(folder, scenario, config, n, ticks, nthread, coupled_batch):
 
 def _report(arm, rows, batch_size, ticks, nsteps, nthread, repeats, nmuscle_batch=0) -> dict:
     """The JSON of `run_bench` from its rounds' timings."""
-    (a, replayed, packing, b, platform, c, dd, e1, l1, en, pl, ca, cb, da, db, ma, mb, mc) = (
+    (a, replayed, packing, b, platform, c, dd, e1, l1, en, pl, ca, cb, da, db, ma, mb, mc, s) = (
         np.array(col) for col in zip(*rows))
     per_step = batch_size * ticks
 
@@ -269,6 +339,8 @@ def _report(arm, rows, batch_size, ticks, nsteps, nthread, repeats, nmuscle_batc
         "bare_step_loop_s": float(np.median(dd)),
         **ratio("closed_over_open", b, a), **ratio("closed_over_replay", b, replayed),
         **ratio("platform_over_open", platform, a),
+        "controller_ns_per_tick": float(np.median(s)) * 1e9,
+        **ratio("controller_share", s * per_step / nthread, a),
         **ratio("single_over_bare", c, dd),
         "env_steps_per_s_n1": float(nsteps / np.median(e1)),
         "loop_steps_per_s_n1": float(nsteps / np.median(l1)),
@@ -314,6 +386,8 @@ def format_bench(r: dict) -> str:
         f"  (d) bare Python mj_step loop            {r['bare_step_loop_s']:8.3f} s  (20 000 steps)",
         line("closed_over_open", "b/a", 1.15), line("closed_over_replay", "b/b'", 1.15),
         line("platform_over_open", "b''/a: the platform without HAIPC's arithmetic", None),
+        f"  (s) HAIPC's step + commit alone         {r['controller_ns_per_tick']:8.1f} ns a tick  (one thread)",
+        line("controller_share", "s/(nthread a): the part of b/a that is HAIPC's own arithmetic", None),
         line("single_over_bare", "c/d", 5),
         f"  (e) exosim.env, 1 environment           {r['env_steps_per_s_n1']:10.0f} steps/s  (100 Hz actions)",
         f"  (e') the loop alone, same blocks        {r['loop_steps_per_s_n1']:10.0f} blocks/s  (10 ticks each)",

@@ -89,14 +89,17 @@ class FaultNoise:
     def __init__(self, faults: Sequence[FaultConfig], ndof: int):
         self.ndof = ndof
         self.generators = [np.random.default_rng(f.seed) if f.random else None for f in faults]
+        self._random = None  # the (episode, generator) pairs that draw, listed once per reseed
 
     def reseed(self, i: int, faults: FaultConfig) -> None:
         """Episode i starts afresh with these faults' generator (an environment's reset)."""
         self.generators[i] = np.random.default_rng(faults.seed) if faults.random else None
-        self._quiet = None
+        self._quiet = self._random = None
 
     def block(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        random = [(i, g) for i, g in enumerate(self.generators) if g is not None]
+        if self._random is None:
+            self._random = [(i, g) for i, g in enumerate(self.generators) if g is not None]
+        random = self._random
         if not random:  # nothing drawn: the same zeros every block (read-only in the loop)
             cached = getattr(self, "_quiet", None)
             if cached is None or cached[0].shape[1] != n:
