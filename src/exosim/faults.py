@@ -137,7 +137,7 @@ def sense(k, n, theta, theta_dot, params, base, dt, noise, dropped, delay, histo
         (ndof, len(SENSOR)) the last measurement delivered and the differentiator (updated).
       meas: (ndof, len(MEAS)) output: its [theta, theta'] columns (controllers.spec.MEAS).
     """
-    write, read = k % (delay + 1), (k + 1) % (delay + 1) if delay > 0 else 0
+    write, read = (k % (delay + 1), (k + 1) % (delay + 1)) if delay > 0 else (0, 0)  # no modulo without a delay
     for j in range(theta.shape[0]):
         th = theta[j] + params[j, base + SENSING_COLUMN.encoder_noise] * noise[n, j, 0]
         resolution = params[j, base + SENSING_COLUMN.resolution]
@@ -161,8 +161,9 @@ def sense(k, n, theta, theta_dot, params, base, dt, noise, dropped, delay, histo
 def actuate(k, tau, delay, history, nan_at, out):
     """The torque the motors apply at tick k: the command of `delay` ticks ago (0 Nm before), or
     NaN at the injected software fault's tick. tau, out: (ndof,); history: (delay + 1, ndof)."""
+    slot = k % (delay + 1) if delay > 0 else 0
     for j in range(tau.shape[0]):
-        history[k % (delay + 1), j] = tau[j]
+        history[slot, j] = tau[j]
         if delay == 0:
             out[j] = tau[j]
         elif k >= delay:
