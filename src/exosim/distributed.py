@@ -32,7 +32,8 @@ from exosim.errors import ConfigError
 
 @contextlib.contextmanager
 def ray_session(address: str | None = None, num_cpus: int | None = None):
-    """Connect to the cluster at `address`, or start a local Ray (on 127.0.0.1) and stop it after."""
+    """Connect to the cluster at `address`, or start a local Ray (on 127.0.0.1), and disconnect (stop)
+    after. Yields (ray, owned): owned, whether this session started Ray (and shuts it down)."""
     try:
         import ray
     except ImportError:
@@ -50,7 +51,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None):
             signal.signal(sig, handler)
         started = True
     try:
-        yield ray
+        yield ray, started
     finally:
         if started:
             ray.shutdown()
@@ -59,7 +60,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None):
 def map_on_ray(fn: Callable, calls: Sequence[tuple], *, address: str | None = None,
                num_cpus: int | None = None) -> list:
     """fn(*args) for each args of `calls`, as Ray tasks (one CPU each); results in order."""
-    with ray_session(address, num_cpus) as ray:
+    with ray_session(address, num_cpus) as (ray, _):
         task = ray.remote(num_cpus=1)(fn)
         return ray.get([task.remote(*args) for args in calls])
 
@@ -67,10 +68,11 @@ def map_on_ray(fn: Callable, calls: Sequence[tuple], *, address: str | None = No
 def as_completed_on_ray(fn: Callable, keyed_calls: Sequence[tuple], *, address: str | None = None,
                         num_cpus: int | None = None, shared=None) -> Iterator[tuple]:
     """Yield (key, fn(shared, *args)) as the Ray tasks of `keyed_calls` ((key, args) pairs) finish;
-    `shared` is put in the object store once. Ctrl-C cancels the rest."""
+    `shared` is put in the object store once. Ctrl-C (or SIGTERM) ends the rest: the session's
+    shutdown does in a session of its own; in the caller's, they are cancelled."""
     if not keyed_calls:
         return
-    with ray_session(address, num_cpus) as ray:
+    with ray_session(address, num_cpus) as (ray, owned):
         task = ray.remote(num_cpus=1)(fn)
         shared_ref = ray.put(shared)
         pending = {task.remote(shared_ref, *args): key for key, args in keyed_calls}
@@ -80,5 +82,9 @@ def as_completed_on_ray(fn: Callable, keyed_calls: Sequence[tuple], *, address: 
                 for ref in ready:
                     yield pending.pop(ref), ray.get(ref)
         finally:
-            for ref in pending:
-                ray.cancel(ref)
+            # cancelling tasks right before a shutdown races with their replies inside Ray's core,
+            # which then aborts the driver (RAY_CHECK "Tried to complete task that was not pending",
+            # ray-project/ray#54846; seen here on SIGTERM): the shutdown ends them anyway
+            if not owned:
+                for ref in pending:
+                    ray.cancel(ref)

@@ -132,6 +132,18 @@ class BatchResult:
 
 
 @numba.njit(cache=True, nogil=True)
+def _sum_over_joints(acc, out):
+    """out[i, c] = sum over j of acc[i, j, c], the joints added in order (numpy's sum over that axis,
+    bit for bit, without its reduction's set-up cost at every agent step)."""
+    for i in range(acc.shape[0]):
+        for c in range(acc.shape[2]):
+            total = acc[i, 0, c]
+            for j in range(1, acc.shape[1]):
+                total += acc[i, j, c]
+            out[i, c] = total
+
+
+@numba.njit(cache=True, nogil=True)
 def _gather(source, column, measured, observed, signals, out):
     """Batch.observation's copy: out[i, q * ndof + j] from the source and column of name q."""
     ndof = measured.shape[1]
@@ -280,7 +292,10 @@ class Batch:
 
     def metric_sums(self) -> np.ndarray:
         """(nbatch, len(metrics.ACC)) the metric sums so far, summed over the joints (a copy)."""
-        return self.packed.outputs.acc.sum(axis=1)
+        acc = self.packed.outputs.acc
+        out = np.empty((acc.shape[0], acc.shape[2]))
+        _sum_over_joints(acc, out)
+        return out
 
     def flags(self) -> tuple[np.ndarray, np.ndarray]:
         """(diverged, stopped): (nbatch,) bool each."""
