@@ -228,8 +228,9 @@ def _exosim(*args, cwd=None):
 
 def test_user_code_that_fails_is_one_line_exit_2_and_leaves_nothing_half_written(tmp_path):
     """#22 items 7-8: a user's pack, validate or compiled step that raises, a config that cannot be
-    built from its defaults, a file that calls sys.exit at import: one line naming the file or the
-    function and the exception, exit 2, no *.partial recording, a sweep's manifest says failed."""
+    built from its defaults, a file that calls sys.exit at import, a step written for the earlier
+    11-argument signature (#23): one line naming the file or the function and the exception, exit 2,
+    no *.partial recording, a sweep's manifest says failed."""
     cases = {
         "pack": (_user_file(tmp_path, "pack", "    config.validate()\n", "    config.validate()\n    raise ValueError('pack broke')\n"),
                  "pack.py: controller 'compliant_pd': pack raised ValueError: pack broke"),
@@ -244,6 +245,10 @@ def test_user_code_that_fails_is_one_line_exit_2_and_leaves_nothing_half_written
                      "its config CompliantPDConfig cannot be built from its defaults: TypeError"),
         "forward": (_user_file(tmp_path, "forward", "    damping_ratio: float = 1.0 ", "    damping_ratio: 'Unknown' = 1.0 "),
                     "cannot be built from its defaults: NameError"),
+        "old_step": (_user_file(tmp_path, "old_step", "def step(k, inputs, params, state, out, signals):",
+                                "def step(k, dt, meas, ref, gravity, mass, mass_inv, params, state, out, signals):"),
+                     "old_step.py: cannot load: TypeError: step step(k, dt, meas, ref, gravity, mass, mass_inv, params, "
+                     "state, out, signals) must take (k, inputs, params, state, out, signals)"),
     }
     (tmp_path / "exits.py").write_text("import sys\nsys.exit(3)\n")
     cases["exit"] = (f"{tmp_path / 'exits.py'}:X", "exits.py: cannot load: it calls sys.exit(3) when imported")

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import inspect
 import pathlib
 import warnings
 from typing import Any, Callable
@@ -69,13 +70,25 @@ REF = fields("theta", "theta_dot")
 OUT = fields("command", "tau_hat", "q_desired", "q_desired_dot", "stable")
 
 
+def _check_arguments(fn, what: str, expected: str) -> None:
+    """TypeError naming the expected arguments if `fn` takes another number of them (a controller
+    written for the earlier 11-argument step, say)."""
+    names = list(inspect.signature(fn).parameters)
+    want = [x.strip() for x in expected.split(",")]
+    if len(names) != len(want):
+        raise TypeError(f"{what} {fn.__name__}({', '.join(names)}) must take ({expected}): the model terms, "
+                        f"measurement, reference and dt are fields of `inputs` (inputs.meas, inputs.gravity, ...)")
+
+
 def compiled_step(fn):
     """Compile a controller's step for the loop (numba, `STEP_SIGNATURE`, cached, no GIL)."""
+    _check_arguments(fn, "step", "k, inputs, params, state, out, signals")
     return numba.njit(STEP_SIGNATURE, cache=True, nogil=True)(fn)
 
 
 def compiled_commit(fn):
     """Compile a controller's commit for the loop (numba, `COMMIT_SIGNATURE`, cached, no GIL)."""
+    _check_arguments(fn, "commit", "tau, inputs, params, state")
     return numba.njit(COMMIT_SIGNATURE, cache=True, nogil=True)(fn)
 
 
