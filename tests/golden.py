@@ -83,6 +83,7 @@ def _episodes(tmp: pathlib.Path):
     noisy = FaultConfig(seed=3, encoder_noise_rad=2e-4, velocity_noise_rad_s=1e-3, sensor_delay_ticks=2,
                         actuator_delay_ticks=1, dropout_probability=0.01, encoder_resolution_rad=1e-4)
     kinds = [Controller.of(k.value) for k in ControllerKind]
+    # the names as the digests were recorded with them ("isotonic/ControllerKind.HAIPC")
     eps = [Episode(paper, sc, c, f"{sc.name}/{ControllerKind(c.name)}") for sc in (iso, aa) for c in kinds]
     eps += [Episode(paper, iso, Controller(mine, mine.config_type()), "iso/mine"),
             Episode(paper, aa, kinds[0], "aa/noisy", faults=noisy),
