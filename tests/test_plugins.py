@@ -343,3 +343,7 @@ def test_an_episode_takes_a_controller_not_a_bare_config(arm):
     sw = Controller(BUILTIN["hipcsw"], ControllerConfig(switch_duty=0.3))
     assert sw.name == "hipcsw" and sw == Controller.of("hipcsw", switch_duty=0.3)
     assert sw.as_dict()["kind"] == "hipcsw" and sw.as_dict()["switch_duty"] == 0.3
+    with pytest.raises(ConfigError, match="controller 'hipcsw' has no setting 'switch_dutty' \\(its settings: kp, kd,"):
+        sw.replace(switch_dutty=0.2)
+    with pytest.raises(ConfigError, match="unknown controller 'hipcs'"):
+        Controller.of("hipcs")

@@ -291,14 +291,19 @@ class Controller:
     def of(cls, name: str, **fields) -> "Controller":
         from exosim.controllers import resolve
         spec = resolve(name)
-        return cls(spec, dataclasses.replace(spec.config_type(), **fields))
+        return cls(spec, spec.config_type()).replace(**fields)
 
     @property
     def name(self) -> str:
         return self.spec.name
 
     def replace(self, **fields) -> "Controller":
-        """The same controller with some config fields replaced."""
+        """The same controller with some config fields replaced (ConfigError naming an unknown one)."""
+        known = [f.name for f in dataclasses.fields(self.config)]
+        unknown = [k for k in fields if k not in known]
+        if unknown:
+            raise ConfigError(f"controller '{self.spec.name}' has no setting '{unknown[0]}' (its settings: "
+                              f"{', '.join(known)})")
         return Controller(self.spec, dataclasses.replace(self.config, **fields))
 
     def as_dict(self) -> dict:
