@@ -232,16 +232,16 @@ class PackedBatch:
     one per chunk (a thread's contiguous rows), role (plant or controller) and model.
 
     Attributes: nbatch, ndof, nstep (the longest episode's ticks), window (trace rows held),
-    signal_names (the trace columns), nv_max, chunk_start (nthread + 1,), prepared (per row).
+    signal_names (the trace columns), nv_max, chunk_start (nchunk + 1,), prepared (per row).
     """
 
-    def __init__(self, prepared: Sequence[Prepared], dt: float, record: bool, nthread: int, window: int):
+    def __init__(self, prepared: Sequence[Prepared], dt: float, record: bool, nchunk: int, window: int):
         self.prepared, self.dt, self.window = list(prepared), dt, window
         nbatch = self.nbatch = len(prepared)
         ndof = self.ndof = prepared[0].episode.arm.ndof
         self.nstep = max(p.nstep for p in prepared)
-        self.chunk_start = np.linspace(0, nbatch, nthread + 1).round().astype(np.int64)
-        self._datas: list[dict] = [{} for _ in range(nthread)]
+        self.chunk_start = np.linspace(0, nbatch, nchunk + 1).round().astype(np.int64)
+        self._datas: list[dict] = [{} for _ in range(nchunk)]
         self._keep_alive: list = []
         rtables, rt_index = pool_tables([p.rtable for p in prepared], (ndof, 2))
         htables, ht_index = pool_tables([p.htable for p in prepared], (ndof, 1))

@@ -162,6 +162,10 @@ def _gather(source, column, measured, observed, signals, out):
                 out[i, q * ndof + j] = value
 
 
+CHUNKS_PER_THREAD = 4
+"""Episodes a batch splits into per thread (each chunk with its own mjData; exosim.packing)."""
+
+
 def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int | None = None,
              progress: Callable[[int], None] | None = None) -> BatchResult:
     """Run a batch of episodes together, tick by tick, in the compiled loop.
@@ -222,7 +226,11 @@ class Batch:
         # traces: the ticks [trace_k0, trace_k0 + window), all of them unless streamed (`stream`)
         window = self.nstep if trace_window is None else max(1, min(int(trace_window), self.nstep))
         self.nthread = max(1, min(nthread or os.cpu_count() or 1, self.nbatch))
-        self.packed = PackedBatch(prepared, self.dt, record, self.nthread, window)
+        # more chunks than threads, taken from the pool as threads come free: a thread slowed by
+        # another process on a shared machine holds up the block's end by one small chunk, not half
+        # the batch (an environment ends a block every 10 ticks)
+        self.nchunk = 1 if self.nthread == 1 else min(self.nbatch, CHUNKS_PER_THREAD * self.nthread)
+        self.packed = PackedBatch(prepared, self.dt, record, self.nchunk, window)
         self.window, self.signal_names, self.prepared = window, self.packed.signal_names, self.packed.prepared
         self.noise_source = FaultNoise([p.episode.faults for p in prepared], ndof)
         self._observation_plans: dict = {}
@@ -252,7 +260,7 @@ class Batch:
             if self._pool is None:
                 self._run(0, k0, k_end, device)
             else:
-                for f in [self._pool.submit(self._run, c, k0, k_end, device) for c in range(self.nthread)]:
+                for f in [self._pool.submit(self._run, c, k0, k_end, device) for c in range(self.nchunk)]:
                     f.result()
             self.k = k_end
             if progress is not None:
