@@ -85,7 +85,7 @@ def _episodes(tmp: pathlib.Path):
     kinds = [Controller.of(k.value) for k in ControllerKind]
     # the names as the digests were recorded with them ("isotonic/ControllerKind.HAIPC")
     eps = [Episode(paper, sc, c, f"{sc.name}/{ControllerKind(c.name)}") for sc in (iso, aa) for c in kinds]
-    eps += [Episode(paper, iso, Controller(mine, mine.config_type()), "iso/mine"),
+    eps += [Episode(paper, iso, Controller.of(mine), "iso/mine"),
             Episode(paper, aa, kinds[0], "aa/noisy", faults=noisy),
             Episode(paper, aa, kinds[1], "aa/mass", faults=FaultConfig(mass_error_fraction=0.2, torque_limit_scale=0.3)),
             Episode(paper, iso, kinds[0], "iso/stop", safety=SafetyConfig(interaction_limit_nm=0.5)),

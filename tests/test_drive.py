@@ -274,7 +274,7 @@ def test_the_transmission_is_offered_to_controllers_as_a_torque_sensor(tmp_path)
     sc = dataclasses.replace(paper_scenario("isotonic", 2), duration_s=1.0)
     compliant = load_arm(_compliant(tmp_path))
     from exosim.safety import SafetyConfig
-    r = simulate([Episode(a, sc, Controller(spec, spec.config_type()), n, SafetyConfig(mode="off")) for a, n in
+    r = simulate([Episode(a, sc, Controller.of(spec), n, SafetyConfig(mode="off")) for a, n in
                   ((compliant, "c"), (load_arm(PAPER_MODEL), "rigid"))])
     sensed, deflection = r.traces["tau_sensor"][0], r.traces["transmission_deflection"][0]
     assert np.all(np.isnan(r.traces["tau_sensor"][1]))

@@ -52,7 +52,7 @@ def _mixed_batch(arm):
         Episode(heavy, _scen("active-assistive"), Controller.of("hipc", kp=(500.0, 450.0)), "b", MONITOR),
         Episode(arm, _scen("active-assistive"), Controller.of("hipcsw", switch_period_s=0.02),
                 "c", MONITOR, human=HumanConfig(model="spring", intent_rad=(0.2, 0.1))),
-        Episode(heavy, _scen(), Controller(user, user.config_type()), "d", MONITOR),
+        Episode(heavy, _scen(), Controller.of(user), "d", MONITOR),
         Episode(arm, _scen(duration=1.2), Controller.of("haipc", observer_model="coupled"), "short", MONITOR,
                 human=HumanConfig(model="volitional", tremor_amplitude_nm=0.5, spasticity_reflex_stiffness_nm_per_rad=2.0)),
     ]

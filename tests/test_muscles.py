@@ -209,7 +209,7 @@ def test_motors_off_the_arm_stays_in_range(arm):
     in its range (MuJoCo's joint limits are soft: the falling arm presses up to 0.1 rad into a stop)
     and the episode runs to the end."""
     spec = resolve(str(ROOT / "experiments" / "unpowered.py") + ":Unpowered")
-    r = simulate([_episode(arm, controller=Controller(spec, spec.config_type()), duration=5.0, safety="off")])
+    r = simulate([_episode(arm, controller=Controller.of(spec), duration=5.0, safety="off")])
     assert not r.diverged[0]
     q = r.qpos_traces[0]
     m = arm.model

@@ -100,7 +100,7 @@ def test_user_controller_from_a_file_runs_in_the_loop(arm):
     spec = resolve(f"{EXAMPLE}:CompliantPD")
     assert spec.name == "compliant_pd" and resolve(f"{EXAMPLE}:CompliantPD") is spec
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=3.0, human_torque=(TorqueWindow(2.0, 2.5, 3.0),))
-    cfg = Controller(spec, spec.config_type()).replace(stiffness=(150.0, 80.0))
+    cfg = Controller.of(spec, stiffness=(150.0, 80.0))
     r = simulate([Episode(arm, scen, cfg, "isotonic/compliant_pd", MONITOR)])
     assert not r.diverged.any()
     # spring about the prefiltered reference plus gravity: tau - tau_G = its own signal
@@ -182,7 +182,7 @@ def test_a_non_finite_estimate_or_desired_trajectory_is_a_divergence(arm, tmp_pa
     (tmp_path / "nan_out.py").write_text(NAN_CONTROLLER)
     spec = resolve(f"{tmp_path / 'nan_out.py'}:X")
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=1.0)
-    cfg = Controller(spec, spec.config_type())
+    cfg = Controller.of(spec)
     r = simulate([Episode(arm, scen, cfg, "a", SafetyConfig()),
                   Episode(arm, scen, cfg.replace(which=1), "b", SafetyConfig()),
                   Episode(arm, scen, cfg.replace(at_tick=10**6), "c", SafetyConfig())])

@@ -10,8 +10,8 @@
     result.traces["tau_hat"]                           # (nbatch, nstep, ndof) per tick
 
 An episode's controller is a `Controller(spec, config)`: which plug-in runs and how it is set.
-`Controller.of("hipc", kp=(500.0, 450.0))` is a named one (a built-in or "my_controller.py:Name")
-at its default config with some fields replaced; `resolve_controller(name)` gives the spec alone;
+`Controller.of("hipc", kp=(500.0, 450.0))` is a named one (a built-in, "my_controller.py:Name"
+or a spec) at its default config with some fields replaced; `resolve_controller(name)` gives the spec alone;
 `controller.replace(field=...)` changes its config; `apply_settings(episode, {"kp": [500, 450],
 "faults.seed": 3, "safety.mode": "monitor"}, "mine")` takes the `--set` keys. The paper's three share
 one config type, `ControllerConfig`. The person: `Episode(..., human=HumanConfig(...))`.

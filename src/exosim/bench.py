@@ -62,11 +62,12 @@ import numba
 import numpy as np
 
 from exosim.arm import Arm
-from exosim.controllers import COMMIT_SIGNATURE, STEP_SIGNATURE, ControllerInputs, PackContext
+from exosim.controllers import (COMMIT_SIGNATURE, OUT, STEP_SIGNATURE, Controller, ControllerSpec, PackContext, Packed,
+                                compiled_commit, compiled_step)
+from exosim.loop.records import tick_buffers, tick_record
 from exosim.loop.run import _commit, _step
 from exosim.mj import f64_view
 from exosim.plugins import addresses
-from exosim.controllers import OUT, Controller, ControllerSpec, Packed, compiled_commit, compiled_step
 from exosim.scenarios import paper_scenario
 from exosim.simulate import Batch, Episode, simulate
 
@@ -135,17 +136,16 @@ def _holding(arm: Arm, torque: np.ndarray, n: int, nstep: int) -> np.ndarray:
 def _controller_ticks(repeats, step_address, commit_address, dt, meas, ref, gravity, mass, mass_inv, params, state,
                       nsig, work):
     """(s): the controller's step and commit over the recorded ticks (meas (nstep, ndof, 3), ...),
-    `repeats` times, through their addresses as the loop calls them; each tick's inputs copied into
-    one record, every array a view without a reference count into `work`, as the loop's are
-    (views of counted arrays would count at every call, which the loop's do not)."""
+    `repeats` times, through their addresses as the loop calls them, on the loop's own Tick record
+    (exosim.loop.records) and parameter and state rows viewed in `work` without a reference count,
+    as the loop's are (views of counted arrays would count at every call, which the loop's do not)."""
     step, commit = _step(step_address[0], step_address[1]), _commit(commit_address[0], commit_address[1])
     ndof, nparam, nstate = params.shape[0], params.shape[1], state.shape[1]
-    at = np.cumsum(np.array((0, 3 * ndof, 2 * ndof, ndof, ndof * ndof, ndof * ndof, ndof * nparam, ndof * nstate,
-                             ndof * len(OUT), ndof * nsig))) * 8 + work.ctypes.data
-    inputs = ControllerInputs(dt, f64_view(at[0], (ndof, 3)), f64_view(at[1], (ndof, 2)), f64_view(at[2], (ndof,)),
-                              f64_view(at[3], (ndof, ndof)), f64_view(at[4], (ndof, ndof)))
-    p, s = f64_view(at[5], (ndof, nparam)), f64_view(at[6], (ndof, nstate))
-    out, signals, tau = f64_view(at[7], (ndof, len(OUT))), f64_view(at[8], (ndof, nsig)), f64_view(at[9], (ndof,))
+    floats, ints = tick_buffers(ndof, nsig, ndof)
+    w = tick_record(floats, ints, ndof, nsig, ndof, dt)
+    inputs = w.inputs
+    p = f64_view(work.ctypes.data, (ndof, nparam))
+    s = f64_view(work.ctypes.data + 8 * ndof * nparam, (ndof, nstate))
     p[:, :], s[:, :] = params, state
     for _ in range(repeats):
         for k in range(meas.shape[0]):
@@ -155,11 +155,12 @@ def _controller_ticks(repeats, step_address, commit_address, dt, meas, ref, grav
                 inputs.ref[j, 0], inputs.ref[j, 1], inputs.gravity[j] = ref[k, j, 0], ref[k, j, 1], gravity[k, j]
                 for c in range(ndof):
                     inputs.mass[j, c], inputs.mass_inv[j, c] = mass[k, j, c], mass_inv[k, j, c]
-            step(k, inputs, p, s, out, signals)
+            step(k, inputs, p, s, w.out, w.sig)
             for j in range(ndof):
-                tau[j] = out[j, OUT.command]
-            commit(tau, inputs, p, s)
-    work[0] = work[0] + 0.0  # keeps `work` alive while its views are used
+                w.tau[j] = w.out[j, OUT.command]
+            commit(w.tau, inputs, p, s)
+    # the buffers are used through raw views only: this last use keeps them alive while they are
+    work[0] = work[0] + floats[0] + float(ints[0])
 
 
 class _ControllerAlone:
@@ -178,7 +179,7 @@ class _ControllerAlone:
         nsig = max(1, len(spec.signals))
         self.args = (np.array(addresses(spec.step, STEP_SIGNATURE)), np.array(addresses(spec.commit, COMMIT_SIGNATURE)),
                      dt, meas, ref, gravity, mass, mass_inv, packed.params, packed.state, nsig)
-        self.work_size = arm.ndof * (7 + 2 * arm.ndof + packed.params.shape[1] + packed.state.shape[1] + len(OUT) + nsig)
+        self.work_size = arm.ndof * (packed.params.shape[1] + packed.state.shape[1])
         self.nstep = len(q)
 
     def __call__(self, repeats: int) -> float:

@@ -229,7 +229,7 @@ def _padded(arrays: Sequence[np.ndarray]) -> np.ndarray:
 class PackedBatch:
     """The loop's arrays for a batch of prepared episodes, as its four records (exosim.loop.records:
     `layout`, `plugins`, `device`, `outputs`), and the mjData objects their addresses point into:
-    one per chunk (a thread's contiguous rows), role (plant or controller) and model.
+    one per chunk (contiguous rows, run by one thread at a time), role (plant or controller) and model.
 
     Attributes: nbatch, ndof, nstep (the longest episode's ticks), window (trace rows held),
     signal_names (the trace columns), nv_max, chunk_start (nchunk + 1,), prepared (per row).

@@ -163,7 +163,8 @@ def _gather(source, column, measured, observed, signals, out):
 
 
 CHUNKS_PER_THREAD = 4
-"""Episodes a batch splits into per thread (each chunk with its own mjData; exosim.packing)."""
+"""Chunks of contiguous episodes a batch splits into per thread (each with its own mjData;
+exosim.packing), taken from the thread pool as threads come free."""
 
 
 def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int | None = None,

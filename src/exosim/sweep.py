@@ -407,7 +407,7 @@ def _episode(plan: SweepPlan, spec: EpisodeSpec, ndof: int) -> Episode:
     own_keys = set(controller_keys(cspec.config_type))
     values = {k: v for k, v in {**plan.fixed, **plan.per_controller.get(cspec.name, {}), **spec.values}.items()
               if group_of(k) != "controller" or k in own_keys}
-    base = Episode(arm, paper_scenario(spec.scenario, arm.ndof), controllers.Controller(cspec, cspec.config_type()),
+    base = Episode(arm, paper_scenario(spec.scenario, arm.ndof), controllers.Controller.of(cspec),
                    f"{spec.scenario}/{cspec.name}", plan.safety)
     episode = apply_settings(base, values, str(plan.path))
     try:

@@ -267,14 +267,13 @@ SOURCES: dict[int, tuple[str, str, str]] = {}
 (exosim.controllers.load_file)."""
 
 
-
 @dataclasses.dataclass(frozen=True)
 class Controller:
     """An episode's controller: which plug-in runs (`spec`) and how it is set (`config`, an instance of
     `spec.config_type`). The paper's three share one config type; the spec alone chooses among them.
 
-    `Controller.of("hipc", kp=(400.0, 390.0))` is a named controller (exosim.controllers.resolve: a
-    built-in or FILE.py:NAME) at its default config with some fields replaced.
+    `Controller.of("hipc", kp=(400.0, 390.0))` is a controller (a name for exosim.controllers.resolve:
+    a built-in or FILE.py:NAME, or a spec) at its default config with some fields replaced.
     """
 
     spec: ControllerSpec
@@ -288,9 +287,9 @@ class Controller:
                               f"{self.spec.config_type.__name__}, got {type(self.config).__name__}")
 
     @classmethod
-    def of(cls, name: str, **fields) -> "Controller":
+    def of(cls, name: "str | ControllerSpec", **fields) -> "Controller":
         from exosim.controllers import resolve
-        spec = resolve(name)
+        spec = name if isinstance(name, ControllerSpec) else resolve(name)
         return cls(spec, spec.config_type()).replace(**fields)
 
     @property

@@ -173,7 +173,7 @@ class ExoBatch:
             spec = controllers.BUILTIN["hipc"]  # the agent's D, K in place of HAIPC's RLS
         self.port = None if config.action == TORQUE else spec.action_port(config.action)
         template = apply_settings(Episode(self.arm, paper_scenario(config.scenario, ndof),
-                                          controllers.Controller(spec, spec.config_type()),
+                                          controllers.Controller.of(spec),
                                           safety=SafetyConfig(mode=config.safety)),
                                   dict(config.settings), "environment settings")
         template.scenario.validate(ndof, self.arm.joint_names, self.arm.joint_ranges)

@@ -1,7 +1,7 @@
 """Stage `account`, its recording half: one tick of an episode into its trace window.
 
 A batch made with record=True holds a window of ticks per episode (all of it for figures, or a
-window streamed to a recording: exosim.simulate.Batch.stream); the loop writes row row of it.
+window streamed to a recording: exosim.simulate.Batch.stream); the loop writes one row of it per tick, `row`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from exosim.loop.columns import TRACE
 @numba.njit(cache=True, nogil=True, inline="always")
 def record_tick(row, e, w):
     """The platform's signals, the controller's own (at their trace columns, e.signals) and every
-    joint's angle (the state at the tick's start) into row row. e: EpisodeRows; w: Tick."""
+    joint's angle (the state at the tick's start) into trace row `row`. e: EpisodeRows; w: Tick."""
     tr, out = e.traces, w.out
     for j in range(w.q.shape[0]):
         tr[row, j, TRACE.q], tr[row, j, TRACE.qd] = w.q[j], w.qd[j]
@@ -35,6 +35,6 @@ def record_tick(row, e, w):
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def record_cuff(row, e, c, reading):
-    """Cuff c's force and torque (metrics.cuff_reading) into row row of the cuff traces."""
+    """Cuff c's force and torque (metrics.cuff_reading) into trace row `row` of the cuff traces."""
     for x in range(6):
         e.cuff_traces[row, c, x] = reading[x]
