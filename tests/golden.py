@@ -5,9 +5,19 @@
 a recording streams (window by window, every signal) of episodes that exercise every stage of the
 loop (the paper's three controllers, a user's controller file, sensing and actuation faults, a
 protective stop, a divergence, a coupled person with impairments, a 3-DOF arm), and exosim.env
-rollouts in each action mode with restarts. tests/golden/digests.json holds the digests of the
-commit the refactoring started from; `python tests/golden.py --write` records new ones (only when
-a change of behaviour is intended and said in its commit).
+rollouts in each action mode with restarts.
+
+Bit for bit holds on one machine with one set of libraries, not across them: MuJoCo, numpy and
+libm choose code paths by CPU, so the same tree writes other last bits on another kind of
+processor (tests/golden/digests.json, recorded on the development machine of 2026-12-15, differs in
+every digest on the AMD EPYC of 2026-12-20 for the same commit). So the reference is a commit, run
+on this machine: `reference_digests` runs the golden jobs of the last commit that changed
+tests/golden/digests.json (in a git worktree, that commit's own tests/golden.py and src/) and
+caches the result in .golden-cache/ under the commit and this machine's key (`platform_key`;
+tests/golden/platform holds the key of the machine that recorded digests.json).
+A change of behaviour is declared by re-recording digests.json in its commit (`python
+tests/golden.py --write`, only when intended and said in the commit message): the commits after
+it are compared with it.
 """
 
 from __future__ import annotations
@@ -17,13 +27,19 @@ import dataclasses
 import hashlib
 import io
 import json
+import os
 import pathlib
+import platform
+import shutil
+import subprocess
 import sys
 
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 DIGESTS = pathlib.Path(__file__).with_name("golden") / "digests.json"
+PLATFORM = DIGESTS.with_name("platform")
+CACHE = ROOT / ".golden-cache"
 
 SWEEP = """
 name = "golden"
@@ -165,6 +181,53 @@ def digests(tmp: pathlib.Path) -> dict:
     return out
 
 
+def platform_key() -> str:
+    """What decides the last bits of the outputs besides the tree: the processor (model and
+    instruction-set flags), Python and the numeric libraries' versions (a short hash)."""
+    from importlib import metadata
+    cpu = ""
+    with contextlib.suppress(OSError):
+        info = pathlib.Path("/proc/cpuinfo").read_text().splitlines()
+        cpu = "|".join(sorted({ln.split(":", 1)[1].strip() for ln in info
+                                if ln.startswith(("model name", "flags"))}))
+    versions = [f"{p}={metadata.version(p)}" for p in ("mujoco", "numpy", "numba", "llvmlite", "scipy")]
+    text = "\n".join([platform.machine(), platform.python_version(), cpu or platform.processor(), *versions])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _git(*args) -> str:
+    return subprocess.run(["git", "-C", str(ROOT), *args], check=True, capture_output=True, text=True).stdout.strip()
+
+
+def reference_commit() -> str:
+    """The last commit that changed tests/golden/digests.json: the behaviour this tree must equal."""
+    return _git("log", "-1", "--format=%H", "--", str(DIGESTS.relative_to(ROOT)))
+
+
+def reference_digests(commit: str, tmp: pathlib.Path) -> dict:
+    """The golden digests of `commit` on this machine: its own tests/golden.py over its own src/, in
+    a git worktree (cached in .golden-cache/). Compiling that commit's loop takes minutes once."""
+    cached = CACHE / f"{commit[:12]}-{platform_key()}.json"
+    if cached.is_file():
+        return json.loads(cached.read_text())
+    tree = pathlib.Path(tmp) / "reference"
+    _git("worktree", "add", "--detach", str(tree), commit)
+    try:
+        env = dict(os.environ, PYTHONPATH=str(tree / "src"))
+        run = subprocess.run([sys.executable, str(tree / "tests" / "golden.py"), "--write"], cwd=tree, env=env,
+                             capture_output=True, text=True)
+        if run.returncode != 0:
+            tail = (run.stderr.strip().splitlines() or ["no output"])[-1]
+            raise RuntimeError(f"the golden jobs of the reference commit {commit[:12]} failed: {tail}")
+        result = json.loads((tree / "tests" / "golden" / "digests.json").read_text())
+    finally:
+        _git("worktree", "remove", "--force", str(tree))
+        shutil.rmtree(tree, ignore_errors=True)
+    CACHE.mkdir(exist_ok=True)
+    cached.write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
+    return result
+
+
 if __name__ == "__main__":
     import tempfile
     with tempfile.TemporaryDirectory() as tmp:
@@ -172,4 +235,5 @@ if __name__ == "__main__":
     if "--write" in sys.argv:
         DIGESTS.parent.mkdir(exist_ok=True)
         DIGESTS.write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
+        PLATFORM.write_text(platform_key() + "\n")
     print(json.dumps(result, indent=1, sort_keys=True))

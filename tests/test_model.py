@@ -100,3 +100,28 @@ def test_terms_on_the_plants_data_equal_a_posed_second_data(arm, rng):
 def test_torque_limits_and_ranges_from_model(arm):
     np.testing.assert_array_equal(arm.torque_limits, [[-60, 60], [-40, 40]])
     np.testing.assert_allclose(np.degrees(arm.joint_ranges), [[-90, 150], [-20, 145]])
+
+
+def test_collision_stage_off_only_where_nothing_can_collide(arm, tmp_path):
+    """The paper's geoms are visual: the contact stage is disabled at load, and the motion is the
+    same bit for bit as with it (it could find nothing); a model whose geoms can collide keeps it."""
+    from exosim.arm import can_collide, load_arm
+    contact = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    assert not can_collide(arm.model) and arm.model.opt.disableflags & contact
+    with_stage = mujoco.MjModel.from_xml_path(str(arm.path))
+    assert not with_stage.opt.disableflags & contact
+    runs = []
+    for m in (arm.model, with_stage):
+        d = mujoco.MjData(m)
+        qpos = []
+        for k in range(500):
+            d.ctrl[:] = (8.0 * np.sin(0.01 * k), -3.0)
+            mujoco.mj_step(m, d)
+            qpos.append(d.qpos.copy())
+        runs.append(np.array(qpos))
+    assert np.abs(runs[0][-1] - runs[0][0]).max() > 0.1  # it moved
+    assert np.array_equal(runs[0], runs[1])
+    text = arm.path.read_text().replace('<geom contype="0" conaffinity="0"', '<geom contype="1" conaffinity="1"')
+    (tmp_path / "colliding.xml").write_text(text.replace('file="common/', f'file="{arm.path.parent}/common/'))
+    colliding = load_arm(tmp_path / "colliding.xml")
+    assert can_collide(colliding.model) and not colliding.model.opt.disableflags & contact

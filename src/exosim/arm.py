@@ -325,6 +325,16 @@ def _links_of_rotors(model: mujoco.MjModel, motors: dict[int, int]) -> tuple[dic
     return links, rotors
 
 
+def can_collide(model: mujoco.MjModel) -> bool:
+    """Whether MuJoCo's collision stage could find a contact in this model: an explicit <pair>, a
+    flex, or a geom with a contype beside one with a conaffinity (two geoms collide only if one's
+    contype shares a bit with the other's conaffinity). The paper's models and the coupled ones have
+    visual geoms only (contype = conaffinity = 0); for them `arm_from_model` disables the stage,
+    which changes no result and saves 11-14 % of MuJoCo's instructions a step (docs/fidelity.md)."""
+    return bool(model.npair or model.nflex
+                or (np.any(model.geom_contype != 0) and np.any(model.geom_conaffinity != 0)))
+
+
 def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notify=None) -> Arm:
     """Validate a compiled MjModel and build an `Arm`. See `load_arm`."""
     notify = notify or (lambda msg: print(msg, file=sys.stderr))
@@ -339,6 +349,8 @@ def arm_from_model(model: mujoco.MjModel, path=pathlib.Path("<model>"), *, notif
         model.opt.timestep = CONTROL_TIMESTEP_S
     # Divergence is detected and reported by the loop, never silently reset (docs/fidelity.md).
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    if not can_collide(model):  # nothing for the collision stage to find: skip it (docs/fidelity.md)
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
 
     for what, values in [("body masses", model.body_mass), ("body inertias", model.body_inertia),
                          ("body positions", model.body_pos), ("body orientations", model.body_quat),
