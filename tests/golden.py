@@ -211,6 +211,7 @@ def reference_digests(commit: str, tmp: pathlib.Path) -> dict:
     if cached.is_file():
         return json.loads(cached.read_text())
     tree = pathlib.Path(tmp) / "reference"
+    _git("worktree", "prune")  # a worktree left by a killed run would otherwise stay registered
     _git("worktree", "add", "--detach", str(tree), commit)
     try:
         env = dict(os.environ, PYTHONPATH=str(tree / "src"))

@@ -27,4 +27,3 @@ def test_outputs_equal_the_reference_commits(tmp_path):
     assert sorted(got) == sorted(expected)
     changed = sorted(name for name in expected if got[name] != expected[name])
     assert not changed, f"outputs changed against {commit[:12]}: {changed}"
-
