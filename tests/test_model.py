@@ -83,7 +83,7 @@ def test_terms_on_the_plants_data_equal_a_posed_second_data(arm, rng):
     plant, posed = mujoco.MjData(m), mujoco.MjData(m)
     mujoco.mj_forward(m, posed)
     j = arm.joints
-    work = lambda: (np.empty(m.nv * m.nv), np.empty(2 * m.nv), np.empty(2 * m.nv))  # noqa: E731
+    work = lambda: (np.empty(2 * m.nv), np.empty(2 * m.nv))  # noqa: E731
     for q in rng.uniform(-2, 2, (20, 2)):
         plant.qpos[:], plant.qvel[:] = q, rng.normal(size=2)
         mujoco.mj_step1(m, plant)
@@ -95,6 +95,32 @@ def test_terms_on_the_plants_data_equal_a_posed_second_data(arm, rng):
                        m.opt.gravity.copy(), q.copy(), True, terms.ALL_TERMS, *work(), *out_b)
         for a, b in zip(out_a, out_b):
             np.testing.assert_array_equal(a, b)
+
+
+def test_mass_read_from_mujocos_sparse_rows_equals_mj_fullM(arm, rng, tmp_path):
+    """exosim.terms reads M out of MuJoCo's compressed lower triangle (d.M): the entries mj_fullM
+    copies, bit for bit, on the paper's arm and on a coupled model (exoskeleton and human arm on
+    separate branches: entries off the sparsity pattern are 0)."""
+    from exosim import terms
+    from exosim.anthropometry import write_coupled_model
+    from exosim.arm import load_arm
+    write_coupled_model(tmp_path / "coupled.xml", 1.741, 73.0)
+    for model_arm in (arm, load_arm(tmp_path / "coupled.xml")):
+        m, d = model_arm.model, mujoco.MjData(model_arm.model)
+        j, ndof = model_arm.joints, model_arm.ndof
+        for _ in range(5):
+            d.qpos[:] = rng.uniform(-1, 1, m.nq)
+            mujoco.mj_step1(m, d)
+            full = np.zeros((m.nv, m.nv))
+            mujoco.mj_fullM(m, d, full)
+            out = (np.empty(ndof), np.empty((ndof, ndof)), np.empty((ndof, ndof)))
+            terms.terms_at(m._address, d._address, m.nv, terms.addresses(m, d), j.joint, j.body, j.qpos, j.dof,
+                           m.opt.gravity.copy(), d.qpos[j.qpos].copy(), False, terms.ALL_TERMS,
+                           np.empty(ndof * m.nv), np.empty(ndof * m.nv), *out)
+            np.testing.assert_array_equal(out[1], full[np.ix_(j.dof, j.dof)])
+        if model_arm is not arm:  # the human's dofs are on their own branch
+            human = [dof for dof in range(m.nv) if dof not in set(j.dof)]
+            assert human and np.all(full[np.ix_(j.dof, human)] == 0.0)
 
 
 def test_torque_limits_and_ranges_from_model(arm):

@@ -313,7 +313,7 @@ Probe = ControllerSpec("terms_probe", C, pack, step, commit, signals=("m_jj", "m
 
 def test_a_controller_gets_only_the_model_terms_it_needs(arm, tmp_path):
     """Packed.needs: M and M^-1 are computed for a controller that names them, and read as NaN
-    where it does not (exosim.terms skips mj_fullM / mj_solveM); both equal Arm.terms."""
+    where it does not (exosim.terms skips reading M / mj_solveM); both equal Arm.terms."""
     (tmp_path / "probe.py").write_text(TERMS_PROBE)
     probe = Controller.of(f"{tmp_path / 'probe.py'}:Probe")
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=0.01)

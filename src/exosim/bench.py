@@ -47,7 +47,13 @@ decide the figure:
   env_over_closed = the environment's time per env-tick at N over the plain closed loop's on the
                     same episodes (zero actions on HAIPC: the cost of stepping at 100 Hz)
 
-Compilation is excluded: a warm-up run precedes the timed ones.
+Compilation is excluded: a warm-up run precedes the timed ones. The batch figures (a), (b), (b'),
+(b''), (f) and (g)-(m) are measured together in each round: every batch is packed (its setup: (p)
+for (b); the environments' reset and the plain loop's packing count in env_over_closed, as they
+did whole), then all of them run the same SLICES slices of ticks, taking turns within each slice
+in an order that rotates. On a shared machine whose speed drifts by tens of percent within
+seconds, a ratio of two runs made seconds apart measures the drift; two runs a fraction of a
+second apart, many times over, measure the code.
 """
 
 from __future__ import annotations
@@ -72,10 +78,27 @@ from exosim.scenarios import paper_scenario
 from exosim.simulate import Batch, Episode, simulate
 
 
+SLICES = 10
+"""The pieces each round's batch figures are cut into (`_interleaved`)."""
+
+
 def _time(fn) -> float:
     t0 = time.perf_counter()
     fn()
     return time.perf_counter() - t0
+
+
+def _alternating(f, g, n: int) -> tuple[float, float]:
+    """Mean seconds of f and of g over n runs each, taking turns, the order alternating."""
+    tf = tg = 0.0
+    for r in range(n):
+        if r % 2:
+            tf += _time(f)
+            tg += _time(g)
+        else:
+            tg += _time(g)
+            tf += _time(f)
+    return tf / n, tg / n
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,7 +129,8 @@ _HoldSpec = ControllerSpec("bench_hold", _HoldConfig, _hold_pack, _hold_step, _h
 
 
 class _OpenLoop:
-    """`mujoco.rollout` of a batch from the model's rest state with given controls (nbatch, nstep, nu)."""
+    """`mujoco.rollout` of a batch from the model's rest state with given controls (nbatch, nstep,
+    nu), run slice by slice (`run(k0, k1)` continues from where the last slice ended)."""
 
     def __init__(self, arm: Arm, control: np.ndarray, nthread: int):
         m = self.model = arm.model
@@ -115,14 +139,100 @@ class _OpenLoop:
         spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         state0 = np.zeros(mujoco.mj_stateSize(m, spec))
         mujoco.mj_getState(m, d, state0, spec)
-        n, nstep = control.shape[:2]
+        n = len(control)
         self.control, self.initial = control, np.tile(state0, (n, 1))
-        self.state, self.sensordata = np.empty((n, nstep, state0.size)), np.empty((n, nstep, m.nsensordata))
         self.datas = [mujoco.MjData(m) for _ in range(nthread)]
+        self.pool, self.current, self._slices = None, self.initial, {}
 
-    def __call__(self, pool) -> None:
-        pool.rollout([self.model] * len(self.initial), self.datas, self.initial, self.control, state=self.state,
-                     sensordata=self.sensordata)
+    def setup(self, pool) -> float:
+        """Back at the rest state, before a round; the seconds it took (nothing to pack)."""
+        self.pool, self.current = pool, self.initial
+        return 0.0
+
+    def slice_of(self, k0: int, k1: int):
+        """The contiguous controls and output buffers of the ticks [k0, k1) (made once, untimed)."""
+        found = self._slices.get((k0, k1))
+        if found is None:
+            n, m = len(self.initial), k1 - k0
+            found = self._slices[k0, k1] = (np.ascontiguousarray(self.control[:, k0:k1]),
+                                            np.empty((n, m, self.initial.shape[1])),
+                                            np.empty((n, m, self.model.nsensordata)))
+        return found
+
+    def run(self, k0: int, k1: int) -> None:
+        control, state, sensordata = self.slice_of(k0, k1)
+        self.pool.rollout([self.model] * len(self.initial), self.datas, self.current, control, state=state,
+                          sensordata=sensordata)
+        self.current = state[:, -1].copy()
+
+    def close(self) -> None:
+        self.pool = None
+
+
+class _ClosedLoop:
+    """A batch of episodes through the closed loop (no traces), slice by slice; its packing is the
+    setup of each round."""
+
+    def __init__(self, episodes, nthread: int):
+        self.episodes, self.nthread, self.batch = episodes, nthread, None
+
+    def setup(self, pool) -> float:
+        t0 = time.perf_counter()
+        self.batch = Batch(self.episodes, record=False, nthread=self.nthread)
+        return time.perf_counter() - t0
+
+    def run(self, k0: int, k1: int) -> None:
+        self.batch.advance(k1)
+
+    def close(self) -> None:
+        self.batch.close()
+
+
+class _Environments:
+    """exosim.env's N environments stepped at 100 Hz with zero actions; their reset is the setup."""
+
+    def __init__(self, core):
+        self.core = core
+
+    def setup(self, pool) -> float:
+        t0 = time.perf_counter()
+        self.core.reset(list(range(self.core.n)))
+        self.zero = np.zeros((self.core.n, self.core.naction))
+        return time.perf_counter() - t0
+
+    def run(self, k0: int, k1: int) -> None:
+        per = self.core.ticks
+        for _ in range(k1 // per - k0 // per):
+            self.core.step(self.zero)
+
+    def close(self) -> None:
+        pass
+
+
+def _slices(ticks: int, per: int) -> list[tuple[int, int]]:
+    """[0, ticks) in SLICES pieces whose bounds are multiples of an agent step (`per` ticks)."""
+    size = max(per, ticks // SLICES // per * per)
+    bounds = list(range(0, ticks, size)) + [ticks]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
+def _interleaved(runners: dict, slices, pool) -> dict:
+    """One round: every runner set up (its setup seconds under `name + "_setup"`), then run slice
+    by slice, the runners taking turns within each slice, the order rotating from slice to slice,
+    so that a slow moment of the machine falls on all of them alike. Seconds per runner."""
+    out = {f"{name}_setup": r.setup(pool) for name, r in runners.items()}
+    names = list(runners)
+    totals = dict.fromkeys(names, 0.0)
+    for s, (k0, k1) in enumerate(slices):
+        for r in (runners[n] for n in names if isinstance(runners[n], _OpenLoop)):
+            r.slice_of(k0, k1)  # buffers made before the slice's timings
+        for name in names[s % len(names):] + names[:s % len(names)]:
+            t0 = time.perf_counter()
+            runners[name].run(k0, k1)
+            totals[name] += time.perf_counter() - t0
+    for r in runners.values():
+        r.close()
+    return {**out, **totals}
 
 
 def _holding(arm: Arm, torque: np.ndarray, n: int, nstep: int) -> np.ndarray:
@@ -190,15 +300,6 @@ class _ControllerAlone:
         return (time.perf_counter() - t0) / (repeats * self.nstep)
 
 
-def _closed_loop(episodes, nthread: int) -> tuple[float, float]:
-    """(packing, advancing) seconds of one batch through the closed loop, no traces."""
-    t0 = time.perf_counter()
-    with Batch(episodes, record=False, nthread=nthread) as batch:
-        t1 = time.perf_counter()
-        batch.advance(batch.nstep)
-        return t1 - t0, time.perf_counter() - t1
-
-
 def _replayed(arm: Arm, episodes, nthread: int) -> np.ndarray:
     """The closed loop's own motor torques of `episodes` as rollout controls (n, nstep, nu)."""
     tau = simulate(episodes, record=True, nthread=nthread).traces["tau"]
@@ -207,8 +308,9 @@ def _replayed(arm: Arm, episodes, nthread: int) -> np.ndarray:
     return control
 
 
-def _env_rounds(batch_size: int, ticks: int, nthread: int):
-    """Callables timing exosim.env (one environment; N) and the plain loop on the same episodes."""
+def _env_runs(batch_size: int, ticks: int, nthread: int):
+    """(e) and (e'): callables timing one environment and the same blocks of the loop alone; (f):
+    runners of N environments and of the plain loop on the same episodes; a closer; agent steps."""
     from exosim.env.core import EnvConfig, ExoBatch
     cfg = EnvConfig(scenario="isotonic", controller="haipc", action="torque",
                     settings={"scenario.duration_s": ticks * 1e-3})
@@ -216,13 +318,13 @@ def _env_rounds(batch_size: int, ticks: int, nthread: int):
     episodes = [many.episode(s) for s in range(batch_size)]
     nsteps, per = ticks // cfg.ticks_per_action, cfg.ticks_per_action
 
-    def env_run(core, n):
-        core.reset(list(range(n)))
-        zero = np.zeros((n, core.naction))
+    def env_one():
+        one.reset([0])
+        zero = np.zeros((1, one.naction))
         for _ in range(nsteps):
-            core.step(zero)
+            one.step(zero)
 
-    def loop_run():  # the same blocks of ticks through the loop alone
+    def loop_one():  # the same blocks of ticks through the loop alone
         with Batch(episodes[:1], record=False, nthread=1) as b:
             for _ in range(nsteps):
                 b.advance(b.k + per)
@@ -230,17 +332,17 @@ def _env_rounds(batch_size: int, ticks: int, nthread: int):
     def close():
         many.close()
         one.close()
-    return (lambda: env_run(one, 1), lambda: env_run(many, batch_size), loop_run,
-            lambda: simulate(episodes, record=False, nthread=nthread), close, nsteps)
+    return env_one, loop_one, _Environments(many), _ClosedLoop(episodes, nthread), close, nsteps
 
 
 def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000, repeats: int = 5,
               nthread: int | None = None) -> dict:
-    """Measure (a)-(g) in `repeats` interleaved rounds. Returns the JSON-ready dict."""
+    """Measure (a)-(m) in `repeats` rounds, interleaved slice by slice. Returns the JSON-ready dict."""
     import tempfile
 
     from exosim.anthropometry import write_coupled_model
     from exosim.arm import load_arm
+    from exosim.drive import apply_drive, load_drive
     nthread = nthread or os.cpu_count() or 1
     scenario = paper_scenario("isotonic", arm.ndof)
     haipc = Controller.of("haipc")
@@ -249,9 +351,7 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
     held = [Episode(arm, short, Controller(_HoldSpec, _HoldConfig()), f"bench/hold/{i}") for i in range(batch_size)]
     single = [Episode(arm, scenario, haipc, "bench/single")]
     rest = arm.terms(arm.model.qpos0[arm.joints.qpos][None])[0][0]
-    still = _OpenLoop(arm, _holding(arm, rest, batch_size, closed_loop_ticks), nthread)
-    replay = _OpenLoop(arm, _replayed(arm, batch, nthread), nthread)
-    env_one, env_many, loop_one, plain, env_close, nsteps = _env_rounds(batch_size, closed_loop_ticks, nthread)
+    env_one, loop_one, env_many, plain, env_close, nsteps = _env_runs(batch_size, closed_loop_ticks, nthread)
     hold = np.zeros(arm.model.nu)
     hold[arm.actuator_of_joint] = rest / arm.gear
 
@@ -265,37 +365,39 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
     write_coupled_model(f"{tmp.name}/coupled.xml", 1.741, 73.0)
     coupled = load_arm(f"{tmp.name}/coupled.xml")
     crest = load_arm(coupled.controller_model_path).terms(np.zeros((1, coupled.ndof)))[0][0]
-    coupled_open = _OpenLoop(coupled, _holding(coupled, crest, batch_size, closed_loop_ticks), nthread)
     cbatch = [Episode(coupled, short, haipc, f"bench/coupled/{i}") for i in range(batch_size)]
-    from exosim.drive import apply_drive, load_drive
     apply_drive(arm.path, load_drive("tbms6025_cpl20_160"), f"{tmp.name}/driven.xml")
     driven = load_arm(f"{tmp.name}/driven.xml")
-    driven_open = _OpenLoop(driven, _holding(driven, rest, batch_size, closed_loop_ticks), nthread)
     dbatch = [Episode(driven, short, haipc, f"bench/driven/{i}") for i in range(batch_size)]
+    runners = {
+        "a": _OpenLoop(arm, _holding(arm, rest, batch_size, closed_loop_ticks), nthread),
+        "replayed": _OpenLoop(arm, _replayed(arm, batch, nthread), nthread),
+        "b": _ClosedLoop(batch, nthread), "platform": _ClosedLoop(held, nthread),
+        "en": env_many, "pl": plain,
+        "ca": _OpenLoop(coupled, _holding(coupled, crest, batch_size, closed_loop_ticks), nthread),
+        "cb": _ClosedLoop(cbatch, nthread),
+        "da": _OpenLoop(driven, _holding(driven, rest, batch_size, closed_loop_ticks), nthread),
+        "db": _ClosedLoop(dbatch, nthread)}
     alone = _ControllerAlone(dataclasses.replace(batch[0], name="bench/controller"))
     muscle_open, mbatch, msmall = _muscle_batches(tmp.name, short, haipc, max(2 * nthread, batch_size // 16),
                                                  closed_loop_ticks, nthread, cbatch)
+    if mbatch:
+        runners.update(ma=muscle_open, mb=_ClosedLoop(mbatch, nthread), mc=_ClosedLoop(msmall, nthread))
+    slices = _slices(closed_loop_ticks, 10)
     rows = []
     with mujoco.rollout.Rollout(nthread=nthread) as pool:
-        for warm in (lambda: still(pool), lambda: coupled_open(pool), lambda: simulate(batch[:2], record=False), lambda: simulate(held[:2], record=False),
-                     lambda: simulate(cbatch[:2], record=False), lambda: simulate(dbatch[:2], record=False),
-                     lambda: driven_open(pool), loop_one, env_one, lambda: alone(1)):
-            warm()  # compile, warm up
-        if mbatch:
-            muscle_open(pool)
-            simulate(mbatch[:2], record=False)
+        _interleaved(runners, slices[:1], pool)  # compile, warm up
+        for warm in (lambda: simulate(single[:1], record=False), loop_one, env_one, lambda: alone(1)):
+            warm()
         for _ in range(repeats):
-            a, replayed = _time(lambda: still(pool)), _time(lambda: replay(pool))
-            packing, b = _closed_loop(batch, nthread)
-            platform = _closed_loop(held, nthread)[1]
+            t = _interleaved(runners, slices, pool)
             c, dd = _time(lambda: simulate(single, record=False, nthread=nthread)), _time(bare)
-            e1, l1, en, pl = _time(env_one), _time(loop_one), _time(env_many), _time(plain)
-            ca, cb = _time(lambda: coupled_open(pool)), _closed_loop(cbatch, nthread)[1]
-            da, db = _time(lambda: driven_open(pool)), _closed_loop(dbatch, nthread)[1]
-            ma, mb, mc = ((_time(lambda: muscle_open(pool)), _closed_loop(mbatch, nthread)[1],
-                           _closed_loop(msmall, nthread)[1]) if mbatch else (np.nan, np.nan, np.nan))
+            e1, l1 = _alternating(env_one, loop_one, SLICES)  # short runs: many, taking turns
             s = alone(max(1, batch_size // (4 * nthread)))
-            rows.append((a, replayed, packing, b, platform, c, dd, e1, l1, en, pl, ca, cb, da, db, ma, mb, mc, s))
+            muscle = (t["ma"], t["mb"], t["mc"]) if mbatch else (np.nan, np.nan, np.nan)
+            rows.append((t["a"], t["replayed"], t["b_setup"], t["b"], t["platform"], c, dd, e1, l1,
+                         t["en_setup"] + t["en"], t["pl_setup"] + t["pl"], t["ca"], t["cb"], t["da"], t["db"],
+                         *muscle, s))
     env_close()
     tmp.cleanup()
     return _report(arm, rows, batch_size, closed_loop_ticks, nsteps, nthread, repeats, len(mbatch))

@@ -32,8 +32,6 @@ mj_crb = types.ExternalFunction("mj_crb", _MD)
 mj_factorM = types.ExternalFunction("mj_factorM", _MD)
 # mj_solveM(m, d, x, y, n): x = M^-1 y for n vectors, with the factorization in d
 mj_solveM = types.ExternalFunction("mj_solveM", types.void(types.intp, types.intp, types.intp, types.intp, types.int32))
-# mj_fullM(m, d, dst): the dense nv x nv mass matrix
-mj_fullM = types.ExternalFunction("mj_fullM", types.void(types.intp, types.intp, types.intp))
 mj_setState = types.ExternalFunction("mj_setState", types.void(types.intp, types.intp, types.intp, types.int32))
 mj_getState = types.ExternalFunction("mj_getState", types.void(types.intp, types.intp, types.intp, types.int32))
 # the muscle stage's (exosim.muscles): MuJoCo's own muscle model

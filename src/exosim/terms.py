@@ -9,7 +9,10 @@ torque scale, Section 4.2) and M^-1 (the coupled observer). MuJoCo computes all 
             mass of the subtree of b (`subtree_com`, `body_subtreemass`): the torque that holds
             the subtree still against gravity (equal to `mj_rne` at zero velocity), plus a joint
             spring's k_j (q_j - q_spring,j) if the model has one (the controller knows its own springs)
-  mass      `mj_fullM`, the rows and columns of the controller's joints
+  mass      the rows and columns of the controller's joints of MuJoCo's mass matrix, read where
+            mj_step1 (or `mj_crb`) left it: `d.M`, its lower triangle in compressed rows (`M_rownnz`,
+            `M_rowadr`, `M_colind`); the values `mj_fullM` would copy out, without its dense nv x nv
+            copy
   mass_inv  `mj_solveM` on the unit vectors of the controller's joints: the rows and columns of
             M^-1 of the whole model there (with passive joints free; for a model whose joints are
             all motorized, the inverse of `mass`)
@@ -31,10 +34,11 @@ import mujoco
 import numba
 import numpy as np
 
-from exosim.mj import address, f64, mj_comPos, mj_crb, mj_factorM, mj_fullM, mj_kinematics, mj_solveM
+from exosim.mj import address, f64, i32_view, mj_comPos, mj_crb, mj_factorM, mj_kinematics, mj_solveM
 
-TermAddresses = collections.namedtuple("TermAddresses", "subtree_com xanchor xaxis subtreemass qpos stiffness springref")
-ADDR = TermAddresses(*range(7))
+TermAddresses = collections.namedtuple("TermAddresses", "subtree_com xanchor xaxis subtreemass qpos stiffness springref "
+                                                        "mass mass_rownnz mass_rowadr mass_colind")
+ADDR = TermAddresses(*range(len(TermAddresses._fields)))
 """Columns of the address vector `terms_at` reads: fields of one mjData and its mjModel."""
 NEED_MASS, NEED_MASS_INV = 1, 2
 ALL_TERMS = NEED_MASS | NEED_MASS_INV
@@ -55,6 +59,9 @@ def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     out[ADDR.qpos] = address(data.qpos)
     out[ADDR.stiffness] = address(model.jnt_stiffness)
     out[ADDR.springref] = address(model.qpos_spring)
+    out[ADDR.mass] = address(data.M)
+    out[ADDR.mass_rownnz], out[ADDR.mass_rowadr] = address(model.M_rownnz), address(model.M_rowadr)
+    out[ADDR.mass_colind] = address(model.M_colind)
     return out
 
 
@@ -78,8 +85,23 @@ def gravity_at(addr, joint, body, qpos, gravity_vec, gravity):
             gravity[j] += k * (qj - f64(addr[ADDR.springref] + 8 * qpos[j], 1)[0])
 
 
-@numba.njit(cache=True, nogil=True)
-def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pose, needs, full, unit, solved,
+@numba.njit(cache=True, nogil=True, inline="always")
+def mass_entry(addr, row, col):
+    """M[row, col] (dofs) of the data's mass matrix: its lower triangle in compressed rows; 0 where
+    the sparsity pattern has no entry (dofs on different branches of the tree)."""
+    if col > row:
+        row, col = col, row
+    start = i32_view(addr[ADDR.mass_rowadr] + 4 * row, (1,))[0]
+    n = i32_view(addr[ADDR.mass_rownnz] + 4 * row, (1,))[0]
+    columns = i32_view(addr[ADDR.mass_colind] + 4 * start, (n,))
+    for x in range(n):
+        if columns[x] == col:
+            return f64(addr[ADDR.mass] + 8 * (start + x), 1)[0]
+    return 0.0
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pose, needs, unit, solved,
              gravity, mass, mass_inv):
     """The model terms over the controller's joints (see the module doc).
 
@@ -92,7 +114,7 @@ def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pos
       pose: write q into the data's qpos and run the position stages first (a second mjData);
         False: the data already holds them (the plant's, after mj_step1).
       needs: which of mass (NEED_MASS) and mass_inv (NEED_MASS_INV) to compute; the other is not written.
-      full: (nv * nv,), unit, solved: (ndof * nv,) float64 workspace.
+      unit, solved: (ndof * nv,) float64 workspace.
       gravity: (ndof,) Nm; mass, mass_inv: (ndof, ndof): outputs.
     """
     ndof = joint.shape[0]
@@ -106,10 +128,9 @@ def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pos
         mj_factorM(m_ptr, d_ptr)
     gravity_at(addr, joint, body, qpos, gravity_vec, gravity)
     if needs & NEED_MASS:
-        mj_fullM(m_ptr, d_ptr, full.ctypes.data)
         for a in range(ndof):
             for c in range(ndof):
-                mass[a, c] = full[dof[a] * nv + dof[c]]
+                mass[a, c] = mass_entry(addr, dof[a], dof[c])
     if not needs & NEED_MASS_INV:
         return
     for x in range(ndof * nv):
@@ -130,7 +151,7 @@ def evaluate(arm, q: np.ndarray):
     n, ndof = q.shape
     gravity, mass, mass_inv = np.empty((n, ndof)), np.empty((n, ndof, ndof)), np.empty((n, ndof, ndof))
     j = arm.joints
-    work = (np.empty(m.nv * m.nv), np.empty(ndof * m.nv), np.empty(ndof * m.nv))
+    work = (np.empty(ndof * m.nv), np.empty(ndof * m.nv))
     for i in range(n):
         terms_at(m._address, d._address, m.nv, addresses(m, d), j.joint, j.body, j.qpos, j.dof,
                  m.opt.gravity.copy(), q[i].copy(), True, ALL_TERMS, *work, gravity[i], mass[i], mass_inv[i])
@@ -147,10 +168,10 @@ def controller_terms(e, w, own_terms, split_step, nv, controller_nv, needs):
     e: exosim.loop.records.EpisodeRows; w: Tick."""
     if own_terms:
         terms_at(e.m_ptr, e.d_ptr, nv, e.paddr, w.pj, w.pb, w.pq, w.pdof, w.g_plant, w.q_measured, False, needs,
-                 w.full, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
+                 w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
     else:
         terms_at(e.cm_ptr, e.cd_ptr, controller_nv, e.caddr, w.cj, w.cb, w.cq, w.cdof, w.g_ctrl, w.q_measured, True,
-                 needs, w.full, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
+                 needs, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
     if own_terms or not split_step:
         for j in range(w.q.shape[0]):
             w.tau_int[j] = w.tau_strap[j]

@@ -62,7 +62,7 @@ COMMIT_SIGNATURE = types.void(_V, INPUTS_TYPE, _M, _M)
 ACT_SIGNATURE = types.void(_M, _M, _M)
 OPTIONAL_TERMS = ("mass", "mass_inv")
 """The model terms a controller reads only if its `Packed.needs` names them (each costs MuJoCo
-work every tick: `mj_fullM`, `mj_solveM`); tau_G is always computed (the platform uses it)."""
+work every tick: reading M out of MuJoCo's sparse rows, `mj_solveM`); tau_G is always computed (the platform uses it)."""
 
 
 MEAS = fields("theta", "theta_dot", "tau_transmission")

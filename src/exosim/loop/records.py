@@ -62,7 +62,7 @@ EpisodeRows = collections.namedtuple("EpisodeRows", (
 
 Tick = collections.namedtuple("Tick", (
     "meas ref gravity mass mass_inv out sig q qd q_measured qh qdh qs qds tau_strap tau_int g_exo tau_human tau "
-    "applied g_plant g_ctrl full unit solved saturated breach pj pb pq pdof cj cb cq cdof inputs plugin_inputs"))
+    "applied g_plant g_ctrl unit solved saturated breach pj pb pq pdof cj cb cq cdof inputs plugin_inputs"))
 """One tick's values of the episode being run (views into one work buffer); `inputs`, the
 controller's ControllerInputs record of them (exosim.controllers.spec), `plugin_inputs` the
 reference's and person's PluginInputs (exosim.plugins)."""
@@ -72,8 +72,7 @@ reference's and person's PluginInputs (exosim.plugins)."""
 def _tick_sizes(ndof, nsig, nv_max):
     """The float arrays of a `Tick`, in order, by size."""
     return (len(MEAS) * ndof, 2 * ndof, ndof, ndof * ndof, ndof * ndof, ndof * len(OUT), ndof * nsig, ndof, ndof, ndof,
-            ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, 3, 3, nv_max * nv_max,
-            ndof * nv_max, ndof * nv_max)
+            ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, ndof, 3, 3, ndof * nv_max, ndof * nv_max)
 
 
 TICK_INTS = 10
@@ -102,8 +101,8 @@ def tick_record(floats, ints, ndof, nsig, nv_max, dt):
                 f64_view(at[12], (ndof,)), f64_view(at[13], (ndof,)), f64_view(at[14], (ndof,)),
                 f64_view(at[15], (ndof,)), f64_view(at[16], (ndof,)), f64_view(at[17], (ndof,)),
                 f64_view(at[18], (ndof,)), f64_view(at[19], (ndof,)),
-                f64_view(at[20], (3,)), f64_view(at[21], (3,)), f64_view(at[22], (nv_max * nv_max,)),
-                f64_view(at[23], (ndof * nv_max,)), f64_view(at[24], (ndof * nv_max,)),
+                f64_view(at[20], (3,)), f64_view(at[21], (3,)), f64_view(at[22], (ndof * nv_max,)),
+                f64_view(at[23], (ndof * nv_max,)),
                 i64_view(b, (ndof,)), i64_view(b + n, (ndof,)), i64_view(b + 2 * n, (ndof,)),
                 i64_view(b + 3 * n, (ndof,)), i64_view(b + 4 * n, (ndof,)), i64_view(b + 5 * n, (ndof,)),
                 i64_view(b + 6 * n, (ndof,)), i64_view(b + 7 * n, (ndof,)), i64_view(b + 8 * n, (ndof,)),
