@@ -30,13 +30,17 @@ TABLE = fields("rows")
 
 @numba.njit(SIGNATURE, cache=True, nogil=True)
 def profile_reference(k, inputs, params, table, state, out):
-    """theta_r = step + (A/2)(1 - cos(w t)), theta_r' = (A/2) w sin(w t), t = k dt."""
+    """theta_r = step + (A/2)(1 - cos(w t)), theta_r' = (A/2) w sin(w t), t = k dt (joints that
+    share a phase, as the exercises' do, share one sine and cosine)."""
+    cos_phase = sin_phase = last = math.nan
     for j in range(out.shape[0]):
         omega = params[j, PROFILE.omega]
         phase = omega * (k * inputs.dt)
+        if phase != last:
+            cos_phase, sin_phase, last = math.cos(phase), math.sin(phase), phase
         half = params[j, PROFILE.half_amplitude]
-        out[j, REF.theta] = params[j, PROFILE.step] + half * (1.0 - math.cos(phase))
-        out[j, REF.theta_dot] = half * omega * math.sin(phase)
+        out[j, REF.theta] = params[j, PROFILE.step] + half * (1.0 - cos_phase)
+        out[j, REF.theta_dot] = half * omega * sin_phase
 
 
 @numba.njit(SIGNATURE, cache=True, nogil=True)
