@@ -219,6 +219,21 @@ def _user_file(tmp_path, name, old, new):
     return f"{tmp_path / name}.py:CompliantPD"
 
 
+def test_a_plugin_that_raises_on_several_threads_is_one_error_after_every_thread_stopped(arm, tmp_path):
+    """Batch's threads (the caller and its helpers) take the chunks from one iterator: the plug-in's
+    error in any of them is raised once, as one line, after all of them have stopped; the batch
+    closes cleanly."""
+    from exosim.simulate import Batch
+    broken = Controller.of(_user_file(tmp_path, "step", "        signals[j, 0] = spring\n",
+                                      "        signals[j, 0] = spring\n        if k == 100:\n"
+                                      "            raise ValueError('step broke')\n"))
+    scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=0.5)
+    with Batch([Episode(arm, scen, broken, f"e{i}") for i in range(16)], nthread=2) as b:
+        assert b.nchunk == 8
+        with pytest.raises(ConfigError, match="a compiled plug-in raised ValueError: step broke"):
+            b.advance(b.nstep)
+
+
 def _exosim(*args, cwd=None):
     import subprocess
     import sys

@@ -164,7 +164,7 @@ def _gather(source, column, measured, observed, signals, out):
 
 CHUNKS_PER_THREAD = 4
 """Chunks of contiguous episodes a batch splits into per thread (each with its own mjData;
-exosim.packing), taken from the thread pool as threads come free."""
+exosim.packing), taken by the threads (the caller and its helpers) as they come free."""
 
 
 def simulate(episodes: Sequence[Episode], *, record: bool = True, nthread: int | None = None,
@@ -227,7 +227,7 @@ class Batch:
         # traces: the ticks [trace_k0, trace_k0 + window), all of them unless streamed (`stream`)
         window = self.nstep if trace_window is None else max(1, min(int(trace_window), self.nstep))
         self.nthread = max(1, min(nthread or os.cpu_count() or 1, self.nbatch))
-        # more chunks than threads, taken from the pool as threads come free: a thread slowed by
+        # more chunks than threads, taken by the threads as they come free: a thread slowed by
         # another process on a shared machine holds up the block's end by one small chunk, not half
         # the batch (an environment ends a block every 10 ticks)
         self.nchunk = 1 if self.nthread == 1 else min(self.nbatch, CHUNKS_PER_THREAD * self.nthread)
@@ -235,7 +235,10 @@ class Batch:
         self.window, self.signal_names, self.prepared = window, self.packed.signal_names, self.packed.prepared
         self.noise_source = FaultNoise([p.episode.faults for p in prepared], ndof)
         self._observation_plans: dict = {}
-        self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=self.nthread) if self.nthread > 1 else None
+        # the calling thread works too, beside nthread - 1 helpers: one thread fewer to wake at each
+        # block's start and none at its end (measured, 10-tick blocks of N = 1024 on 2 threads, in
+        # one process, interleaved: 0.95 [0.89, 0.99] of the time with the caller only waiting)
+        self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=self.nthread - 1) if self.nthread > 1 else None
 
     # -- the engine -----------------------------------------------------------------------------
 
@@ -261,8 +264,7 @@ class Batch:
             if self._pool is None:
                 self._run(0, k0, k_end, device)
             else:
-                for f in [self._pool.submit(self._run, c, k0, k_end, device) for c in range(self.nchunk)]:
-                    f.result()
+                self._run_chunks(k0, k_end, device)
             self.k = k_end
             if progress is not None:
                 progress(k_end)
@@ -284,6 +286,26 @@ class Batch:
             self.trace_k0 = k1
             for arr in (out.traces, out.cuff_traces, out.qpos_traces, out.muscle_traces):
                 arr.fill(np.nan)
+
+    def _run_chunks(self, k0, k1, device):
+        """The block's chunks, taken one at a time from one iterator by this thread and the
+        helpers as each comes free; returns when all have run (the first error raised, then)."""
+        chunks = iter(range(self.nchunk))  # next() on it is atomic: the GIL guards it
+
+        def work():
+            for c in chunks:
+                self._run(c, k0, k1, device)
+        helpers = [self._pool.submit(work) for _ in range(self.nthread - 1)]
+        error = None
+        try:
+            work()
+        except BaseException as exc:  # the helpers finish what is left first: nothing runs on after
+            error = exc
+        for f in helpers:
+            exc = f.exception()
+            error = error or exc
+        if error is not None:
+            raise error
 
     def _run(self, c, k0, k1, device):
         pk = self.packed
