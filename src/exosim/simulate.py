@@ -144,6 +144,15 @@ def _sum_over_joints(acc, out):
 
 
 @numba.njit(cache=True, nogil=True)
+def _flags(status, diverged, stopped):
+    """Batch.flags from the STATUS rows (one compiled call: numpy's two comparisons cost an agent
+    step of one environment about 5 us)."""
+    for i in range(status.shape[0]):
+        diverged[i] = status[i, STATUS.diverged] != 0
+        stopped[i] = status[i, STATUS.stop_step] >= 0
+
+
+@numba.njit(cache=True, nogil=True)
 def _gather(source, column, measured, observed, signals, out):
     """Batch.observation's copy: out[i, q * ndof + j] from the source and column of name q."""
     ndof = measured.shape[1]
@@ -330,8 +339,9 @@ class Batch:
 
     def flags(self) -> tuple[np.ndarray, np.ndarray]:
         """(diverged, stopped): (nbatch,) bool each."""
-        status = self.packed.outputs.status
-        return status[:, STATUS.diverged] != 0, status[:, STATUS.stop_step] >= 0
+        diverged, stopped = np.empty(self.nbatch, dtype=np.bool_), np.empty(self.nbatch, dtype=np.bool_)
+        _flags(self.packed.outputs.status, diverged, stopped)
+        return diverged, stopped
 
     def observation(self, names: Sequence[str], out: np.ndarray) -> None:
         """The last tick's values of `names` into out[:, :len(names) * ndof] (name by name, joint by

@@ -232,6 +232,7 @@ class ExoBatch:
         self._any_done = bool(self.done.any())
         self._start_tick = getattr(self, "_start_tick", np.zeros(self.n, dtype=np.int64))
         self._start_tick[rows] = start
+        self._sums = self.batch.metric_sums()  # the restarted rows' sums start again
         bounds = self.batch.action_bounds()  # (N, ndof, ncolumns, 2): each episode's own
         self._bounds = getattr(self, "_bounds", bounds)
         self._bounds[rows] = bounds[rows]
@@ -255,13 +256,14 @@ class ExoBatch:
             actions = np.clip(actions, -1.0, 1.0)
         self._apply(actions)
         b = self.batch
-        before = b.metric_sums()  # (N, len(ACC)): summed over joints
+        before = self._sums  # (N, len(ACC)): summed over joints, as the last step or reset left them
         b.advance(b.k + self.ticks)
         diverged, stopped = b.flags()
         elapsed = b.k - self._start_tick
         reward, terms, phase = np.empty(self.n), np.empty((4, self.n)), np.empty(self.n)
         ends = np.empty((3, self.n), dtype=np.bool_)
-        _outcome(before, b.metric_sums(), self.ndof, self._weights, diverged, stopped, elapsed, self.nstep,
+        self._sums = b.metric_sums()
+        _outcome(before, self._sums, self.ndof, self._weights, diverged, stopped, elapsed, self.nstep,
                  reward, terms, phase, ends)
         terminated, truncated, self.done = ends
         self._any_done = bool(self.done.any())
