@@ -245,8 +245,8 @@ class Batch:
         self.noise_source = FaultNoise([p.episode.faults for p in prepared], ndof)
         self._observation_plans: dict = {}
         # the calling thread works too, beside nthread - 1 helpers: one thread fewer to wake at each
-        # block's start and none at its end (measured, 10-tick blocks of N = 1024 on 2 threads, in
-        # one process, interleaved: 0.95 [0.89, 0.99] of the time with the caller only waiting)
+        # block's start and none at its end (experiments/caller_thread.py: with 10-tick blocks of
+        # N = 1024 on 2 threads, 0.95-0.995 of the time with the caller only waiting, four runs)
         self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=self.nthread - 1) if self.nthread > 1 else None
 
     # -- the engine -----------------------------------------------------------------------------
