@@ -705,8 +705,6 @@ def cmd_sweep(args) -> int:
 def cmd_bench(args) -> int:
     from exosim.arm import PAPER_MODEL, load_arm
     from exosim.bench import format_bench, run_bench
-
-
     for name in ("batch_size", "ticks", "repeats"):
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')} must be at least 1")
