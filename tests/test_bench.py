@@ -17,6 +17,9 @@ class _Recorder:
         self.log.append(("setup", self.name))
         return 0.5
 
+    def prepare(self, k0, k1):
+        self.log.append(("prepare", self.name))
+
     def run(self, k0, k1):
         self.log.append((self.name, k0, k1))
 

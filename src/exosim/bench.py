@@ -149,7 +149,7 @@ class _OpenLoop:
         self.pool, self.current = pool, self.initial
         return 0.0
 
-    def slice_of(self, k0: int, k1: int):
+    def prepare(self, k0: int, k1: int):
         """The contiguous controls and output buffers of the ticks [k0, k1) (made once, untimed)."""
         found = self._slices.get((k0, k1))
         if found is None:
@@ -160,7 +160,7 @@ class _OpenLoop:
         return found
 
     def run(self, k0: int, k1: int) -> None:
-        control, state, sensordata = self.slice_of(k0, k1)
+        control, state, sensordata = self.prepare(k0, k1)
         self.pool.rollout([self.model] * len(self.initial), self.datas, self.current, control, state=state,
                           sensordata=sensordata)
         self.current = state[:, -1].copy()
@@ -181,6 +181,9 @@ class _ClosedLoop:
         self.batch = Batch(self.episodes, record=False, nthread=self.nthread)
         return time.perf_counter() - t0
 
+    def prepare(self, k0: int, k1: int) -> None:
+        """Nothing to make before a slice."""
+
     def run(self, k0: int, k1: int) -> None:
         self.batch.advance(k1)
 
@@ -200,6 +203,9 @@ class _Environments:
         self.zero = np.zeros((self.core.n, self.core.naction))
         return time.perf_counter() - t0
 
+    def prepare(self, k0: int, k1: int) -> None:
+        """Nothing to make before a slice."""
+
     def run(self, k0: int, k1: int) -> None:
         per = self.core.ticks
         for _ in range(k1 // per - k0 // per):
@@ -218,14 +224,15 @@ def _slices(ticks: int, per: int) -> list[tuple[int, int]]:
 
 def _interleaved(runners: dict, slices, pool) -> dict:
     """One round: every runner set up (its setup seconds under `name + "_setup"`), then run slice
-    by slice, the runners taking turns within each slice, the order rotating from slice to slice,
-    so that a slow moment of the machine falls on all of them alike. Seconds per runner."""
+    by slice (each prepared for the slice before any is timed), the runners taking turns within
+    each slice, the order rotating from slice to slice, so that a slow moment of the machine falls
+    on all of them alike. Seconds per runner."""
     out = {f"{name}_setup": r.setup(pool) for name, r in runners.items()}
     names = list(runners)
     totals = dict.fromkeys(names, 0.0)
     for s, (k0, k1) in enumerate(slices):
-        for r in (runners[n] for n in names if isinstance(runners[n], _OpenLoop)):
-            r.slice_of(k0, k1)  # buffers made before the slice's timings
+        for r in runners.values():
+            r.prepare(k0, k1)
         for name in names[s % len(names):] + names[:s % len(names)]:
             t0 = time.perf_counter()
             runners[name].run(k0, k1)
@@ -383,7 +390,7 @@ def run_bench(arm: Arm, *, batch_size: int = 1024, closed_loop_ticks: int = 2000
                                                  closed_loop_ticks, nthread, cbatch)
     if mbatch:
         runners.update(ma=muscle_open, mb=_ClosedLoop(mbatch, nthread), mc=_ClosedLoop(msmall, nthread))
-    slices = _slices(closed_loop_ticks, 10)
+    slices = _slices(closed_loop_ticks, env_many.core.ticks)  # bounds on the environments' agent steps
     rows = []
     with mujoco.rollout.Rollout(nthread=nthread) as pool:
         _interleaved(runners, slices[:1], pool)  # compile, warm up
