@@ -52,6 +52,30 @@ def test_human_torque_csv_reaches_the_joints(arm, tmp_path):
     assert abs(r.traces["tau_hat"][0][600, 0] - r.traces["tau_human"][0][600, 0]) < 0.3  # the ESO sees it
 
 
+def test_a_restarted_episode_reads_its_own_tables_not_those_of_the_episode_it_replaces(arm, tmp_path):
+    """Batch.restart with a reference and a human torque from other files: the same sums and
+    traces as that episode run alone (the tables were once pooled only when the batch was made)."""
+    from exosim.simulate import Batch
+
+    def episode(scale, name):
+        t = np.arange(0, 1.0001, 0.01)
+        ref = _csv(tmp_path / f"ref{name}.csv", ["time_s", "shoulder", "elbow"], [(x, scale * x, scale * x / 2) for x in t])
+        tau = _csv(tmp_path / f"tau{name}.csv", ["time_s", "shoulder", "elbow"], [(x, scale, -scale) for x in t])
+        scen = dataclasses.replace(paper_scenario("isotonic"), reference_csv=ref, human_torque_csv=tau, human_torque=())
+        return Episode(arm, scen, Controller.of("haipc"), name, MONITOR)
+    first, second = episode(0.2, "a"), episode(0.6, "b")
+    with Batch([second], record=True, nthread=1) as b:
+        b.advance(1000)
+        alone, alone_traces = b.metric_sums().copy(), b.packed.outputs.traces[0].copy()
+    with Batch([first], record=True, nthread=1) as b:
+        b.advance(1000)
+        b.restart([0], [second])
+        b.advance(2000)
+        assert np.array_equal(b.metric_sums(), alone)
+        column = b.signal_names.index("tau_human")
+        np.testing.assert_array_equal(b.packed.outputs.traces[0, :, :, column], alone_traces[:, :, column])  # its own ticks
+
+
 @pytest.mark.parametrize("text, needle", [
     ("shoulder,elbow\n0,1\n", "no 'time_s' column"),
     ("time_s,shoulder\n0,1\n1,1\n", "no column for joint 'elbow'"),

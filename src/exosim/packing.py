@@ -28,7 +28,7 @@ from exosim.muscles.stage import MUSCLE_FLOAT, MUSCLE_INT, MUSCLE_SIGNALS, MUSCL
 from exosim.loop.records import DeviceData, Layout, Outputs, PluginData
 from exosim.metrics import ACC
 from exosim.mj import STATE_SPEC
-from exosim.plugins import addresses, pool_tables
+from exosim.plugins import TablePool, addresses
 
 MAX_TRACE_BYTES = 4 * 2**30
 """Traces held in memory (figures, `simulate(record=True)`): a batch that would need more is refused.
@@ -243,9 +243,9 @@ class PackedBatch:
         self.chunk_start = np.linspace(0, nbatch, nchunk + 1).round().astype(np.int64)
         self._datas: list[dict] = [{} for _ in range(nchunk)]
         self._keep_alive: list = []
-        rtables, rt_index = pool_tables([p.rtable for p in prepared], (ndof, 2))
-        htables, ht_index = pool_tables([p.htable for p in prepared], (ndof, 1))
-        self._table_index = (rt_index, ht_index)
+        self._tables = (TablePool((ndof, 2)), TablePool((ndof, 1)))  # the references', the persons'
+        for p in prepared:
+            self._tables[0].index(p.rtable), self._tables[1].index(p.htable)
         names = list(PLATFORM_SIGNALS)  # then a drive's, then every controller's own, by name
         if any(p.episode.arm.drive is not None for p in prepared):
             names += list(DRIVE_SIGNALS)
@@ -282,9 +282,9 @@ class PackedBatch:
                                                               for p in prepared)), 2), -1.0))
         self.plugins = PluginData(
             cparams=_padded([p.packed.params for p in prepared]), cstate=_padded([p.packed.state for p in prepared]),
-            rparams=_padded([p.rparams for p in prepared]), rtables=rtables,
+            rparams=_padded([p.rparams for p in prepared]), rtables=self._tables[0].array,
             rstate=_padded([p.rstate for p in prepared]),
-            hparams=_padded([p.hparams for p in prepared]), htables=htables,
+            hparams=_padded([p.hparams for p in prepared]), htables=self._tables[1].array,
             hstate=_padded([p.hstate for p in prepared]),
             action=np.zeros((nbatch, ndof, max([1] + [len(p.port.columns) for p in prepared if p.port]))),
             torque_action=np.zeros((nbatch, ndof)))
@@ -340,6 +340,9 @@ class PackedBatch:
                             dev.muscle_hist, out.acc, out.cuff_sum, out.observed, out.observed_signals, out.status,
                             out.muscle_sum):
                     arr[rest] = arr[i0]
+        rtables, htables = self._tables[0].array, self._tables[1].array  # a restart may have added tables
+        if rtables is not self.plugins.rtables or htables is not self.plugins.htables:
+            self.plugins = self.plugins._replace(rtables=rtables, htables=htables)
 
     def _write_models(self, i: int, p: Prepared, start: int) -> None:
         """The plant's and the controller's models and data, the plug-ins' addresses, the sizes."""
@@ -363,8 +366,7 @@ class PackedBatch:
         lay.plugin[i] = [*addresses(p.spec.step, STEP_SIGNATURE), *addresses(p.spec.commit, COMMIT_SIGNATURE),
                          *addresses(p.reference, references.SIGNATURE), *addresses(p.human, humans.SIGNATURE),
                          *addresses(act, ACT_SIGNATURE)]
-        rt_index, ht_index = self._table_index
-        lay.episode_int[i] = [rt_index[i], ht_index[i], p.nstep, p.own_terms, arm.split_step, p.safety[3],
+        lay.episode_int[i] = [self._tables[0].index(p.rtable), self._tables[1].index(p.htable), p.nstep, p.own_terms, arm.split_step, p.safety[3],
                               f.sensor_delay_ticks, f.actuator_delay_ticks,
                               -1 if f.nan_control_at_s is None else round(f.nan_control_at_s / dt),
                               -1 if f.nan_state_at_s is None else round(f.nan_state_at_s / dt),

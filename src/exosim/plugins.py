@@ -16,7 +16,7 @@ with `inputs` a `PluginInputs` record read by name (an input added to it changes
 the control period `dt`, s, the person's true joint state `q`, `qd` (ndof,) (the person feels the
 real arm) and this tick's reference `ref` (ndof, 2) (written by the reference plug-in first).
 `out` is the plug-in's output: the reference's [theta_r, theta_r'] (ndof, 2), the person's torque
-(ndof,). Tables are pooled per batch, one copy per distinct table. A controller is a plug-in of the
+(ndof,). Tables are pooled per batch, one copy per distinct table (`TablePool`). A controller is a plug-in of the
 same shape with a commit and ports (exosim.controllers.spec).
 """
 
@@ -89,27 +89,36 @@ def as_function(signature):
     return make
 
 
-def pool_tables(tables, shape_tail) -> tuple[np.ndarray, np.ndarray]:
-    """Distinct tables (by identity) stacked and padded to the longest, and each episode's index
-    into them (-1: none). `shape_tail`: the shape of one row."""
-    distinct: list = []
-    index = np.full(len(tables), -1, dtype=np.int64)
-    for i, t in enumerate(tables):
-        if t is None:
-            continue
-        for n, d in enumerate(distinct):
-            if d is t:
-                index[i] = n
-                break
-        else:
-            index[i] = len(distinct)
-            distinct.append(t)
-    rows = max([len(t) for t in distinct], default=1)
-    pool = np.zeros((max(1, len(distinct)), rows) + tuple(shape_tail))
-    for n, t in enumerate(distinct):
-        pool[n, :len(t)] = t
-        pool[n, len(t):] = t[-1]
-    return pool, index
+class TablePool:
+    """The batch's distinct tables of one plug-in kind (`shape_tail`: the shape of one row), stacked
+    and padded to the longest with its last row (`array`, what the loop reads), and each
+    episode's index into them. Tables are shared by identity or equal contents, so an
+    environment's restarts with the same exercise add nothing; a restart with a new table adds it
+    (before, a restarted episode silently read the table of the episode it replaced)."""
+
+    def __init__(self, shape_tail):
+        self.shape_tail = tuple(shape_tail)
+        self._distinct: list[np.ndarray] = []
+        self.array = self._stacked()
+
+    def index(self, table: np.ndarray | None) -> int:
+        """The pool's row of `table` (added if new); -1 for none."""
+        if table is None:
+            return -1
+        for n, d in enumerate(self._distinct):
+            if d is table or (d.shape == table.shape and np.array_equal(d, table)):
+                return n
+        self._distinct.append(table)
+        self.array = self._stacked()
+        return len(self._distinct) - 1
+
+    def _stacked(self) -> np.ndarray:
+        rows = max([len(t) for t in self._distinct], default=1)
+        pool = np.zeros((max(1, len(self._distinct)), rows) + self.shape_tail)
+        for n, t in enumerate(self._distinct):
+            pool[n, :len(t)] = t
+            pool[n, len(t):] = t[-1]
+        return pool
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
