@@ -4,6 +4,7 @@ models with more joints than motors, RK4, the controller's own model."""
 import copy
 import dataclasses
 import pathlib
+import re
 
 import mujoco
 import numpy as np
@@ -11,6 +12,8 @@ import pytest
 
 from exosim.arm import PAPER_MODEL, arm_from_model, load_arm
 from exosim.controllers import Controller, resolve
+from exosim.errors import ConfigError
+from exosim.faults import FaultConfig
 from exosim.humans import HumanConfig
 from exosim.safety import SafetyConfig
 from exosim.scenarios import TorqueWindow, paper_scenario
@@ -134,3 +137,29 @@ def test_a_controller_model_missing_a_joint_is_refused(tmp_path):
     with pytest.raises(ModelError, match="has no joint 'elbow'"):
         simulate([Episode(load_arm(PAPER_MODEL), _scen(duration=0.1), Controller.of("haipc"), "x",
                           controller_model=load_arm(tmp_path / "other.xml"))])
+
+
+@pytest.mark.parametrize("change, rows, needle", [
+    (dict(faults=FaultConfig(sensor_delay_ticks=30)), [0], "sensor delay (ticks) is 30, more than the 0"),
+    (dict(faults=FaultConfig(actuator_delay_ticks=5)), [1], "actuator delay (ticks) is 5, more than the 0"),
+    ({}, [0, 1], "2 rows for 1 episodes"),
+    ({}, [2], "distinct rows of the batch (0 to 1)"),
+    ({}, [-1], "distinct rows of the batch (0 to 1)"),
+    ({}, [0.5], "rows must be integers"),
+])
+def test_a_restart_that_does_not_fit_the_batch_is_refused_before_anything_is_written(arm, change, rows, needle):
+    """A restarted episode needing more than the batch was sized for (a longer delay line wrote past
+    its ring and corrupted the heap) or rows that are not the batch's: one ConfigError naming it,
+    and the batch runs on exactly as if nothing had been asked."""
+    from exosim.simulate import Batch
+    scenario = dataclasses.replace(paper_scenario("isotonic"), duration_s=0.4)
+    episode = Episode(arm, scenario, Controller.of("haipc"), "e")
+    with Batch([episode, episode], nthread=1) as untouched:
+        untouched.advance(400)
+        expected = untouched.metric_sums().copy()
+    with Batch([episode, episode], nthread=1) as b:
+        b.advance(200)
+        with pytest.raises(ConfigError, match=re.escape(needle)):
+            b.restart(rows, [dataclasses.replace(episode, **change)])
+        b.advance(400)
+        np.testing.assert_array_equal(b.metric_sums(), expected)

@@ -90,9 +90,11 @@ def test_terms_on_the_plants_data_equal_a_posed_second_data(arm, rng):
         out_a = (np.empty(2), np.empty((2, 2)), np.empty((2, 2)))
         out_b = (np.empty(2), np.empty((2, 2)), np.empty((2, 2)))
         terms.terms_at(m._address, plant._address, m.nv, terms.addresses(m, plant), j.joint, j.body, j.qpos, j.dof,
-                       m.opt.gravity.copy(), q.copy(), False, terms.ALL_TERMS, *work(), *out_a)
+                       m.opt.gravity.copy(), q.copy(), False, terms.ALL_TERMS,
+                       terms.positions(terms.addresses(m, plant), j.dof), *work(), *out_a)
         terms.terms_at(m._address, posed._address, m.nv, terms.addresses(m, posed), j.joint, j.body, j.qpos, j.dof,
-                       m.opt.gravity.copy(), q.copy(), True, terms.ALL_TERMS, *work(), *out_b)
+                       m.opt.gravity.copy(), q.copy(), True, terms.ALL_TERMS,
+                       terms.positions(terms.addresses(m, posed), j.dof), *work(), *out_b)
         for a, b in zip(out_a, out_b):
             np.testing.assert_array_equal(a, b)
 
@@ -114,9 +116,10 @@ def test_mass_read_from_mujocos_sparse_rows_equals_mj_fullM(arm, rng, tmp_path):
             full = np.zeros((m.nv, m.nv))
             mujoco.mj_fullM(m, d, full)
             out = (np.empty(ndof), np.empty((ndof, ndof)), np.empty((ndof, ndof)))
-            terms.terms_at(m._address, d._address, m.nv, terms.addresses(m, d), j.joint, j.body, j.qpos, j.dof,
+            addr = terms.addresses(m, d)
+            terms.terms_at(m._address, d._address, m.nv, addr, j.joint, j.body, j.qpos, j.dof,
                            m.opt.gravity.copy(), d.qpos[j.qpos].copy(), False, terms.ALL_TERMS,
-                           np.empty(ndof * m.nv), np.empty(ndof * m.nv), *out)
+                           terms.positions(addr, j.dof), np.empty(ndof * m.nv), np.empty(ndof * m.nv), *out)
             np.testing.assert_array_equal(out[1], full[np.ix_(j.dof, j.dof)])
         if model_arm is not arm:  # the human's dofs are on their own branch
             human = [dof for dof in range(m.nv) if dof not in set(j.dof)]

@@ -236,7 +236,7 @@ class PackedBatch:
     """
 
     def __init__(self, prepared: Sequence[Prepared], dt: float, record: bool, nchunk: int, window: int):
-        self.prepared, self.dt, self.window = list(prepared), dt, window
+        self.prepared, self.dt, self.window, self.record = list(prepared), dt, window, record
         nbatch = self.nbatch = len(prepared)
         ndof = self.ndof = prepared[0].episode.arm.ndof
         self.nstep = max(p.nstep for p in prepared)
@@ -316,6 +316,44 @@ class PackedBatch:
             mujoco.mj_forward(arm.model, d)
             self._keep_alive.append((arm, d))
         return datas[role, id(arm)]
+
+    def refusal(self, p: Prepared) -> str | None:
+        """Why episode `p` cannot take a row of this batch (a restart: the arrays were sized for the
+        episodes the batch was made with), or None: every size it needs fits."""
+        arm, carm, f, dev, pl, lay = p.episode.arm, p.controller_arm, p.episode.faults, self.device, self.plugins, self.layout
+        if arm.ndof != self.ndof:
+            return f"its arm has {arm.ndof} motorized joints, the batch's {self.ndof}"
+        sizes = [("sensor delay (ticks)", f.sensor_delay_ticks, dev.sensor_hist.shape[1] - 1),
+                 ("actuator delay (ticks)", f.actuator_delay_ticks, dev.act_hist.shape[1] - 1),
+                 ("MuJoCo state size", len(p.state), dev.state.shape[1]),
+                 ("dof count", max(arm.model.nv, carm.model.nv), self.nv_max),
+                 ("controller parameter columns", p.packed.params.shape[1], pl.cparams.shape[2]),
+                 ("controller state columns", p.packed.state.shape[1], pl.cstate.shape[2]),
+                 ("reference parameter columns", p.rparams.shape[1], pl.rparams.shape[2]),
+                 ("reference state columns", p.rstate.shape[1], pl.rstate.shape[2]),
+                 ("person's parameter columns", p.hparams.shape[1], pl.hparams.shape[2]),
+                 ("person's state columns", p.hstate.shape[1], pl.hstate.shape[2]),
+                 ("controller signals", len(p.spec.signals), lay.signal_column.shape[1]),
+                 ("action columns", len(p.port.columns) if p.port is not None else 0, pl.action.shape[2]),
+                 ("cuff count", min(len(arm.cuffs), MAX_CUFFS), lay.cuff_sensor.shape[1]),
+                 ("coupled dofs a joint", arm.human_coupling.shape[1] if arm.human_coupling is not None else 1,
+                  lay.human_coupling.shape[2]),
+                 ("muscle count", len(p.muscles.names) if p.muscles is not None else 0, lay.muscle_int.shape[1]),
+                 ("muscle reflex delay (ticks)", p.muscles.reflex_delay if p.muscles is not None else 0,
+                  dev.muscle_hist.shape[1] - 1)]
+        if self.record:
+            sizes.append(("joint positions (nq)", arm.model.nq, self.outputs.qpos_traces.shape[2]))
+        for what, needed, held in sizes:
+            if needed > held:
+                return f"its {what} is {needed}, more than the {held} the batch was made for"
+        unknown = [x for x in p.spec.signals if x not in self.signal_names]
+        if arm.drive is not None and DRIVE_SIGNALS[0] not in self.signal_names:
+            unknown.append("the drive's")
+        if p.muscles is not None and MUSCLE_SIGNALS[0] not in self.signal_names:
+            unknown.append("the muscles'")
+        if unknown:
+            return f"the batch has no trace columns for its signals {', '.join(unknown)}"
+        return None
 
     def write_rows(self, rows, prepared: Sequence[Prepared], start: int) -> None:
         """Write episode rows `rows` of every array for `prepared`, each starting at batch tick
@@ -432,9 +470,6 @@ class PackedBatch:
         pl = self.plugins
         for arr, value in ((pl.cparams, p.packed.params), (pl.cstate, p.packed.state), (pl.rparams, p.rparams),
                            (pl.rstate, p.rstate), (pl.hparams, p.hparams), (pl.hstate, p.hstate)):
-            if value.shape[1] > arr.shape[2]:
-                raise ConfigError("an episode restarted in a batch must pack into the batch's arrays "
-                                  "(same controller and exercise kinds)")
             arr[i] = 0.0
             arr[i, :, :value.shape[1]] = value
         pl.action[i] = 0.0

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import operator
 import os
 from typing import Callable, Sequence
 
@@ -254,12 +255,28 @@ class Batch:
     def restart(self, rows: Sequence[int], episodes: Sequence[Episode], start: int | None = None) -> None:
         """Start `episodes` afresh in `rows` at batch tick `start` (default: the current one; their
         own time starts at 0 there, and they wait until then). They must be of the kinds the batch
-        was made with (same controller and exercise kinds)."""
+        was made for: each size an episode needs (delays, plug-in columns, signals, dofs, ...) at
+        most the largest of those it was made with; ConfigError naming the row and the size
+        otherwise, before anything is written."""
         start = self.k if start is None else int(start)
         if start < self.k:
             raise ConfigError(f"cannot restart episodes in the past (tick {start} < {self.k})")
+        try:
+            rows = [operator.index(i) for i in rows]
+        except TypeError:
+            raise ConfigError(f"restart rows must be integers, got {list(rows)}") from None
+        if len(rows) != len(episodes):
+            raise ConfigError(f"restart got {len(rows)} rows for {len(episodes)} episodes")
+        outside = [i for i in rows if not 0 <= i < self.nbatch]
+        if outside or len(set(rows)) != len(rows):
+            raise ConfigError(f"restart rows must be distinct rows of the batch (0 to {self.nbatch - 1}), got {rows}")
         prepared = prepare(episodes, self.dt)
-        self.packed.write_rows([int(i) for i in rows], prepared, start)
+        for i, p in zip(rows, prepared):
+            why = self.packed.refusal(p)
+            if why is not None:
+                raise ConfigError(f"cannot restart row {i} with episode '{p.episode.name}': {why} "
+                                  "(make the batch with such an episode from the start)")
+        self.packed.write_rows(rows, prepared, start)
         self._observation_plans.clear()  # a restarted row may run another controller
         for i, p in zip(rows, prepared):
             self.noise_source.reseed(int(i), p.episode.faults)

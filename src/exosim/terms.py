@@ -11,8 +11,8 @@ torque scale, Section 4.2) and M^-1 (the coupled observer). MuJoCo computes all 
             spring's k_j (q_j - q_spring,j) if the model has one (the controller knows its own springs)
   mass      the rows and columns of the controller's joints of MuJoCo's mass matrix, read where
             mj_step1 (or `mj_crb`) left it: `d.M`, its lower triangle in compressed rows (`M_rownnz`,
-            `M_rowadr`, `M_colind`); the values `mj_fullM` would copy out, without its dense nv x nv
-            copy
+            `M_rowadr`, `M_colind`; the entries' positions found once per episode block,
+            `mass_positions`); the values `mj_fullM` would copy out, without its dense nv x nv copy
   mass_inv  `mj_solveM` on the unit vectors of the controller's joints: the rows and columns of
             M^-1 of the whole model there (with passive joints free; for a model whose joints are
             all motorized, the inverse of `mass`)
@@ -86,22 +86,26 @@ def gravity_at(addr, joint, body, qpos, gravity_vec, gravity):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def mass_entry(addr, row, col):
-    """M[row, col] (dofs) of the data's mass matrix: its lower triangle in compressed rows; 0 where
-    the sparsity pattern has no entry (dofs on different branches of the tree)."""
-    if col > row:
-        row, col = col, row
-    start = i32_view(addr[ADDR.mass_rowadr] + 4 * row, (1,))[0]
-    n = i32_view(addr[ADDR.mass_rownnz] + 4 * row, (1,))[0]
-    columns = i32_view(addr[ADDR.mass_colind] + 4 * start, (n,))
-    for x in range(n):
-        if columns[x] == col:
-            return f64(addr[ADDR.mass] + 8 * (start + x), 1)[0]
-    return 0.0
+def mass_positions(addr, dof, out):
+    """Where each M[dof[a], dof[c]] sits in the data's `d.M` (its lower triangle in compressed
+    rows) into out (ndof, ndof) int64; -1 where the sparsity pattern has no entry (dofs on
+    different branches of the tree: M is 0 there). The pattern is the model's, so the loop finds
+    the positions once per episode block and `terms_at` reads M through them at every tick."""
+    for a in range(dof.shape[0]):
+        for c in range(dof.shape[0]):
+            row, col = max(dof[a], dof[c]), min(dof[a], dof[c])
+            start = i32_view(addr[ADDR.mass_rowadr] + 4 * row, (1,))[0]
+            n = i32_view(addr[ADDR.mass_rownnz] + 4 * row, (1,))[0]
+            columns = i32_view(addr[ADDR.mass_colind] + 4 * start, (n,))
+            out[a, c] = -1
+            for x in range(n):
+                if columns[x] == col:
+                    out[a, c] = start + x
+                    break
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pose, needs, unit, solved,
+def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pose, needs, mass_at, unit, solved,
              gravity, mass, mass_inv):
     """The model terms over the controller's joints (see the module doc).
 
@@ -114,6 +118,7 @@ def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pos
       pose: write q into the data's qpos and run the position stages first (a second mjData);
         False: the data already holds them (the plant's, after mj_step1).
       needs: which of mass (NEED_MASS) and mass_inv (NEED_MASS_INV) to compute; the other is not written.
+      mass_at: (ndof, ndof) int64 the entries' positions in d.M (`mass_positions`; read only for NEED_MASS).
       unit, solved: (ndof * nv,) float64 workspace.
       gravity: (ndof,) Nm; mass, mass_inv: (ndof, ndof): outputs.
     """
@@ -130,7 +135,8 @@ def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pos
     if needs & NEED_MASS:
         for a in range(ndof):
             for c in range(ndof):
-                mass[a, c] = mass_entry(addr, dof[a], dof[c])
+                at = mass_at[a, c]
+                mass[a, c] = f64(addr[ADDR.mass] + 8 * at, 1)[0] if at >= 0 else 0.0
     if not needs & NEED_MASS_INV:
         return
     for x in range(ndof * nv):
@@ -143,6 +149,18 @@ def terms_at(m_ptr, d_ptr, nv, addr, joint, body, qpos, dof, gravity_vec, q, pos
             mass_inv[a, c] = solved[a * nv + dof[c]]
 
 
+@numba.njit(cache=True)
+def _positions(addr, dof, out):
+    mass_positions(addr, dof, out)
+
+
+def positions(addr: np.ndarray, dof: np.ndarray) -> np.ndarray:
+    """`mass_positions` from Python: (ndof, ndof) int64 for an address vector and the joints' dofs."""
+    out = np.empty((len(dof), len(dof)), dtype=np.int64)
+    _positions(addr, np.ascontiguousarray(dof, dtype=np.int64), out)
+    return out
+
+
 def evaluate(arm, q: np.ndarray):
     """`terms_at` from Python for a batch of poses: see `Arm.terms`."""
     m = arm.model
@@ -152,9 +170,11 @@ def evaluate(arm, q: np.ndarray):
     gravity, mass, mass_inv = np.empty((n, ndof)), np.empty((n, ndof, ndof)), np.empty((n, ndof, ndof))
     j = arm.joints
     work = (np.empty(ndof * m.nv), np.empty(ndof * m.nv))
+    addr = addresses(m, d)
+    mass_at = positions(addr, j.dof)
     for i in range(n):
-        terms_at(m._address, d._address, m.nv, addresses(m, d), j.joint, j.body, j.qpos, j.dof,
-                 m.opt.gravity.copy(), q[i].copy(), True, ALL_TERMS, *work, gravity[i], mass[i], mass_inv[i])
+        terms_at(m._address, d._address, m.nv, addr, j.joint, j.body, j.qpos, j.dof,
+                 m.opt.gravity.copy(), q[i].copy(), True, ALL_TERMS, mass_at, *work, gravity[i], mass[i], mass_inv[i])
     return gravity, mass, mass_inv
 
 
@@ -168,10 +188,10 @@ def controller_terms(e, w, own_terms, split_step, nv, controller_nv, needs):
     e: exosim.loop.records.EpisodeRows; w: Tick."""
     if own_terms:
         terms_at(e.m_ptr, e.d_ptr, nv, e.paddr, w.pj, w.pb, w.pq, w.pdof, w.g_plant, w.q_measured, False, needs,
-                 w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
+                 w.mass_at, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
     else:
         terms_at(e.cm_ptr, e.cd_ptr, controller_nv, e.caddr, w.cj, w.cb, w.cq, w.cdof, w.g_ctrl, w.q_measured, True,
-                 needs, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
+                 needs, w.mass_at, w.unit, w.solved, w.gravity, w.mass, w.mass_inv)
     if own_terms or not split_step:
         for j in range(w.q.shape[0]):
             w.tau_int[j] = w.tau_strap[j]

@@ -62,7 +62,7 @@ EpisodeRows = collections.namedtuple("EpisodeRows", (
 
 Tick = collections.namedtuple("Tick", (
     "meas ref gravity mass mass_inv out sig q qd q_measured qh qdh qs qds tau_strap tau_int g_exo tau_human tau "
-    "applied g_plant g_ctrl unit solved saturated breach pj pb pq pdof cj cb cq cdof inputs plugin_inputs"))
+    "applied g_plant g_ctrl unit solved saturated breach pj pb pq pdof cj cb cq cdof mass_at inputs plugin_inputs"))
 """One tick's values of the episode being run (views into one work buffer); `inputs`, the
 controller's ControllerInputs record of them (exosim.controllers.spec), `plugin_inputs` the
 reference's and person's PluginInputs (exosim.plugins)."""
@@ -76,13 +76,14 @@ def _tick_sizes(ndof, nsig, nv_max):
 
 
 TICK_INTS = 10
-"""Int arrays of a `Tick` (saturated, breach and the joints' indices), ndof each."""
+"""Int arrays of a `Tick` of ndof each (saturated, breach and the joints' indices); then `mass_at`
+(ndof, ndof): where the terms read M (exosim.terms.mass_positions)."""
 
 
 @numba.njit(cache=True, nogil=True)
 def tick_buffers(ndof, nsig, nv_max):
     """The work buffers (floats, ints) a `Tick` record views: keep both alive while it is used."""
-    return np.zeros(sum(_tick_sizes(ndof, nsig, nv_max))), np.zeros(TICK_INTS * ndof, dtype=np.int64)
+    return np.zeros(sum(_tick_sizes(ndof, nsig, nv_max))), np.zeros(TICK_INTS * ndof + ndof * ndof, dtype=np.int64)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -106,7 +107,7 @@ def tick_record(floats, ints, ndof, nsig, nv_max, dt):
                 i64_view(b, (ndof,)), i64_view(b + n, (ndof,)), i64_view(b + 2 * n, (ndof,)),
                 i64_view(b + 3 * n, (ndof,)), i64_view(b + 4 * n, (ndof,)), i64_view(b + 5 * n, (ndof,)),
                 i64_view(b + 6 * n, (ndof,)), i64_view(b + 7 * n, (ndof,)), i64_view(b + 8 * n, (ndof,)),
-                i64_view(b + 9 * n, (ndof,)), ControllerInputs(dt, meas, ref, gravity, mass, mass_inv),
+                i64_view(b + 9 * n, (ndof,)), i64_view(b + 10 * n, (ndof, ndof)), ControllerInputs(dt, meas, ref, gravity, mass, mass_inv),
                 PluginInputs(dt, qh, qdh, ref))
 
 

@@ -25,7 +25,7 @@ from exosim.muscles.stage import muscle_buffers, muscle_tick
 from exosim.mj import STATE_SPEC, mj_getState, mj_setState, mj_step, mj_step1, mj_step2
 from exosim.plugins import as_function, run_plugins
 from exosim.safety import supervise
-from exosim.terms import NEED_MASS, NEED_MASS_INV, controller_terms
+from exosim.terms import NEED_MASS, NEED_MASS_INV, controller_terms, mass_positions
 
 _step = as_function(STEP_SIGNATURE)
 _commit = as_function(COMMIT_SIGNATURE)
@@ -133,6 +133,9 @@ def _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt, step, comm
         w.cj[j], w.cb[j] = e.ji[j, JOINT_INT.controller_joint], e.ji[j, JOINT_INT.controller_body]
         w.cq[j], w.cdof[j] = e.ji[j, JOINT_INT.controller_qpos], e.ji[j, JOINT_INT.controller_dof]
     _unread_terms(w, ep[EPISODE_INT.terms_needed])
+    if ep[EPISODE_INT.terms_needed] & NEED_MASS:  # the model's sparsity pattern: the same every tick
+        from_plant = ep[EPISODE_INT.own_terms] != 0
+        mass_positions(e.paddr if from_plant else e.caddr, w.pdof if from_plant else w.cdof, w.mass_at)
     mj_setState(e.m_ptr, e.d_ptr, e.state.ctypes.data, STATE_SPEC)
     for tick in range(k0, k1):
         k = tick - start  # the episode's own tick
