@@ -4,10 +4,10 @@
 
 Timing on a shared machine drifts by tens of percent; instruction counts do not. This runs the
 HAIPC closed loop (exosim.simulate.Batch, one thread, the paper's arm, isotonic) under callgrind
-for 2000 ticks and for 1, and prints per tick the difference: the whole loop (`run_chunk`, called
-from Python), MuJoCo's physics inside it (`mj_step1` + `mj_step2`) and what the loop adds (the
-stages, the plug-ins, the model terms; Python's call of it once a block is shown apart: its count
-varies from run to run by tens of instructions a tick); then the same tick by call site: each function the loop
+for 2000 ticks and for 1, and prints per tick the difference: the whole loop (`run_chunk`'s
+compiled code; not Python's call of it once a block, whose count callgrind attributes unevenly),
+MuJoCo's physics inside it (`mj_step1` + `mj_step2`) and what the loop adds (the stages, the
+plug-ins, the model terms); then the same tick by call site: each function the loop
 calls (MuJoCo's, the plug-ins', inclusive) and the loop's own instructions between one call and
 the next, in the order of its machine code (the stages are inlined into `run_chunk`, so the
 stretch between two calls is the stages between them: e.g. between `mj_step1` and the reference,
@@ -79,7 +79,7 @@ def _inclusive(path: str) -> dict[str, int]:
         if not m:
             continue
         name = m.group(2)
-        for key, pattern in (("loop", "Dispatcher_call("), ("step1", "???:mj_step1"), ("step2", "???:mj_step2")):
+        for key, pattern in (("step1", "???:mj_step1"), ("step2", "???:mj_step2")):
             if pattern in name and key not in out:
                 out[key] = int(m.group(1).replace(",", ""))
     return out
@@ -162,12 +162,12 @@ def main() -> int:
             with open(code_file) as f:
                 sites[ticks] = _by_address(out, json.load(f))
     n = args.episodes * (TICKS - 1)
-    per = {k: (counts[TICKS].get(k, 0) - counts[1].get(k, 0)) / n for k in ("loop", "step1", "step2")}
+    per = {k: (counts[TICKS].get(k, 0) - counts[1].get(k, 0)) / n for k in ("step1", "step2")}
     physics = per["step1"] + per["step2"]
     lines, native = _call_site_table(sites, n)
     print(f"instructions a tick ({args.controller}, paper's arm, isotonic, {args.episodes} episodes x {TICKS} ticks, "
           "generic x86-64 build)")
-    print(f"  the loop (run_chunk's code)   {native:9.0f}  (with Python's calls of it, once a block: {per['loop']:.0f})")
+    print(f"  the loop (run_chunk's code)   {native:9.0f}")
     print(f"  MuJoCo's mj_step1 + mj_step2  {physics:9.0f}")
     print(f"  added by the loop             {native - physics:9.0f}  ({native / physics:.3f}x the physics)")
     print("by call site, in the order of run_chunk's code (calls inclusive; the loop's own between them):")
