@@ -12,7 +12,8 @@ References and humans share one protocol (`Plugin`): `pack(...) -> (params (ndof
 
   fn(k, inputs, params, table, state, out)
 
-with `inputs` a `PluginInputs` record read by name (an input added to it changes no plug-in):
+with `inputs` a `PluginInputs` record read by name (an input added to it changes no plug-in; it
+arrives by its address, exosim.record_pointer):
 the control period `dt`, s, the person's true joint state `q`, `qd` (ndof,) (the person feels the
 real arm) and this tick's reference `ref` (ndof, 2) (written by the reference plug-in first).
 `out` is the plug-in's output: the reference's [theta_r, theta_r'] (ndof, 2), the person's torque
@@ -35,6 +36,7 @@ from numba.experimental.function_type import _get_jit_address, _get_wrapper_addr
 from numba.extending import intrinsic
 
 from exosim.controllers.spec import OUT
+from exosim.record_pointer import RecordPointer
 
 
 PluginInputs = collections.namedtuple("PluginInputs", "dt q qd ref")
@@ -46,7 +48,7 @@ INPUTS_TYPE = types.NamedTuple((types.float64, types.float64[::1], types.float64
 def signature(table_ndim: int, out_ndim: int):
     """The compiled signature fn(k, inputs, params, table, state, out) of a plug-in kind."""
     array = {1: types.float64[::1], 2: types.float64[:, ::1], 3: types.float64[:, :, ::1]}
-    return types.void(types.int64, INPUTS_TYPE, array[2], array[table_ndim], array[2], array[out_ndim])
+    return types.void(types.int64, RecordPointer(INPUTS_TYPE), array[2], array[table_ndim], array[2], array[out_ndim])
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -5,7 +5,8 @@ episode's controller, then (after the platform's safety supervisor and torque sa
 `commit` with the torque the motors were told to apply. Both are numba functions compiled for the
 exact signatures below, so the loop holds the controllers of a batch as first-class functions and
 one batch can mix them. What the platform hands a controller at a tick is one record, `inputs` (a
-`ControllerInputs`, read by name: an input added to it changes no controller's code):
+`ControllerInputs`, read by name: an input added to it changes no controller's code; it arrives
+by its address, one word, exosim.record_pointer, so its fields are read by name, never unpacked):
 
   step(k, inputs, params, state, out, signals)
     k         int, the tick (time k * inputs.dt)
@@ -49,6 +50,7 @@ from numba import types
 
 from exosim.errors import ConfigError
 from exosim.layout import fields
+from exosim.record_pointer import RecordPointer
 
 warnings.filterwarnings("ignore", category=numba.NumbaExperimentalFeatureWarning)
 
@@ -57,8 +59,8 @@ _M = types.float64[:, ::1]
 ControllerInputs = collections.namedtuple("ControllerInputs", "dt meas ref gravity mass mass_inv")
 """What the platform hands a controller at every tick (the module doc)."""
 INPUTS_TYPE = types.NamedTuple((types.float64, _M, _M, _V, _M, _M), ControllerInputs)
-STEP_SIGNATURE = types.void(types.int64, INPUTS_TYPE, _M, _M, _M, _M)
-COMMIT_SIGNATURE = types.void(_V, INPUTS_TYPE, _M, _M)
+STEP_SIGNATURE = types.void(types.int64, RecordPointer(INPUTS_TYPE), _M, _M, _M, _M)
+COMMIT_SIGNATURE = types.void(_V, RecordPointer(INPUTS_TYPE), _M, _M)
 ACT_SIGNATURE = types.void(_M, _M, _M)
 OPTIONAL_TERMS = ("mass", "mass_inv")
 """The model terms a controller reads only if its `Packed.needs` names them (each costs MuJoCo

@@ -21,6 +21,7 @@ from exosim.controllers.spec import MEAS, OUT, ControllerInputs
 from exosim.plugins import PluginInputs
 from exosim.loop.columns import ADDRESS, EPISODE_FLOAT, EPISODE_INT, JOINT_INT
 from exosim.mj import f64, f64_view, i32_view, i64_view
+from exosim.record_pointer import pointer_to
 
 Layout = collections.namedtuple("Layout", "plugin episode_int episode_float address joint_int joint_float "
                                           "cuff_sensor plant_terms controller_terms signal_column muscle_int "
@@ -65,7 +66,8 @@ Tick = collections.namedtuple("Tick", (
     "applied g_plant g_ctrl unit solved saturated breach pj pb pq pdof cj cb cq cdof mass_at inputs plugin_inputs"))
 """One tick's values of the episode being run (views into one work buffer); `inputs`, the
 controller's ControllerInputs record of them (exosim.controllers.spec), `plugin_inputs` the
-reference's and person's PluginInputs (exosim.plugins)."""
+reference's and person's PluginInputs (exosim.plugins), both by address (exosim.record_pointer:
+kept in the frame of the function that made the Tick)."""
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -107,8 +109,8 @@ def tick_record(floats, ints, ndof, nsig, nv_max, dt):
                 i64_view(b, (ndof,)), i64_view(b + n, (ndof,)), i64_view(b + 2 * n, (ndof,)),
                 i64_view(b + 3 * n, (ndof,)), i64_view(b + 4 * n, (ndof,)), i64_view(b + 5 * n, (ndof,)),
                 i64_view(b + 6 * n, (ndof,)), i64_view(b + 7 * n, (ndof,)), i64_view(b + 8 * n, (ndof,)),
-                i64_view(b + 9 * n, (ndof,)), i64_view(b + 10 * n, (ndof, ndof)), ControllerInputs(dt, meas, ref, gravity, mass, mass_inv),
-                PluginInputs(dt, qh, qdh, ref))
+                i64_view(b + 9 * n, (ndof,)), i64_view(b + 10 * n, (ndof, ndof)), pointer_to(ControllerInputs(dt, meas, ref, gravity, mass, mass_inv)),
+                pointer_to(PluginInputs(dt, qh, qdh, ref)))
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
