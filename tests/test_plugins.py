@@ -386,3 +386,34 @@ def test_an_episode_takes_a_controller_not_a_bare_config(arm):
         sw.replace(switch_dutty=0.2)
     with pytest.raises(ConfigError, match="unknown controller 'hipcs'"):
         Controller.of("hipcs")
+
+
+def test_a_record_by_address_reads_every_field_as_the_record_itself():
+    """exosim.record_pointer: a compiled plug-in handed a ControllerInputs by its address (as the
+    loop hands it) reads the same values, and writes through its arrays land in the caller's."""
+    import numba
+
+    from exosim.controllers.spec import COMMIT_SIGNATURE, ControllerInputs
+    from exosim.plugins import addresses, as_function
+    from exosim.record_pointer import pointer_to
+
+    @numba.njit(COMMIT_SIGNATURE)
+    def read(tau, inputs, params, state):
+        state[0, 0] = inputs.dt
+        state[0, 1] = inputs.meas[1, 0] + inputs.ref[1, 1] + inputs.gravity[1]
+        state[0, 2] = inputs.mass[0, 1] * inputs.mass_inv[1, 0]
+        inputs.gravity[0] = tau[0]
+
+    make = as_function(COMMIT_SIGNATURE)
+
+    @numba.njit
+    def call(c_address, jit_address, dt, meas, ref, gravity, mass, mass_inv, tau, params, state):
+        make(c_address, jit_address)(tau, pointer_to(ControllerInputs(dt, meas, ref, gravity, mass, mass_inv)),
+                                     params, state)
+
+    meas, ref, gravity = np.arange(6.0).reshape(2, 3), np.arange(4.0).reshape(2, 2) + 10, np.array([0.5, 0.25])
+    mass, mass_inv, state = np.array([[1.0, 2.0], [3.0, 4.0]]), np.array([[5.0, 6.0], [7.0, 8.0]]), np.zeros((1, 3))
+    call(*addresses(read, COMMIT_SIGNATURE), 1e-3, meas, ref, gravity, mass, mass_inv, np.array([9.0, 0.0]),
+         np.zeros((1, 1)), state)
+    np.testing.assert_array_equal(state[0], [1e-3, 3.0 + 13.0 + 0.25, 2.0 * 7.0])
+    assert gravity[0] == 9.0
