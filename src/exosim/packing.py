@@ -243,9 +243,7 @@ class PackedBatch:
         self.chunk_start = np.linspace(0, nbatch, nchunk + 1).round().astype(np.int64)
         self._datas: list[dict] = [{} for _ in range(nchunk)]
         self._keep_alive: list = []
-        self._tables = (TablePool((ndof, 2)), TablePool((ndof, 1)))  # the references', the persons'
-        for p in prepared:
-            self._tables[0].index(p.rtable), self._tables[1].index(p.htable)
+        self._tables = (TablePool((ndof, 2)), TablePool((ndof, 1)))  # references', persons': write_rows fills them
         names = list(PLATFORM_SIGNALS)  # then a drive's, then every controller's own, by name
         if any(p.episode.arm.drive is not None for p in prepared):
             names += list(DRIVE_SIGNALS)
@@ -378,7 +376,7 @@ class PackedBatch:
                             dev.muscle_hist, out.acc, out.cuff_sum, out.observed, out.observed_signals, out.status,
                             out.muscle_sum):
                     arr[rest] = arr[i0]
-        rtables, htables = self._tables[0].array, self._tables[1].array  # a restart may have added tables
+        rtables, htables = self._tables[0].array, self._tables[1].array  # the rows may have added tables
         if rtables is not self.plugins.rtables or htables is not self.plugins.htables:
             self.plugins = self.plugins._replace(rtables=rtables, htables=htables)
 
@@ -404,7 +402,8 @@ class PackedBatch:
         lay.plugin[i] = [*addresses(p.spec.step, STEP_SIGNATURE), *addresses(p.spec.commit, COMMIT_SIGNATURE),
                          *addresses(p.reference, references.SIGNATURE), *addresses(p.human, humans.SIGNATURE),
                          *addresses(act, ACT_SIGNATURE)]
-        lay.episode_int[i] = [self._tables[0].index(p.rtable), self._tables[1].index(p.htable), p.nstep, p.own_terms, arm.split_step, p.safety[3],
+        lay.episode_int[i] = [self._tables[0].index(p.rtable), self._tables[1].index(p.htable), p.nstep, p.own_terms,
+                              arm.split_step, p.safety[3],
                               f.sensor_delay_ticks, f.actuator_delay_ticks,
                               -1 if f.nan_control_at_s is None else round(f.nan_control_at_s / dt),
                               -1 if f.nan_state_at_s is None else round(f.nan_state_at_s / dt),

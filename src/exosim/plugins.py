@@ -101,7 +101,7 @@ class TablePool:
     def __init__(self, shape_tail):
         self.shape_tail = tuple(shape_tail)
         self._distinct: list[np.ndarray] = []
-        self.array = self._stacked()
+        self._array: np.ndarray | None = None
 
     def index(self, table: np.ndarray | None) -> int:
         """The pool's row of `table` (added if new); -1 for none."""
@@ -111,16 +111,19 @@ class TablePool:
             if d is table or (d.shape == table.shape and np.array_equal(d, table)):
                 return n
         self._distinct.append(table)
-        self.array = self._stacked()
+        self._array = None
         return len(self._distinct) - 1
 
-    def _stacked(self) -> np.ndarray:
-        rows = max([len(t) for t in self._distinct], default=1)
-        pool = np.zeros((max(1, len(self._distinct)), rows) + self.shape_tail)
-        for n, t in enumerate(self._distinct):
-            pool[n, :len(t)] = t
-            pool[n, len(t):] = t[-1]
-        return pool
+    @property
+    def array(self) -> np.ndarray:
+        """(max(1, ntable), longest rows) + shape_tail, stacked once after tables were added."""
+        if self._array is None:
+            rows = max([len(t) for t in self._distinct], default=1)
+            self._array = np.zeros((max(1, len(self._distinct)), rows) + self.shape_tail)
+            for n, t in enumerate(self._distinct):
+                self._array[n, :len(t)] = t
+                self._array[n, len(t):] = t[-1]
+        return self._array
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -279,7 +279,7 @@ class Batch:
         self.packed.write_rows(rows, prepared, start)
         self._observation_plans.clear()  # a restarted row may run another controller
         for i, p in zip(rows, prepared):
-            self.noise_source.reseed(int(i), p.episode.faults)
+            self.noise_source.reseed(i, p.episode.faults)
 
     def advance(self, k1: int, progress: Callable[[int], None] | None = None) -> None:
         """Run every episode from the batch's tick `k` to `k1` (blocks of BLOCK_TICKS)."""

@@ -109,7 +109,8 @@ def tick_record(floats, ints, ndof, nsig, nv_max, dt):
                 i64_view(b, (ndof,)), i64_view(b + n, (ndof,)), i64_view(b + 2 * n, (ndof,)),
                 i64_view(b + 3 * n, (ndof,)), i64_view(b + 4 * n, (ndof,)), i64_view(b + 5 * n, (ndof,)),
                 i64_view(b + 6 * n, (ndof,)), i64_view(b + 7 * n, (ndof,)), i64_view(b + 8 * n, (ndof,)),
-                i64_view(b + 9 * n, (ndof,)), i64_view(b + 10 * n, (ndof, ndof)), pointer_to(ControllerInputs(dt, meas, ref, gravity, mass, mass_inv)),
+                i64_view(b + 9 * n, (ndof,)), i64_view(b + 10 * n, (ndof, ndof)),
+                pointer_to(ControllerInputs(dt, meas, ref, gravity, mass, mass_inv)),
                 pointer_to(PluginInputs(dt, qh, qdh, ref)))
 
 
