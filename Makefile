@@ -1,4 +1,4 @@
-# exosim: `make run` sets up .venv and runs the main job; `make test` sets up and runs the tests.
+# mjexo: `make run` sets up .venv and runs the main job; `make test` sets up and runs the tests.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -13,13 +13,13 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/exosim paper --out results/paper
+	$(VENV)/bin/mjexo paper --out results/paper
 
 test: $(STAMP)
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
-	$(VENV)/bin/exosim bench
+	$(VENV)/bin/mjexo bench
 
 clean:
 	rm -rf $(VENV) results

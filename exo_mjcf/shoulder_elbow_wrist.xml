@@ -6,8 +6,8 @@
   male): hand length 0.0862 m (wrist to the third metacarpale), mass 0.61 % of a 73 kg body
   (0.445 kg), CoM at 79.0 % of its length, radius of gyration about the flexion axis 51.3 % of its
   length; plus an exoskeleton hand link of 0.10 kg as a uniform rod over the same length
-  (exosim's choice, docs/fidelity.md). Combined: m3 = 0.5453 kg, Lc3 = 0.0635 m,
-  I3 = 0.000984 kg m^2 about the CoM (src/exosim/anthropometry.py computes the same numbers).
+  (mjexo's choice, docs/fidelity.md). Combined: m3 = 0.5453 kg, Lc3 = 0.0635 m,
+  I3 = 0.000984 kg m^2 about the CoM (src/mjexo/anthropometry.py computes the same numbers).
 
   Same conventions as the 2-DOF model: angles from the horizontal, vertical x-z plane, hinge axes
   -y, visual-only geoms, auto-reset disabled.

@@ -1,5 +1,5 @@
 """Batch's threads: the calling thread running chunks beside nthread - 1 helpers, against a pool of
-nthread threads it only waits on (how exosim.simulate.Batch ran its chunks before 2026-12-21).
+nthread threads it only waits on (how mjexo.simulate.Batch ran its chunks before 2026-12-21).
 
     python experiments/caller_thread.py [--block 10] [--rounds 6] [--batch 1024]
 
@@ -19,10 +19,10 @@ import time
 
 import numpy as np
 
-import exosim.simulate as simulate
-from exosim.arm import PAPER_MODEL, load_arm
-from exosim.controllers import Controller
-from exosim.scenarios import paper_scenario
+import mjexo.simulate as simulate
+from mjexo.arm import PAPER_MODEL, load_arm
+from mjexo.controllers import Controller
+from mjexo.scenarios import paper_scenario
 
 
 def _advance_with_a_waiting_caller(batch, pool, k1: int, block: int) -> None:

@@ -1,4 +1,4 @@
-"""The figures docs/claims.md and docs/fidelity.md quote that `exosim paper` does not print itself.
+"""The figures docs/claims.md and docs/fidelity.md quote that `mjexo paper` does not print itself.
 
     python experiments/claims_figures.py [--out results/claims_figures]
 
@@ -26,12 +26,12 @@ import sys
 
 import numpy as np
 
-from exosim.arm import load_arm
-from exosim.config import apply_settings
-from exosim.humans import HumanConfig
-from exosim.paper import comparison_episodes
-from exosim.profile import load_profile
-from exosim.simulate import simulate
+from mjexo.arm import load_arm
+from mjexo.config import apply_settings
+from mjexo.humans import HumanConfig
+from mjexo.paper import comparison_episodes
+from mjexo.profile import load_profile
+from mjexo.simulate import simulate
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 LABELS = {"haipc": "HAIPC", "hipc": "HIPC", "hipcsw": "HIPC_SW"}

@@ -2,11 +2,11 @@
 
     .venv/bin/python experiments/claims_study.py [--out results/claims]
 
-Two sweeps (exosim.sweep, resumable; written into OUT and run there), the paper's arm, both
+Two sweeps (mjexo.sweep, resumable; written into OUT and run there), the paper's arm, both
 exercises, the supervisor monitoring (the paper had none):
 
   observer map   HAIPC and HIPC, paired, over observer bandwidth (the same at both joints, and
-                 exosim's default 6 w_c = 172/422 rad/s) x velocity-noise level x encoder resolution
+                 mjexo's default 6 w_c = 172/422 rad/s) x velocity-noise level x encoder resolution
                  (exact, 16 bits) x sensor delay (0, 1 tick). Per point: HAIPC's control-MAV
                  reduction against HIPC, the paper's Sections 5.2.1-5.2.2 headline (13.7-17 %).
   switching map  HIPC_SW over switching period x duty (impedance share) x admittance reset (on,
@@ -15,7 +15,7 @@ exercises, the supervisor monitoring (the paper had none):
 
 Writes observer_map.csv, switching_map.csv, one heat-map PNG per map and exercise, and summary.json
 (the numbers docs/claims.md quotes). Marked on the maps: the paper's reported value as a contour,
-exosim's defaults, and the operating point of the fitted profile (experiments/paper_fit.toml) when
+mjexo's defaults, and the operating point of the fitted profile (experiments/paper_fit.toml) when
 it exists. Velocity and encoder noise draws use one fixed seed for every point (common random
 numbers: the maps are smooth in their parameters, and the same command gives the same numbers).
 """
@@ -33,13 +33,13 @@ import tomllib
 
 import numpy as np
 
-from exosim.arm import load_arm
-from exosim.controllers import ControllerConfig
-from exosim.paper import PAPER_REDUCTIONS, PAPER_TABLES
-from exosim.sweep import load_plan, run_sweep
+from mjexo.arm import load_arm
+from mjexo.controllers import ControllerConfig
+from mjexo.paper import PAPER_REDUCTIONS, PAPER_TABLES
+from mjexo.sweep import load_plan, run_sweep
 
 HERE = pathlib.Path(__file__).resolve().parent
-BANDWIDTHS = (3.0, 6.0, 10.0, 20.0, 50.0, 100.0, None)   # rad/s at both joints; None: exosim's default
+BANDWIDTHS = (3.0, 6.0, 10.0, 20.0, 50.0, 100.0, None)   # rad/s at both joints; None: mjexo's default
 VELOCITY_NOISE = (0.0, 0.001, 0.003, 0.01, 0.03)          # rad/s (std)
 RESOLUTIONS = (0.0, 2 * math.pi / 2**16)                  # rad: exact, a 16-bit encoder
 DELAYS = (0, 1)                                           # sensor delay, ticks of 1 ms
@@ -52,7 +52,7 @@ NOISE_SEED = 1
 
 
 def default_bandwidth(arm) -> list[float]:
-    """exosim's default observer bandwidth, 6 w_c with w_c = sqrt(Kp / M_ii(q0)), rad/s."""
+    """mjexo's default observer bandwidth, 6 w_c with w_c = sqrt(Kp / M_ii(q0)), rad/s."""
     return [float(v) for v in ControllerConfig().observer_bandwidth(arm.rest_mass_matrix)]
 
 
@@ -213,7 +213,7 @@ def plot_observer(records, joints, scenario, fit, path):
             ax.set_xlabel("velocity noise σ (rad/s)", fontsize=7)
             ax.set_ylabel("observer bandwidth (rad/s)", fontsize=7)
             if res == 0 and delay == 0:
-                _mark(ax, 0, len(BANDWIDTHS) - 1, "exosim", "tab:purple")
+                _mark(ax, 0, len(BANDWIDTHS) - 1, "mjexo", "tab:purple")
             if fit and _fit_cell(fit, res, delay):
                 yi = int(np.argmin([abs(math.log(b) - math.log(fit["bw"])) for b in bws]))
                 xi = int(np.argmin([abs(n - fit["noise"]) for n in VELOCITY_NOISE]))
@@ -254,8 +254,8 @@ def plot_switching(records, joints, scenario, haipc_mav, fit, path):
                        f"{'on' if reset else 'off'}", contour=paper, cmap="viridis", fmt="{:.2g}", log=True)
             ax.set_xlabel("switching period δ (ms)", fontsize=7)
             ax.set_ylabel("duty n (impedance share)", fontsize=7)
-            if not reset and target == "desired":  # exosim's defaults
-                _mark(ax, PERIODS_MS.index(10), DUTIES.index(0.5), "exosim", "tab:purple")
+            if not reset and target == "desired":  # mjexo's defaults
+                _mark(ax, PERIODS_MS.index(10), DUTIES.index(0.5), "mjexo", "tab:purple")
             if fit and fit.get("reset", True) == reset and fit.get("target", "reference") == target:
                 xi = int(np.argmin([abs(math.log(p) - math.log(fit["period_ms"])) for p in PERIODS_MS]))
                 yi = int(np.argmin([abs(d - fit["duty"]) for d in DUTIES]))

@@ -5,7 +5,7 @@
 Prints docs/fidelity.md's "Collisions" figures: valgrind's callgrind counts the instructions inside
 `mj_step` over `mujoco.rollout` of 4 episodes x 2000 steps, for the arm held still at q = 0 (the
 gravity torque) and for the arm replaying the HAIPC closed loop's own torques (isotonic), each with
-MuJoCo's collision stage and without it (`mjDSBL_CONTACT`, which exosim.arm sets at load where
+MuJoCo's collision stage and without it (`mjDSBL_CONTACT`, which mjexo.arm sets at load where
 nothing can collide). Counts, not times: they do not depend on what else the machine runs. Needs
 valgrind. The counted child imports only mujoco and numpy (numba under valgrind would recompile
 everything: its cache is keyed on the CPU).
@@ -29,11 +29,11 @@ EPISODES, STEPS = 4, 2000
 
 def _controls(folder: pathlib.Path) -> None:
     """held.npy (still at q = 0) and replay.npy (the closed loop's torques), (EPISODES, STEPS, nu)."""
-    from exosim import bench
-    from exosim.arm import load_arm
-    from exosim.controllers import Controller
-    from exosim.scenarios import paper_scenario
-    from exosim.simulate import Episode
+    from mjexo import bench
+    from mjexo.arm import load_arm
+    from mjexo.controllers import Controller
+    from mjexo.scenarios import paper_scenario
+    from mjexo.simulate import Episode
     arm = load_arm(MODEL)
     scenario = dataclasses.replace(paper_scenario("isotonic", arm.ndof), duration_s=STEPS * 1e-3)
     episodes = [Episode(arm, scenario, Controller.of("haipc"), f"count/{i}") for i in range(EPISODES)]

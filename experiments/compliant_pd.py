@@ -1,16 +1,16 @@
 """A controller of your own, at the loop's compiled speed: compliant PD about a smoothed reference.
 
     theta_d = the exercise's reference through a critically damped 2nd-order filter (the paper's
-              admittance block, exosim.control.admittance, fed no torque: a prefilter)
+              admittance block, mjexo.control.admittance, fed no torque: a prefilter)
     tau     = tau_G(theta) + K (theta_d - theta) + D (theta_d' - theta')
 
 a joint-space impedance with gravity compensation and no admittance to the person (who pushes
-against the spring K), with the paper's ESO (exosim.control.eso) reporting the interaction torque
+against the spring K), with the paper's ESO (mjexo.control.eso) reporting the interaction torque
 it sees. It reuses two of the compiled blocks the paper's controllers are built from. Run it, beside nothing or beside the paper's three:
 
-    exosim run --scenario isotonic --controller experiments/compliant_pd.py:CompliantPD
-    exosim run --scenario isotonic --controller experiments/compliant_pd.py:CompliantPD --set stiffness=[50,30]
-    exosim paper --controller experiments/compliant_pd.py:CompliantPD --out results/with_mine
+    mjexo run --scenario isotonic --controller experiments/compliant_pd.py:CompliantPD
+    mjexo run --scenario isotonic --controller experiments/compliant_pd.py:CompliantPD --set stiffness=[50,30]
+    mjexo paper --controller experiments/compliant_pd.py:CompliantPD --out results/with_mine
 
 or in a sweep file: `controllers = ["haipc", "compliant_pd.py:CompliantPD"]` (relative to the file).
 The README's "Write your own controller" walks through this file.
@@ -22,10 +22,10 @@ import dataclasses
 
 import numpy as np
 
-from exosim.control.admittance import admittance_update, zoh_transition
-from exosim.control.eso import eso_gains, eso_update
-from exosim.controllers import MEAS, OUT, REF, ControllerSpec, Packed, compiled_commit, compiled_step, fields
-from exosim.errors import ConfigError
+from mjexo.control.admittance import admittance_update, zoh_transition
+from mjexo.control.eso import eso_gains, eso_update
+from mjexo.controllers import MEAS, OUT, REF, ControllerSpec, Packed, compiled_commit, compiled_step, fields
+from mjexo.errors import ConfigError
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,7 +11,7 @@ on a device with any loop delay all three controllers limit-cycle against their 
 rule of `controllers.hybrid.delay_tolerant` scales the whole design (Kp, Kd, Ki, Di, the observer)
 by one factor so that the margin is half the delayed loop's limit. This script applies it to an arm
 (default: the paper's) for 1 tick of sensor delay, 1 tick of actuator delay and a 16-bit encoder,
-writes the result as a profile (`exosim paper --profile experiments/device.toml` reruns the
+writes the result as a profile (`mjexo paper --profile experiments/device.toml` reruns the
 comparison there), and prints the comparison with the paper's gains and with the rule's, on that
 device.
 """
@@ -27,13 +27,13 @@ import sys
 
 import numpy as np
 
-from exosim.arm import PAPER_MODEL, load_arm
-from exosim.controllers import Controller, ControllerKind
-from exosim.config import apply_settings
-from exosim.controllers.hybrid import damping_margin, delay_limit, delay_tolerant
-from exosim.faults import FaultConfig
-from exosim.paper import comparison_episodes
-from exosim.simulate import simulate
+from mjexo.arm import PAPER_MODEL, load_arm
+from mjexo.controllers import Controller, ControllerKind
+from mjexo.config import apply_settings
+from mjexo.controllers.hybrid import damping_margin, delay_limit, delay_tolerant
+from mjexo.faults import FaultConfig
+from mjexo.paper import comparison_episodes
+from mjexo.simulate import simulate
 
 HERE = pathlib.Path(__file__).resolve().parent
 DEVICE = FaultConfig(sensor_delay_ticks=1, actuator_delay_ticks=1, encoder_resolution_rad=2 * math.pi / 2**16,
@@ -74,7 +74,7 @@ def profile_text(arm, settings: dict, faults: FaultConfig = DEVICE, margin: floa
         f"# The {delay}-tick limit of h max eig(M^-1 D) is {delay_limit(delay):.3f}; the rule holds the damping that acts",
         f"# at once to {margin:g} x that: HAIPC, HIPC Kd + Di {margin_of('haipc', ('kd', 'di')):.3f}; "
         f"HIPC_SW Kd {margin_of('hipcsw', ('kd',)):.3f}, Di {margin_of('hipcsw', ('di',)):.3f}.",
-        "# Run: exosim paper --profile experiments/device.toml",
+        "# Run: mjexo paper --profile experiments/device.toml",
         'name = "device"',
         f'description = "{delay} ms loop delay, 16-bit encoder differentiated for the speed; gains and observer scaled by the delay rule"',
         "", "[controller]                     # HAIPC and HIPC"]

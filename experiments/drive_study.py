@@ -4,7 +4,7 @@
                                                 [--figure docs/drive_study/ladder.png]
 
 Each rung adds one effect of the drive (exo_mjcf/drives/NAME.toml) to the one before, on the
-paper's arm (exosim model --drive):
+paper's arm (mjexo model --drive):
 
   ideal        the paper's torque source on a rigid link
   inertia      + the reflected rotor and gear inertia N^2 (J_m + J_g)
@@ -34,13 +34,13 @@ import tempfile
 
 import numpy as np
 
-from exosim.arm import PAPER_MODEL, load_arm
-from exosim.config import apply_settings
-from exosim.drive import Drive, apply_drive, load_drive
-from exosim.metrics import reduction_percent
-from exosim.paper import comparison_episodes
-from exosim.profile import load_profile
-from exosim.simulate import simulate
+from mjexo.arm import PAPER_MODEL, load_arm
+from mjexo.config import apply_settings
+from mjexo.drive import Drive, apply_drive, load_drive
+from mjexo.metrics import reduction_percent
+from mjexo.paper import comparison_episodes
+from mjexo.profile import load_profile
+from mjexo.simulate import simulate
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 RUNGS = ("ideal", "inertia", "friction", "compliance", "current")

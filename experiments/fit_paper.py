@@ -4,7 +4,7 @@
                                               [--generations 25] [--seed 0] [--profile FILE.toml]
 
 The paper states its gains but not what its sensing looked like nor how HIPC_SW switched. This
-fits, with exosim's tuning machinery (`exosim.tune.evolve`: SciPy's differential evolution, one
+fits, with mjexo's tuning machinery (`mjexo.tune.evolve`: SciPy's differential evolution, one
 generation = one batch), the readings it leaves open:
 
   observer_bandwidth_rad_s       per joint, 2-500 rad/s (log)
@@ -20,10 +20,10 @@ to the 36 cells (2 exercises x 3 controllers x 3 metrics x 2 joints), minimizing
 log ratio mean (ln(sim / paper))^2 (scale-free: a position MAE of 0.1 deg and a MAV of 20 Nm weigh
 alike). Every candidate is the whole comparison (6 episodes of 20 s, the supervisor monitoring, the
 noise seed fixed: common random numbers). Writes the best fit as a profile (default
-experiments/paper_fit.toml, runnable with `exosim paper --profile experiments/paper_fit.toml`),
-and OUT/residuals.csv (per cell: paper, fit, clean exosim, log ratio), OUT/residuals.png (the
+experiments/paper_fit.toml, runnable with `mjexo paper --profile experiments/paper_fit.toml`),
+and OUT/residuals.csv (per cell: paper, fit, clean mjexo, log ratio), OUT/residuals.png (the
 same as bars) and OUT/fit.json. The fit is
-a reading of the tables, never exosim's default.
+a reading of the tables, never mjexo's default.
 """
 
 from __future__ import annotations
@@ -38,14 +38,14 @@ import sys
 
 import numpy as np
 
-from exosim.arm import load_arm
-from exosim.config import apply_settings
-from exosim.controllers import ControllerKind
-from exosim.metrics import reduction_percent
-from exosim.paper import METRICS, PAPER_TABLES, comparison_episodes
-from exosim.scenarios import ScenarioName
-from exosim.simulate import Episode, simulate
-from exosim.tune import evolve
+from mjexo.arm import load_arm
+from mjexo.config import apply_settings
+from mjexo.controllers import ControllerKind
+from mjexo.metrics import reduction_percent
+from mjexo.paper import METRICS, PAPER_TABLES, comparison_episodes
+from mjexo.scenarios import ScenarioName
+from mjexo.simulate import Episode, simulate
+from mjexo.tune import evolve
 
 HERE = pathlib.Path(__file__).resolve().parent
 NOISE_SEED = 1
@@ -64,7 +64,7 @@ def _box():
 
 
 def decode(x) -> dict:
-    """A search vector as exosim keys (the profile's settings)."""
+    """A search vector as mjexo keys (the profile's settings)."""
     v = {}
     for (name, _, _, kind), xi in zip(PARAMETERS, x):
         v[name] = (math.exp(xi) if kind == "log" else int(round(xi)) if kind == "int"
@@ -117,9 +117,9 @@ def _profile_text(settings: dict, cost: float, clean_cost: float, args) -> str:
     lines = ["# The paper's unstated parameters fitted to the 36 cells of Tables 3-4 (experiments/fit_paper.py).",
              "# Written by: .venv/bin/python experiments/fit_paper.py "
              f"--population {args.population} --generations {args.generations} --seed {args.seed}",
-             f"# Cost (mean squared log ratio over the 36 cells): {cost:.4f}; exosim's clean defaults: {clean_cost:.4f}.",
-             "# A reading of the tables, never exosim's default; docs/claims.md says how plausible it is.",
-             "# Run: exosim paper --profile experiments/paper_fit.toml",
+             f"# Cost (mean squared log ratio over the 36 cells): {cost:.4f}; mjexo's clean defaults: {clean_cost:.4f}.",
+             "# A reading of the tables, never mjexo's default; docs/claims.md says how plausible it is.",
+             "# Run: mjexo paper --profile experiments/paper_fit.toml",
              'name = "paper-fit"',
              f'description = "Sensing and HIPC_SW switching fitted to Tables 3-4 (cost {cost:.4f} against {clean_cost:.4f} clean)"',
              "", "[controller]"]
@@ -130,14 +130,14 @@ def _profile_text(settings: dict, cost: float, clean_cost: float, args) -> str:
 
 
 def plot_residuals(fit: np.ndarray, clean: np.ndarray, path: pathlib.Path, cost: float, clean_cost: float) -> None:
-    """ln(sim / paper) per cell, the fit beside exosim's clean defaults (0: the paper's value)."""
+    """ln(sim / paper) per cell, the fit beside mjexo's clean defaults (0: the paper's value)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     y = np.arange(len(CELL_NAMES))
     fig, ax = plt.subplots(figsize=(8, 9))
     ax.barh(y + 0.2, np.log(np.maximum(clean, 1e-9) / PAPER_CELLS), height=0.4, color="0.7",
-            label=f"exosim, clean defaults (cost {clean_cost:.2f})")
+            label=f"mjexo, clean defaults (cost {clean_cost:.2f})")
     ax.barh(y - 0.2, np.log(np.maximum(fit, 1e-9) / PAPER_CELLS), height=0.4, color="tab:blue",
             label=f"fitted profile (cost {cost:.3f})")
     ax.axvline(0, color="k", linewidth=0.8)
@@ -147,7 +147,7 @@ def plot_residuals(fit: np.ndarray, clean: np.ndarray, path: pathlib.Path, cost:
                       .replace("_mae_nm", " MAE").replace("_mav_nm", " MAV") for n in CELL_NAMES], fontsize=6)
     ax.invert_yaxis()
     ax.set_xlabel("ln(simulated / paper)   (dotted: a factor of 2)")
-    ax.set_title("Tables 3-4, cell by cell: exosim against the paper", fontsize=9)
+    ax.set_title("Tables 3-4, cell by cell: mjexo against the paper", fontsize=9)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -168,7 +168,7 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     arm = load_arm()
     lo, hi = _box()
-    # the start: the operating point issue 13 read off the tables (6 rad/s, 0.01 rad/s, exosim's HIPC_SW)
+    # the start: the operating point issue 13 read off the tables (6 rad/s, 0.01 rad/s, mjexo's HIPC_SW)
     x0 = np.array([math.log(6.0), math.log(6.0), math.log(0.01), math.log(1e-5), 0, math.log(0.01), 0.5, 1.0, 0.0])
     evaluations = [0]
 
@@ -189,7 +189,7 @@ def main(argv=None) -> int:
     cost, clean_cost, start_cost = cost_of(fit), cost_of(clean), cost_of(start)
     with open(args.out / "residuals.csv", "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
-        w.writerow(["cell", "paper", "fit", "exosim_clean", "log_ratio_fit", "log_ratio_clean"])
+        w.writerow(["cell", "paper", "fit", "mjexo_clean", "log_ratio_fit", "log_ratio_clean"])
         for name, p, a, c in zip(CELL_NAMES, PAPER_CELLS, fit, clean):
             w.writerow([name, p, f"{a:.6g}", f"{c:.6g}", f"{math.log(max(a, 1e-9) / p):+.4f}",
                         f"{math.log(max(c, 1e-9) / p):+.4f}"])
@@ -206,7 +206,7 @@ def main(argv=None) -> int:
     plot_residuals(fit, clean, args.out / "residuals.png", cost, clean_cost)
     args.profile.write_text(_profile_text(settings, cost, clean_cost, args))
     print(json.dumps(settings))
-    print(f"cost {cost:.4f} (clean exosim {clean_cost:.4f}, start {start_cost:.4f}); "
+    print(f"cost {cost:.4f} (clean mjexo {clean_cost:.4f}, start {start_cost:.4f}); "
           f"wrote {args.profile}, {args.out / 'residuals.csv'}, {args.out / 'fit.json'}")
     for s, r in red.items():
         print(f"  {s}: HAIPC MAV reduction vs HIPC {r['hipc'][0]:+.1f}/{r['hipc'][1]:+.1f} %, "

@@ -2,7 +2,7 @@
 
     .venv/bin/python experiments/geometry_study.py [--out results/geometry] [--dof 2]
 
-Generates one arm per cohort member with `exosim model` (de Leva 1996 segments + exoskeleton links),
+Generates one arm per cohort member with `mjexo model` (de Leva 1996 segments + exoskeleton links),
 runs both exercises with HAIPC, HIPC and HIPC_SW on every arm as one sweep (default gains: the
 paper's, scaled by each joint's effective inertia), with the impedance scaled the same way
 (`impedance_scaling = "inertia"`, the default) and as the paper writes it for every joint
@@ -26,8 +26,8 @@ import sys
 
 import numpy as np
 
-from exosim.anthropometry import write_model
-from exosim.sweep import load_plan, run_sweep
+from mjexo.anthropometry import write_model
+from mjexo.sweep import load_plan, run_sweep
 
 COHORT = [  # (label, sex, stature m, body mass kg)
     ("F05", "female", 1.52, 52.0), ("F50", "female", 1.62, 66.0), ("F95", "female", 1.73, 85.0),

@@ -33,13 +33,13 @@ import time
 
 import numpy as np
 
-from exosim.anthropometry import CuffConfig, arm_links, write_coupled_model
-from exosim.arm import load_arm
-from exosim.controllers import Controller, ControllerKind
-from exosim.humans import HumanConfig
-from exosim.safety import SafetyConfig
-from exosim.scenarios import ScenarioName, paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.anthropometry import CuffConfig, arm_links, write_coupled_model
+from mjexo.arm import load_arm
+from mjexo.controllers import Controller, ControllerKind
+from mjexo.humans import HumanConfig
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import ScenarioName, paper_scenario
+from mjexo.simulate import Episode, simulate
 
 HEIGHT_M, MASS_KG = 1.741, 73.0
 CUFF = CuffConfig()

@@ -3,11 +3,11 @@ compare it with HAIPC's RLS on Case II.
 
     python experiments/learn_impedance.py [--generations 15] [--population 24] [--seed 0]
 
-The policy sets the impedance D and K per joint (exosim.env action "impedance": the agent replaces
+The policy sets the impedance D and K per joint (mjexo.env action "impedance": the agent replaces
 HAIPC's RLS) at 100 Hz from what the device measures: a = tanh(W f(obs) + b), f the observation
 scaled to order one. The strategy is the cross-entropy method (a Gaussian over the 4 x 12 policy
 parameters; each generation's population runs as ONE batch of the compiled loop through
-`exosim.env.make_vector`, the elite fifth refits the Gaussian). Same reward for everyone (the
+`mjexo.env.make_vector`, the elite fifth refits the Gaussian). Same reward for everyone (the
 environment's default weights: tracking in degrees, 0.05 per Nm of control effort and of sensed
 interaction torque, 10 per breaching joint). Writes results/learn_impedance/: table.csv,
 summary.json and learning.png (learning curve; D and K over the exercise, learned against HAIPC).
@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-import exosim.env
+import mjexo.env
 
 OUT = pathlib.Path("results/learn_impedance")
 SCALE = np.array([1.0, 1.0, 1.0, 1.0, 3.0, 3.0, 1.0, 1.0, 1.0, 1.0, 1.0], dtype=np.float32)
@@ -59,7 +59,7 @@ def rollout(vec, params: np.ndarray, seed: int, record: bool = False):
 def baseline(action: str, controller: str, a: float, seed: int):
     """A fixed controller through the same environment and reward: HAIPC (torque action 0 on the
     HAIPC stack), HIPC (impedance action at the bounds, the paper's Ki, Di), or zero impedance."""
-    env = exosim.env.make_vector(1, scenario="active-assistive", controller=controller, action=action,
+    env = mjexo.env.make_vector(1, scenario="active-assistive", controller=controller, action=action,
                                  observe=("damping", "stiffness"))  # the impedance in use, offered by the controller
     obs, _ = env.reset(seed=seed)
     total, sums, done = 0.0, {}, False
@@ -86,7 +86,7 @@ def main(argv=None) -> int:
         print("learn_impedance: --generations must be >= 1 and --population >= 5", file=sys.stderr)
         return 2
     rng = np.random.default_rng(args.seed)
-    vec = exosim.env.make_vector(args.population, scenario="active-assistive", action="impedance")
+    vec = mjexo.env.make_vector(args.population, scenario="active-assistive", action="impedance")
     mean, std = np.zeros(48), np.full(48, 0.5)
     elite = max(2, args.population // 5)
     curve = []
@@ -117,7 +117,7 @@ def main(argv=None) -> int:
         lines.append(f"{label},{total:.3f},{terms['tracking_deg']:.3f},{terms['effort_nm']:.3f},"
                      f"{terms['interaction_nm']:.3f},{terms['safety_breaches']:.3f}")
     (args.out / "table.csv").write_text("\n".join(lines) + "\n")
-    core = exosim.env.ExoBatch(1, exosim.env.EnvConfig(scenario="active-assistive", action="impedance"))
+    core = mjexo.env.ExoBatch(1, mjexo.env.EnvConfig(scenario="active-assistive", action="impedance"))
     core.reset([0])
     bounds = core.batch.action_bounds()[0]  # (ndof, 2 components, [low, high]): [0, D_max], [0, K_max]
     d_max, k_max = bounds[:, 0, 1], bounds[:, 1, 1]

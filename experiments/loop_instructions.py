@@ -3,7 +3,7 @@
     python experiments/loop_instructions.py [--controller haipc] [--episodes 4]
 
 Timing on a shared machine drifts by tens of percent; instruction counts do not. This runs the
-HAIPC closed loop (exosim.simulate.Batch, one thread, the paper's arm, isotonic) under callgrind
+HAIPC closed loop (mjexo.simulate.Batch, one thread, the paper's arm, isotonic) under callgrind
 for 2000 ticks and for 1, and prints per tick the difference: the whole loop (`run_chunk`'s
 compiled code; not Python's call of it once a block, whose count callgrind attributes unevenly),
 MuJoCo's physics inside it (`mj_step1` + `mj_step2`) and what the loop adds (the stages, the
@@ -40,12 +40,12 @@ def _child(ticks: int, controller: str, episodes: int, code_file: str) -> None:
     """The counted run; writes where run_chunk's code is and the plug-ins' entries to `code_file`."""
     import dataclasses
 
-    from exosim.arm import PAPER_MODEL, load_arm
-    from exosim.controllers import Controller
-    from exosim.loop.columns import PLUGIN
-    from exosim.loop.run import run_chunk
-    from exosim.scenarios import paper_scenario
-    from exosim.simulate import Batch, Episode
+    from mjexo.arm import PAPER_MODEL, load_arm
+    from mjexo.controllers import Controller
+    from mjexo.loop.columns import PLUGIN
+    from mjexo.loop.run import run_chunk
+    from mjexo.scenarios import paper_scenario
+    from mjexo.simulate import Batch, Episode
     arm = load_arm(PAPER_MODEL)
     scenario = dataclasses.replace(paper_scenario("isotonic", arm.ndof), duration_s=TICKS * 1e-3)
     batch = [Episode(arm, scenario, Controller.of(controller), f"count/{i}") for i in range(episodes)]

@@ -1,16 +1,16 @@
 """What each controller costs the patient: the paper's three controllers and no exoskeleton at all,
-against a muscle-driven person (MyoSuite's elbow model, exosim.muscles), in one batch (#20).
+against a muscle-driven person (MyoSuite's elbow model, mjexo.muscles), in one batch (#20).
 
     python experiments/muscle_study.py [--human myoelbow|myoarm] [--out DIR] [--figures DIR] [--seeds 3]
 
 The person is MyoSuite's elbow model (`--human myoelbow`, the default: 6 muscles, no deltoid: the
 shoulder's torque is applied) or its arm (`--human myoarm`: 63 muscles, the shoulder driven by its
 own muscles; about 4 s of computing per 20 s episode).
-Conditions: HAIPC, HIPC, HIPC_SW with the person strapped in (`exosim model --human NAME`),
+Conditions: HAIPC, HIPC, HIPC_SW with the person strapped in (`mjexo model --human NAME`),
 and the person alone (`--unstrapped`: the same arm, no cuffs; the device moves on its own and is
 ignored). Exercises: the paper's two. Persons: healthy, weak (`weakness` 0.5: half the peak
 isometric force of every muscle) and spastic (a flexor stretch reflex of 5 Nm/rad past 30 deg at
-the elbow, 0 deg at the shoulder, 30 ms latency). Every person is volitional (exosim.humans): in the
+the elbow, 0 deg at the shoulder, 30 ms latency). Every person is volitional (mjexo.humans): in the
 device they push toward the exercise's reference shifted by `intent_shift_rad` in its torque
 windows and are passive outside them (the device moves them, and carries their arm); alone they
 track the reference throughout (`follows_reference`) and carry their own arm (`own_weight` 1).
@@ -31,14 +31,14 @@ import sys
 
 import numpy as np
 
-from exosim.arm import load_arm
-from exosim.controllers import Controller
-from exosim.files import write_atomic
-from exosim.humans import HumanConfig
-from exosim.muscles.model import write_muscle_model
-from exosim.safety import SafetyConfig
-from exosim.scenarios import paper_scenario
-from exosim.simulate import Batch, Episode
+from mjexo.arm import load_arm
+from mjexo.controllers import Controller
+from mjexo.files import write_atomic
+from mjexo.humans import HumanConfig
+from mjexo.muscles.model import write_muscle_model
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import paper_scenario
+from mjexo.simulate import Batch, Episode
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CONDITIONS = ("haipc", "hipc", "hipcsw", "alone")
@@ -196,7 +196,7 @@ def main(argv=None) -> int:
                       f"{s['human_effort_rms_nm_elbow']['mean']:8.3f}"
                       + (f"  ({s['diverged']} diverged)" if s["diverged"] else ""))
     if args.figures:
-        from exosim.simulate import simulate
+        from mjexo.simulate import simulate
         picks = [i for i, k in enumerate(keys) if k[0] == "isotonic" and k[2] == "healthy" and k[3] == 0]
         shown = simulate([eps[i] for i in picks], record=True)
         names = [strapped.model.actuator(a).name.removeprefix("human_") for a in strapped.muscles]

@@ -3,7 +3,7 @@
     .venv/bin/python experiments/robustness_study.py [--out results/robustness]
 
 Both exercises, HAIPC, HIPC and HIPC_SW, on the paper's arm, each under one fault at a time
-(exosim.faults), the supervisor monitoring (so that what the controllers do is seen, not cut
+(mjexo.faults), the supervisor monitoring (so that what the controllers do is seen, not cut
 short). One batch. Writes table.md / table.csv (per-joint metrics, breaches, divergence) and
 robustness.png (control MAV and position MAE per fault). Fault seeds are fixed: the same command
 gives the same numbers.
@@ -18,13 +18,13 @@ import sys
 
 import numpy as np
 
-from exosim.arm import load_arm
-from exosim.controllers import Controller
-from exosim.controllers.hybrid import ControllerKind
-from exosim.faults import FaultConfig
-from exosim.safety import SafetyConfig
-from exosim.scenarios import ScenarioName, paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.arm import load_arm
+from mjexo.controllers import Controller
+from mjexo.controllers.hybrid import ControllerKind
+from mjexo.faults import FaultConfig
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import ScenarioName, paper_scenario
+from mjexo.simulate import Episode, simulate
 
 CASES = {  # label -> faults
     "none": FaultConfig(),

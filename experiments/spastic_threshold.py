@@ -21,13 +21,13 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import muscle_study  # noqa: E402  (the study's person and models)
 
-from exosim.arm import load_arm  # noqa: E402
-from exosim.controllers import Controller  # noqa: E402
-from exosim.files import write_atomic  # noqa: E402
-from exosim.muscles.model import write_muscle_model  # noqa: E402
-from exosim.safety import SafetyConfig  # noqa: E402
-from exosim.scenarios import paper_scenario  # noqa: E402
-from exosim.simulate import Episode, simulate  # noqa: E402
+from mjexo.arm import load_arm  # noqa: E402
+from mjexo.controllers import Controller  # noqa: E402
+from mjexo.files import write_atomic  # noqa: E402
+from mjexo.muscles.model import write_muscle_model  # noqa: E402
+from mjexo.safety import SafetyConfig  # noqa: E402
+from mjexo.scenarios import paper_scenario  # noqa: E402
+from mjexo.simulate import Episode, simulate  # noqa: E402
 
 CONTROLLERS = ("haipc", "hipc", "hipcsw")
 

@@ -1,6 +1,6 @@
 """The exoskeleton worn with its motors off: zero motor torque, whatever the person does.
 
-    exosim run --model FILE.xml --scenario isotonic --controller experiments/unpowered.py:Unpowered
+    mjexo run --model FILE.xml --scenario isotonic --controller experiments/unpowered.py:Unpowered
 
 A baseline for what a controller costs the person (experiments/muscle_study.py) and the check that a
 muscle-driven person in an unpowered device stays in range (tests/test_muscles.py). It reports
@@ -13,7 +13,7 @@ import dataclasses
 
 import numpy as np
 
-from exosim.controllers import OUT, ControllerSpec, Packed, compiled_commit, compiled_step
+from mjexo.controllers import OUT, ControllerSpec, Packed, compiled_commit, compiled_step
 
 
 @dataclasses.dataclass(frozen=True)

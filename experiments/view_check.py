@@ -3,7 +3,7 @@
     python experiments/view_check.py [--out results/view_check] [--rrd FILE.rrd ...]
 
 Without --rrd it records two episodes (HAIPC on Case II on the paper's arm, and on a coupled model
-from `exosim model --human`), serves each with `rerun FILE.rrd --web-viewer` on 127.0.0.1, opens it
+from `mjexo model --human`), serves each with `rerun FILE.rrd --web-viewer` on 127.0.0.1, opens it
 in Debian's chromium through Playwright (software rendering: --use-angle=swiftshader
 --enable-unsafe-swiftshader; the WebAssembly viewer gets 40 s to start), and writes screenshots of
 the default layout, of the 3D view at three times, and of each panel tab, for a person to look at.
@@ -35,12 +35,12 @@ def _free_port() -> int:
 
 
 def record_examples(folder: pathlib.Path) -> list[pathlib.Path]:
-    from exosim.anthropometry import CuffConfig, write_coupled_model
-    from exosim.arm import load_arm
-    from exosim.controllers import Controller
-    from exosim.recording import write_recording
-    from exosim.scenarios import paper_scenario
-    from exosim.simulate import Episode, simulate
+    from mjexo.anthropometry import CuffConfig, write_coupled_model
+    from mjexo.arm import load_arm
+    from mjexo.controllers import Controller
+    from mjexo.recording import write_recording
+    from mjexo.scenarios import paper_scenario
+    from mjexo.simulate import Episode, simulate
 
     folder.mkdir(parents=True, exist_ok=True)
     write_coupled_model(folder / "coupled.xml", 1.741, 73.0, cuffs=CuffConfig(misalignment_mm=(10.0, 0.0, 0.0)))

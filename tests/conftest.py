@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from exosim.arm import PAPER_MODEL, load_arm
+from mjexo.arm import PAPER_MODEL, load_arm
 
 
 @pytest.fixture(scope="session")

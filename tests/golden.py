@@ -1,10 +1,10 @@
-"""Golden outputs: digests of what exosim writes, to hold a refactoring to "behaviour unchanged".
+"""Golden outputs: digests of what mjexo writes, to hold a refactoring to "behaviour unchanged".
 
 `digests(tmp)` runs a fixed set of jobs and returns name -> sha256 of their outputs, bit for bit:
-`exosim paper --json` and its files, a sweep's results.csv (grid, seeded draws, faults), the traces
+`mjexo paper --json` and its files, a sweep's results.csv (grid, seeded draws, faults), the traces
 a recording streams (window by window, every signal) of episodes that exercise every stage of the
 loop (the paper's three controllers, a user's controller file, sensing and actuation faults, a
-protective stop, a divergence, a coupled person with impairments, a 3-DOF arm), and exosim.env
+protective stop, a divergence, a coupled person with impairments, a 3-DOF arm), and mjexo.env
 rollouts in each action mode with restarts.
 
 Bit for bit holds on one machine with one set of libraries, not across them: MuJoCo, numpy and
@@ -70,23 +70,23 @@ def _sha(data) -> str:
 
 
 def _cli(*argv) -> str:
-    from exosim.cli import main
+    from mjexo.cli import main
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         rc = main(list(argv))
-    assert rc in (0, None), f"exosim {' '.join(argv)} exited {rc}"
+    assert rc in (0, None), f"mjexo {' '.join(argv)} exited {rc}"
     return out.getvalue()
 
 
 def _episodes(tmp: pathlib.Path):
-    from exosim.anthropometry import CuffConfig, write_coupled_model, write_model
-    from exosim.arm import PAPER_MODEL, load_arm
-    from exosim.controllers import Controller, ControllerKind, load_file
-    from exosim.faults import FaultConfig
-    from exosim.humans import HumanConfig
-    from exosim.safety import SafetyConfig
-    from exosim.scenarios import paper_scenario
-    from exosim.simulate import Episode
+    from mjexo.anthropometry import CuffConfig, write_coupled_model, write_model
+    from mjexo.arm import PAPER_MODEL, load_arm
+    from mjexo.controllers import Controller, ControllerKind, load_file
+    from mjexo.faults import FaultConfig
+    from mjexo.humans import HumanConfig
+    from mjexo.safety import SafetyConfig
+    from mjexo.scenarios import paper_scenario
+    from mjexo.simulate import Episode
 
     paper = load_arm(PAPER_MODEL)
     write_coupled_model(tmp / "coupled.xml", 1.741, 73.0, cuffs=CuffConfig(misalignment_mm=(10.0, 0.0, 0.0)))
@@ -118,7 +118,7 @@ def _episodes(tmp: pathlib.Path):
 
 
 def _stream_digests(batches) -> dict:
-    from exosim.simulate import Batch
+    from mjexo.simulate import Batch
     out = {}
     for n, episodes in enumerate(batches):
         h = hashlib.sha256()
@@ -141,7 +141,7 @@ def _stream_digests(batches) -> dict:
 
 
 def _env_digests() -> dict:
-    from exosim.env.core import EnvConfig, ExoBatch
+    from mjexo.env.core import EnvConfig, ExoBatch
     out = {}
     for action in ("impedance", "torque", "admittance"):
         cfg = EnvConfig(scenario="active-assistive", action=action, settings={"scenario.duration_s": 0.5,

@@ -4,10 +4,10 @@ the compiled blocks, called from Python."""
 import numpy as np
 import pytest
 
-from exosim.control.admittance import admittance_update, zoh_transition
-from exosim.control.impedance import (NO_IMPEDANCE, STABLE, UNSTABLE, adaptive_impedance_update, impedance_torque,
+from mjexo.control.admittance import admittance_update, zoh_transition
+from mjexo.control.impedance import (NO_IMPEDANCE, STABLE, UNSTABLE, adaptive_impedance_update, impedance_torque,
                                       stability_state)
-from exosim.control.pd import pd_torque
+from mjexo.control.pd import pd_torque
 
 H = 1e-3
 
@@ -77,7 +77,7 @@ def test_compiled_zoh_equals_the_matrix_exponential():
     of the augmented matrix: 1e-13 relative at the loop's 1 ms over the port's ranges and beyond."""
     import scipy.linalg
 
-    from exosim.control.admittance import zoh_step
+    from mjexo.control.admittance import zoh_step
     rng = np.random.default_rng(5)
     for _ in range(500):
         ma, da, ka = rng.uniform(0.05, 5.0), rng.uniform(0.0, 60.0), rng.uniform(0.0, 80.0)

@@ -1,6 +1,6 @@
-"""exosim bench's estimator: the batch figures of a round are measured together, slice by slice."""
+"""mjexo bench's estimator: the batch figures of a round are measured together, slice by slice."""
 
-from exosim import bench
+from mjexo import bench
 
 
 def test_slices_cover_the_ticks_on_agent_step_bounds():

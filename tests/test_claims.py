@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from exosim.profile import load_profile
+from mjexo.profile import load_profile
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -56,7 +56,7 @@ def test_the_fit_writes_a_runnable_profile_no_worse_than_its_start(tmp_path):
     assert loaded.settings.values["observer_bandwidth_rad_s"] == fit["settings"]["observer_bandwidth_rad_s"]
     assert "cost" in r.stdout
     # the profile reproduces the fit's cells through the CLI
-    paper = subprocess.run([sys.executable, "-m", "exosim.cli", "paper", "--json", "--no-figures", "--out",
+    paper = subprocess.run([sys.executable, "-m", "mjexo.cli", "paper", "--json", "--no-figures", "--out",
                             str(tmp_path / "p"), "--profile", str(profile)], capture_output=True, text=True, timeout=300)
     assert paper.returncode == 0, paper.stderr
     cell = json.loads(paper.stdout)["scenarios"]["isotonic"]["haipc"]["control_mav_nm"][0]
@@ -70,8 +70,8 @@ def test_the_committed_fit_still_has_the_cost_it_states():
     import re
     sys.path.insert(0, str(ROOT / "experiments"))
     import fit_paper
-    from exosim.arm import load_arm
-    from exosim.simulate import simulate
+    from mjexo.arm import load_arm
+    from mjexo.simulate import simulate
 
     path = ROOT / "experiments" / "paper_fit.toml"
     stated = float(re.search(r"# Cost \(mean squared log ratio over the 36 cells\): ([0-9.]+)", path.read_text()).group(1))
@@ -81,7 +81,7 @@ def test_the_committed_fit_still_has_the_cost_it_states():
 
 @pytest.mark.parametrize("profile", [None, "experiments/paper_fit.toml"])
 def test_paper_json_has_the_distance_to_the_tables(tmp_path, profile):
-    """`exosim paper --json` carries paper_comparison: each of the 36 cells' ratio exosim / paper,
+    """`mjexo paper --json` carries paper_comparison: each of the 36 cells' ratio mjexo / paper,
     recomputed here from the JSON's own metrics and the tables, and the summary from those cells."""
     import json
     import math
@@ -89,10 +89,10 @@ def test_paper_json_has_the_distance_to_the_tables(tmp_path, profile):
     import subprocess
     import sys
 
-    from exosim.paper import PAPER_TABLES
+    from mjexo.paper import PAPER_TABLES
 
     root = pathlib.Path(__file__).resolve().parents[1]
-    args = [sys.executable, "-m", "exosim.cli", "paper", "--json", "--no-figures", "--out", str(tmp_path)]
+    args = [sys.executable, "-m", "mjexo.cli", "paper", "--json", "--no-figures", "--out", str(tmp_path)]
     if profile:
         args += ["--profile", str(root / profile)]
     r = subprocess.run(args, capture_output=True, text=True, timeout=600)
@@ -105,7 +105,7 @@ def test_paper_json_has_the_distance_to_the_tables(tmp_path, profile):
         entry = data["scenarios"][cell["scenario"]][cell["controller"]]
         j = entry["joints"].index(cell["joint"])
         ref = PAPER_TABLES[cell["scenario"]][cell["controller"]][cell["metric"]][j]
-        assert cell["exosim"] == entry[cell["metric"]][j] and cell["paper"] == ref
+        assert cell["mjexo"] == entry[cell["metric"]][j] and cell["paper"] == ref
         logs.append(abs(math.log(entry[cell["metric"]][j] / ref)))
     assert c["mean_abs_log_ratio"] == pytest.approx(sum(logs) / 36, rel=1e-12)
     assert c["max_abs_log_ratio"] == pytest.approx(max(logs), rel=1e-12)

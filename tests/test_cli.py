@@ -1,4 +1,4 @@
-"""The exosim command: JSON output, and one clear error line with exit code 2 for bad input."""
+"""The mjexo command: JSON output, and one clear error line with exit code 2 for bad input."""
 
 import json
 import subprocess
@@ -7,12 +7,12 @@ import sys
 import pytest
 
 
-def exosim(*args):
-    return subprocess.run([sys.executable, "-m", "exosim.cli", *args], capture_output=True, text=True, timeout=300)
+def mjexo(*args):
+    return subprocess.run([sys.executable, "-m", "mjexo.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_run_json_is_the_only_stdout():
-    r = exosim("run", "--scenario", "isotonic", "--controller", "haipc", "--json", "--set", "scenario.duration_s=0.3")
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "haipc", "--json", "--set", "scenario.duration_s=0.3")
     assert r.returncode == 0, r.stderr
     data = json.loads(r.stdout)
     entry = data["scenarios"]["isotonic"]["haipc"]
@@ -23,13 +23,13 @@ def test_run_json_is_the_only_stdout():
 
 
 def test_paper_json_has_all_six(tmp_path):
-    r = exosim("paper", "--json", "--no-figures", "--out", str(tmp_path), "--set", "scenario.duration_s=0.2")
+    r = mjexo("paper", "--json", "--no-figures", "--out", str(tmp_path), "--set", "scenario.duration_s=0.2")
     assert r.returncode == 0, r.stderr
     data = json.loads(r.stdout)
     assert set(data["scenarios"]) == {"isotonic", "active-assistive"}
     for ctrls in data["scenarios"].values():
         assert set(ctrls) == {"haipc", "hipc", "hipcsw"}
-    assert (tmp_path / "tables.csv").read_text().startswith("scenario,controller,joint,metric,exosim,paper")
+    assert (tmp_path / "tables.csv").read_text().startswith("scenario,controller,joint,metric,mjexo,paper")
     assert not list(tmp_path.glob("*.partial"))
 
 
@@ -47,16 +47,16 @@ def test_paper_json_has_all_six(tmp_path):
     (["fly"], "invalid choice"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, needle):
-    r = exosim(*args)
+    r = mjexo(*args)
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("exosim: error:"), r.stderr
+    assert len(lines) == 1 and lines[0].startswith("mjexo: error:"), r.stderr
     assert needle in lines[0]
 
 
 def test_paper_rerun_writes_one_recording_per_episode(tmp_path):
-    r = exosim("paper", "--no-figures", "--out", str(tmp_path / "p"), "--rerun", str(tmp_path / "rec"),
+    r = mjexo("paper", "--no-figures", "--out", str(tmp_path / "p"), "--rerun", str(tmp_path / "rec"),
                "--set", "scenario.duration_s=0.2")
     assert r.returncode == 0, r.stderr
     names = sorted(p.name for p in (tmp_path / "rec").iterdir())
@@ -64,7 +64,7 @@ def test_paper_rerun_writes_one_recording_per_episode(tmp_path):
 
 
 def test_run_rerun_needs_rrd_suffix(tmp_path):
-    r = exosim("run", "--scenario", "isotonic", "--controller", "haipc", "--rerun", str(tmp_path / "x.txt"))
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "haipc", "--rerun", str(tmp_path / "x.txt"))
     assert r.returncode == 2 and "ending in .rrd" in r.stderr
 
 
@@ -77,7 +77,7 @@ def _root():
 
 
 def test_run_a_user_controller_from_a_file():
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "run", "--scenario", "isotonic", "--controller", EXAMPLE,
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "run", "--scenario", "isotonic", "--controller", EXAMPLE,
                         "--json", "--set", "scenario.duration_s=0.5", "--set", "stiffness=[120, 60]"],
                        capture_output=True, text=True, timeout=300, cwd=_root())
     assert r.returncode == 0, r.stderr
@@ -86,7 +86,7 @@ def test_run_a_user_controller_from_a_file():
 
 
 def test_paper_runs_a_user_controller_beside_the_papers_three(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "paper", "--json", "--no-figures", "--out", str(tmp_path),
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "paper", "--json", "--no-figures", "--out", str(tmp_path),
                         "--controller", EXAMPLE, "--set", "scenario.duration_s=0.2"],
                        capture_output=True, text=True, timeout=300, cwd=_root())
     assert r.returncode == 0, r.stderr
@@ -95,7 +95,7 @@ def test_paper_runs_a_user_controller_beside_the_papers_three(tmp_path):
 
 
 def test_passive_model_with_a_controller_model_lists_only_motorized_joints():
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--json", "--set", "scenario.duration_s=0.3",
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--json", "--set", "scenario.duration_s=0.3",
                "--model", str(_root() / "exo_mjcf/shoulder_elbow_passive_arm.xml"),
                "--controller-model", str(_root() / "exo_mjcf/shoulder_elbow.xml"))
     assert r.returncode == 0, r.stderr
@@ -107,7 +107,7 @@ def test_rk4_model_runs_and_says_so(tmp_path):
     (tmp_path / "common").mkdir()
     (tmp_path / "common" / "visual.xml").write_text((_root() / "exo_mjcf/common/visual.xml").read_text())
     (tmp_path / "rk4.xml").write_text(text)
-    r = exosim("run", "--scenario", "isotonic", "--controller", "haipc", "--json", "--set", "scenario.duration_s=0.3",
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "haipc", "--json", "--set", "scenario.duration_s=0.3",
                "--model", str(tmp_path / "rk4.xml"))
     assert r.returncode == 0 and "RK4" in r.stderr
     assert json.loads(r.stdout)["scenarios"]["isotonic"]["haipc"]["diverged"] is False
@@ -116,9 +116,9 @@ def test_rk4_model_runs_and_says_so(tmp_path):
 def test_set_values_are_toml_and_the_short_forms_still_work(tmp_path):
     ref = tmp_path / "ref.csv"
     ref.write_text("time_s,shoulder,elbow\n0,0,0\n0.4,0.2,0.1\n")
-    a = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--json", "--set", "kp=[500, 450]",
+    a = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--json", "--set", "kp=[500, 450]",
                "--set", 'observer_model="coupled"', "--set", f"scenario.reference_csv={ref}")
-    b = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--json", "--set", "kp=500,450",
+    b = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--json", "--set", "kp=500,450",
                "--set", "observer_model=coupled", "--set", f'scenario.reference_csv="{ref}"')
     assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
     assert a.stdout == b.stdout  # the same episode, 0.4 s long (the file's length)
@@ -133,7 +133,7 @@ def test_set_values_are_toml_and_the_short_forms_still_work(tmp_path):
     (["--controller", EXAMPLE, "--kp", "600,570"], "controller 'compliant_pd' has no kp"),
 ])
 def test_bad_plug_in_input_is_one_line_and_exit_2(args, needle):
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "run", "--scenario", "isotonic", *args],
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "run", "--scenario", "isotonic", *args],
                        capture_output=True, text=True, timeout=300, cwd=_root())
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
@@ -148,13 +148,13 @@ def test_bad_plug_in_input_is_one_line_and_exit_2(args, needle):
     (["--kp", "-500,450"], "kp must be numbers in (0, inf) Nm/rad"),   # a negative value parses, and is refused for what it is
 ])
 def test_nonsense_is_refused_in_one_line(args, needle):
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", *args)
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", *args)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert needle in r.stderr.strip().splitlines()[-1]
 
 
 def test_windows_outside_the_episode_warn_and_times_print_to_the_tick(tmp_path):
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipcsw", "--set", "scenario.duration_s=1.0",
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipcsw", "--set", "scenario.duration_s=1.0",
                "--set", "switch_impedance_target=reference", "--set", "switch_reset=true")  # the reading that stops
     assert r.returncode == 0
     assert "window [7, 9) s lies outside the 1 s episode" in r.stderr
@@ -162,7 +162,7 @@ def test_windows_outside_the_episode_warn_and_times_print_to_the_tick(tmp_path):
     assert "pulls on the raw reference step at start-up" in r.stderr
     gains = tmp_path / "g.toml"
     gains.write_text('[gains]\njoints = ["wrist", "ankle"]\nkp = [1, 2]\nkd = [1, 2]\n')
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--gains", str(gains))
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--gains", str(gains))
     assert r.returncode == 2 and "not this arm's ['shoulder', 'elbow']" in r.stderr
 
 
@@ -177,32 +177,32 @@ def test_bad_output_paths_fail_before_any_work(tmp_path):
              (["tune", "--out", str(tmp_path)], "is a directory")]
     (tmp_path / "d.rrd").write_text("a file where a folder would be")
     for args, needle in cases[:2] + cases[3:]:
-        r = exosim(*args)
+        r = mjexo(*args)
         assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
     assert not list(tmp_path.glob("**/*.partial"))
 
 
 def test_the_keys_page_is_current_and_every_option_has_help():
     import pathlib
-    from exosim.cli import build_parser
-    from exosim.config import keys_markdown
+    from mjexo.cli import build_parser
+    from mjexo.config import keys_markdown
     root = pathlib.Path(__file__).resolve().parents[1]
     assert (root / "docs" / "keys.md").read_text() == keys_markdown(), "regenerate docs/keys.md"
-    import exosim.sweep
-    assert exosim.sweep.__doc__.strip() in (root / "docs" / "sweeps.md").read_text(), "regenerate docs/sweeps.md"
+    import mjexo.sweep
+    assert mjexo.sweep.__doc__.strip() in (root / "docs" / "sweeps.md").read_text(), "regenerate docs/sweeps.md"
     parser = build_parser()
     for name, sub in parser._subparsers._group_actions[0].choices.items():
         for action in sub._actions:
             if action.dest != "help":
-                assert action.help, f"exosim {name} {action.option_strings or action.dest} has no help"
+                assert action.help, f"mjexo {name} {action.option_strings or action.dest} has no help"
 
 
 def test_plans_too_large_are_refused_before_any_work(tmp_path):
-    r = exosim("tune", "--population", "100000000")
+    r = mjexo("tune", "--population", "100000000")
     assert r.returncode == 2 and "--population must be an integer in [5, 10,000]" in r.stderr
-    r = exosim("paper", "--set", "scenario.duration_s=3600", "--out", str(tmp_path / "p"))
+    r = mjexo("paper", "--set", "scenario.duration_s=3600", "--out", str(tmp_path / "p"))
     assert r.returncode == 2 and "needs 8.0 GiB" in r.stderr
     big = tmp_path / "big.toml"
     big.write_text('scenarios = ["isotonic"]\n[random]\nsamples = 1000000000000\n[random.uniform]\nkp = [[100, 100], [200, 200]]\n')
-    r = exosim("sweep", str(big), "--out", str(tmp_path / "o"))
+    r = mjexo("sweep", str(big), "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "samples must be at most 100,000,000" in r.stderr

@@ -6,14 +6,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from exosim.arm import arm_from_model
-from exosim.controllers import Controller
-from exosim.controllers.hybrid import ControllerKind
-from exosim.safety import SafetyConfig
-from exosim.scenarios import TorqueWindow, paper_scenario
+from mjexo.arm import arm_from_model
+from mjexo.controllers import Controller
+from mjexo.controllers.hybrid import ControllerKind
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import TorqueWindow, paper_scenario
 
 MONITOR = SafetyConfig(mode="monitor")
-from exosim.simulate import Episode, simulate
+from mjexo.simulate import Episode, simulate
 
 
 def _short_isotonic(duration=4.0):

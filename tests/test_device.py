@@ -9,10 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from exosim.arm import load_arm
-from exosim.controllers import Controller
-from exosim.controllers.hybrid import damping_margin, delay_limit, delay_tolerant
-from exosim.profile import load_profile
+from mjexo.arm import load_arm
+from mjexo.controllers import Controller
+from mjexo.controllers.hybrid import damping_margin, delay_limit, delay_tolerant
+from mjexo.profile import load_profile
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "experiments"))
@@ -52,7 +52,7 @@ def test_device_profile_is_the_rules_output(arm):
 
 @pytest.fixture(scope="module")
 def generated_3dof(tmp_path_factory):
-    from exosim.anthropometry import write_model
+    from mjexo.anthropometry import write_model
     path = tmp_path_factory.mktemp("device") / "arm3.xml"
     write_model(path, 1.90, 95.0, "male", 3)
     return load_arm(path)

@@ -13,12 +13,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from exosim.arm import PAPER_MODEL, load_arm
-from exosim.controllers import Controller, ControllerKind
-from exosim.drive import apply_drive, load_drive
-from exosim.errors import ConfigError
-from exosim.scenarios import paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.arm import PAPER_MODEL, load_arm
+from mjexo.controllers import Controller, ControllerKind
+from mjexo.drive import apply_drive, load_drive
+from mjexo.errors import ConfigError
+from mjexo.scenarios import paper_scenario
+from mjexo.simulate import Episode, simulate
 
 
 def _drive(tmp_path, text, name="d.toml"):
@@ -34,7 +34,7 @@ def _model(tmp_path, text):
 
 
 def test_the_ideal_drive_is_the_papers_arm_bit_for_bit(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "model", "--drive", "ideal", "-o", str(tmp_path / "i.xml")],
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "model", "--drive", "ideal", "-o", str(tmp_path / "i.xml")],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     paper, ideal = load_arm(PAPER_MODEL), load_arm(tmp_path / "i.xml")
@@ -100,7 +100,7 @@ def test_electrical_energy_is_copper_losses_plus_mechanical_work(tmp_path):
                            "winding_resistance_ohm = 0.5\ncurrent_loop_bandwidth_hz = 200.0\n")
     arm = load_arm(out)
     sc = dataclasses.replace(paper_scenario("active-assistive", 2), duration_s=6.0)
-    from exosim.safety import SafetyConfig
+    from mjexo.safety import SafetyConfig
     r = simulate([Episode(arm, sc, Controller.of("haipc"), "d", SafetyConfig(mode="monitor"))])
     tau, i, qd = r.traces["tau_motor"][0], r.traces["motor_current"][0], r.traces["motor_speed"][0]
     np.testing.assert_array_equal(qd[:-1], r.traces["qd"][0][1:])  # a rigid drive: the link's, after the step
@@ -114,15 +114,15 @@ def test_electrical_energy_is_copper_losses_plus_mechanical_work(tmp_path):
 
 def test_a_run_reports_the_drive_metrics_and_the_paper_arm_none(tmp_path):
     out = tmp_path / "real.xml"
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "model", "--drive", "tbms6025_cpl20_160", "-o", str(out)],
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "model", "--drive", "tbms6025_cpl20_160", "-o", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "run", "--model", str(out), "--scenario", "isotonic",
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "run", "--model", str(out), "--scenario", "isotonic",
                         "--controller", "hipc", "--set", "scenario.duration_s=2", "--json"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     entry = json.loads(r.stdout)["scenarios"]["isotonic"]["hipc"]
     assert all(v > 0 for v in entry["motor_current_rms_a"] + entry["friction_work_j"])
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "run", "--scenario", "isotonic", "--controller", "hipc",
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "run", "--scenario", "isotonic", "--controller", "hipc",
                         "--set", "scenario.duration_s=0.5", "--json"], capture_output=True, text=True)
     assert "motor_current_rms_a" not in json.loads(r.stdout)["scenarios"]["isotonic"]["hipc"]
 
@@ -140,7 +140,7 @@ def test_bad_drive_files_are_one_line_and_exit_2(tmp_path, text, needle):
     with pytest.raises(ConfigError, match=None) as info:
         load_drive(path)
     assert needle in str(info.value)
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "model", "--drive", str(path), "-o", str(tmp_path / "x.xml")],
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "model", "--drive", str(path), "-o", str(tmp_path / "x.xml")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and needle in r.stderr.strip().splitlines()[-1] and "Traceback" not in r.stderr
     assert not (tmp_path / "x.xml").exists()
@@ -154,8 +154,8 @@ def test_a_drive_too_stiff_for_the_step_is_refused(tmp_path):
 def test_sweep_rows_and_recordings_carry_the_drive(tmp_path):
     """A sweep over the paper's arm and a driven one: drive columns, NaN for the ideal arm; the
     driven episode's recording has the drive's signals."""
-    from exosim.recording import signals_of
-    from exosim.sweep import load_plan, run_sweep
+    from mjexo.recording import signals_of
+    from mjexo.sweep import load_plan, run_sweep
     out = tmp_path / "driven.xml"
     apply_drive(PAPER_MODEL, load_drive("tbms6025_cpl20_160"), out)
     (tmp_path / "s.toml").write_text(f'models = ["{PAPER_MODEL}", "driven.xml"]\nscenarios = ["isotonic"]\n'
@@ -228,7 +228,7 @@ def test_a_motor_encoder_reads_the_link_through_the_transmission(tmp_path):
     gravity it holds, the measured angle leads the true one; backlash crossings are counted."""
     out = _compliant(tmp_path, 'encoder = "motor"\nbacklash_rad = 0.002\n')
     arm = load_arm(out)
-    from exosim.safety import SafetyConfig
+    from mjexo.safety import SafetyConfig
     sc = dataclasses.replace(paper_scenario("active-assistive", 2), duration_s=4.0)
     r = simulate([Episode(arm, sc, Controller.of("hipc"), "m", SafetyConfig(mode="monitor"))])
     assert not r.diverged[0]
@@ -249,7 +249,7 @@ def test_a_transmission_too_stiff_for_the_step_is_refused(tmp_path):
 def test_the_transmission_is_offered_to_controllers_as_a_torque_sensor(tmp_path):
     """meas[:, MEAS.tau_transmission]: the torque the compliant transmission passes (NaN without
     one), as a controller reads it: here one that records it as its own signal."""
-    from exosim.controllers import MEAS, OUT, ControllerSpec, Packed, compiled_commit, compiled_step
+    from mjexo.controllers import MEAS, OUT, ControllerSpec, Packed, compiled_commit, compiled_step
 
     @dataclasses.dataclass(frozen=True)
     class EchoConfig:
@@ -273,7 +273,7 @@ def test_the_transmission_is_offered_to_controllers_as_a_torque_sensor(tmp_path)
                           signals=("tau_sensor",))
     sc = dataclasses.replace(paper_scenario("isotonic", 2), duration_s=1.0)
     compliant = load_arm(_compliant(tmp_path))
-    from exosim.safety import SafetyConfig
+    from mjexo.safety import SafetyConfig
     r = simulate([Episode(a, sc, Controller.of(spec), n, SafetyConfig(mode="off")) for a, n in
                   ((compliant, "c"), (load_arm(PAPER_MODEL), "rigid"))])
     sensed, deflection = r.traces["tau_sensor"][0], r.traces["transmission_deflection"][0]
@@ -299,9 +299,9 @@ def test_stribeck_breakaway_and_the_friction_it_falls_to(tmp_path):
         if abs(d.qvel[0]) > 1e-3:
             break
     assert d.actuator_force[0] == pytest.approx(8.0, rel=0.02)
-    from exosim.drive import sliding_friction
+    from mjexo.drive import sliding_friction
     assert sliding_friction(0.0, 5.0, 8.0, 0.2) == 8.0 and sliding_friction(10.0, 5.0, 8.0, 0.2) == pytest.approx(5.0)
-    from exosim.safety import SafetyConfig
+    from mjexo.safety import SafetyConfig
     arm = load_arm(out)
     sc = dataclasses.replace(paper_scenario("active-assistive", 2), duration_s=6.0)
     r = simulate([Episode(arm, sc, Controller.of("hipc"), "s", SafetyConfig(mode="monitor"))])
@@ -318,23 +318,23 @@ def test_a_drive_goes_on_coupled_and_three_joint_arms(tmp_path, kind):
     arm: the driven model loads, runs, and reports the drive at every motorized joint. The shipped
     drive's 25 000 Nm/rad transmission is refused on their lighter distal links (its mode above
     omega h = 0.5, the message naming the stiffness they take); a softer one goes on."""
-    from exosim.anthropometry import write_coupled_model, write_model
-    from exosim.safety import SafetyConfig
+    from mjexo.anthropometry import write_coupled_model, write_model
+    from mjexo.safety import SafetyConfig
     base = tmp_path / f"{kind}.xml"
     if kind == "coupled":
         write_coupled_model(base, 1.741, 73.0)
     else:
         write_model(base, 1.8, 80.0, dof=3)
     out = tmp_path / f"{kind}_driven.xml"
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "model", "--drive", "tbms6025_cpl20_160", "--base", str(base),
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "model", "--drive", "tbms6025_cpl20_160", "--base", str(base),
                         "-o", str(out)], capture_output=True, text=True)
     assert r.returncode == 2 and "omega h =" in r.stderr and "at most about" in r.stderr and not out.exists()
-    from exosim.drive import DRIVES_DIR
+    from mjexo.drive import DRIVES_DIR
     text = (DRIVES_DIR / "tbms6025_cpl20_160.toml").read_text()
     softer = _drive(tmp_path, text.replace("transmission_stiffness_nm_per_rad = 25e3", "transmission_stiffness_nm_per_rad = 4e3")
                     .replace("transmission_damping_nm_s_per_rad = 10.0", "transmission_damping_nm_s_per_rad = 2.0")
                     + "[joint.wrist]\ntransmission_stiffness_nm_per_rad = 800.0\n", "soft.toml")  # its link: 4 g m^2
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "model", "--drive", str(softer), "--base", str(base),
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "model", "--drive", str(softer), "--base", str(base),
                         "-o", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     arm = load_arm(out)
@@ -349,15 +349,15 @@ def test_a_drive_goes_on_coupled_and_three_joint_arms(tmp_path, kind):
 def test_the_encoders_counts_quantize_what_the_controller_measures(tmp_path):
     """encoder_counts_per_rev on the motor of a 100:1 drive: the measured angle moves in steps of
     2 pi / (counts N) at the output (the faults' resolution, when given, wins)."""
-    from exosim.simulate import Batch
+    from mjexo.simulate import Batch
     out = _model(tmp_path, "gear_ratio = 100.0\nrotor_inertia_kg_m2 = 2e-5\ntransmission_stiffness_nm_per_rad = 4000.0\n"
                            'transmission_damping_nm_s_per_rad = 2.0\nencoder = "motor"\nencoder_counts_per_rev = 512\n')
-    from exosim.drive import DRIVE_COLUMNS
+    from mjexo.drive import DRIVE_COLUMNS
     arm = load_arm(out)
     step = arm.drive[0, DRIVE_COLUMNS.index("encoder_resolution")]  # as the written file holds it
     assert step == pytest.approx(2 * math.pi / (512 * 100), rel=1e-5)
     sc = dataclasses.replace(paper_scenario("active-assistive", 2), duration_s=1.0)
-    from exosim.safety import SafetyConfig
+    from mjexo.safety import SafetyConfig
     with Batch([Episode(arm, sc, Controller.of("hipc"), "q", SafetyConfig(mode="off"))],
                nthread=1) as b:
         seen = set()

@@ -11,18 +11,18 @@ import pytest
 from dm_env import test_utils as dm_test_utils
 from gymnasium.utils.env_checker import check_env
 
-import exosim.env
-from exosim.env.core import ExoBatch, config_from_kwargs
-from exosim.errors import ConfigError
-from exosim.scenarios import paper_scenario
+import mjexo.env
+from mjexo.env.core import ExoBatch, config_from_kwargs
+from mjexo.errors import ConfigError
+from mjexo.scenarios import paper_scenario
 
 SHORT = {"settings": {"scenario.duration_s": 0.5}}
 
 
 @pytest.mark.filterwarnings("ignore:.*Box observation space:UserWarning")
-@pytest.mark.parametrize("action", exosim.env.ACTIONS)
+@pytest.mark.parametrize("action", mjexo.env.ACTIONS)
 def test_gymnasium_checker_passes_for_every_action_mode(action):
-    env = gymnasium.make(exosim.env.ENV_ID, action=action, **SHORT)
+    env = gymnasium.make(mjexo.env.ENV_ID, action=action, **SHORT)
     check_env(env.unwrapped)
     env.close()
 
@@ -31,7 +31,7 @@ class DmEnvTest(dm_test_utils.EnvironmentTestMixin, unittest.TestCase):
     """dm_env's own test-suite helper."""
 
     def make_object_under_test(self):
-        return exosim.env.DmEnv(action="impedance", seed=0, settings={"scenario.duration_s": 0.2})
+        return mjexo.env.DmEnv(action="impedance", seed=0, settings={"scenario.duration_s": 0.2})
 
 
 def _rollout(env, seed, actions):
@@ -49,9 +49,9 @@ def test_a_copy_of_the_vector_env_equals_the_env_alone_bit_for_bit():
     kw = dict(action="torque", settings={"scenario.duration_s": 0.3, "faults.encoder_noise_rad": 1e-4})
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1, 1, (30, 3, 2))
-    vec = exosim.env.make_vector(3, **kw)
+    vec = mjexo.env.make_vector(3, **kw)
     obs, _ = vec.reset(seed=10)
-    alone = [gymnasium.make(exosim.env.ENV_ID, **kw).unwrapped for _ in range(3)]
+    alone = [gymnasium.make(mjexo.env.ENV_ID, **kw).unwrapped for _ in range(3)]
     single_obs = [e.reset(seed=10 + i)[0] for i, e in enumerate(alone)]
     np.testing.assert_array_equal(obs, np.stack(single_obs))
     for a in actions:
@@ -64,7 +64,7 @@ def test_a_copy_of_the_vector_env_equals_the_env_alone_bit_for_bit():
 
 def test_same_seed_same_episode_and_noise_follows_the_seed():
     kw = dict(action="impedance", settings={"scenario.duration_s": 0.3, "faults.encoder_noise_rad": 1e-3})
-    env = gymnasium.make(exosim.env.ENV_ID, **kw).unwrapped
+    env = gymnasium.make(mjexo.env.ENV_ID, **kw).unwrapped
     a = np.zeros((30, 4))
     one, two, other = _rollout(env, 5, a), _rollout(env, 5, a), _rollout(env, 6, a)
     assert all(np.array_equal(x, y) for x, y in zip(one, two))
@@ -72,7 +72,7 @@ def test_same_seed_same_episode_and_noise_follows_the_seed():
 
 
 def test_vector_env_autoresets_on_the_next_step():
-    vec = exosim.env.make_vector(2, action="torque", settings={"scenario.duration_s": 0.05})
+    vec = mjexo.env.make_vector(2, action="torque", settings={"scenario.duration_s": 0.05})
     vec.reset(seed=0)
     done_at = None
     for t in range(8):
@@ -96,12 +96,12 @@ def test_impedance_action_sets_d_and_k_seen_through_the_controllers_observations
     assert damping[0].tolist() == [0.0, 0.0] and stiffness[0].tolist() == [0.0, 0.0]
     np.testing.assert_allclose(damping[1], bounds[1, :, 0, 1], rtol=1e-6)  # float32 observations
     np.testing.assert_allclose(stiffness[1], bounds[1, :, 1, 1], rtol=1e-6)
-    assert core.nobs == 2 * 7 + 1 and len(exosim.env.observation_names(["a", "b"], False, cfg.observe)) == 15
+    assert core.nobs == 2 * 7 + 1 and len(mjexo.env.observation_names(["a", "b"], False, cfg.observe)) == 15
 
 
 def test_torque_action_adds_to_the_command_before_saturation(arm):
-    from exosim.controllers import Controller
-    from exosim.simulate import Batch, Episode
+    from mjexo.controllers import Controller
+    from mjexo.simulate import Batch, Episode
     sc = dataclasses.replace(paper_scenario("isotonic", 2), duration_s=0.005)
     runs = []
     for torque in ([0.0, 0.0], [2.0, -1.0]):
@@ -117,8 +117,8 @@ def test_torque_action_adds_to_the_command_before_saturation(arm):
 
 
 def test_admittance_action_changes_the_discretization():
-    from exosim.control.admittance import zoh_transition
-    from exosim.controllers.hybrid import PARAM
+    from mjexo.control.admittance import zoh_transition
+    from mjexo.controllers.hybrid import PARAM
     core = ExoBatch(1, config_from_kwargs({"action": "admittance", **SHORT}), nthread=1)
     core.reset([0])
     core.step(np.zeros((1, 6)))  # the middle of each range
@@ -150,7 +150,7 @@ def test_a_users_controller_file_is_an_environment(tmp_path):
 
 
 def test_bad_actions_and_a_step_after_the_end():
-    env = gymnasium.make(exosim.env.ENV_ID, action="torque", settings={"scenario.duration_s": 0.02}).unwrapped
+    env = gymnasium.make(mjexo.env.ENV_ID, action="torque", settings={"scenario.duration_s": 0.02}).unwrapped
     env.reset(seed=0)
     with pytest.raises(ConfigError, match=r"actions must have shape \(1, 2\)"):
         env.step(np.zeros(3))
@@ -166,15 +166,15 @@ def test_bad_actions_and_a_step_after_the_end():
 
 def test_bad_environment_arguments():
     with pytest.raises(ConfigError, match="unknown environment argument 'actoin'"):
-        gymnasium.make(exosim.env.ENV_ID, actoin="torque")
+        gymnasium.make(mjexo.env.ENV_ID, actoin="torque")
     with pytest.raises(ConfigError, match="action must be one of"):
-        exosim.env.make_vector(2, action="fly")
+        mjexo.env.make_vector(2, action="fly")
     with pytest.raises(ConfigError, match="control_hz must divide"):
-        exosim.env.DmEnv(control_hz=300)
+        mjexo.env.DmEnv(control_hz=300)
 
 
 def test_a_divergence_terminates_and_says_so():
-    env = gymnasium.make(exosim.env.ENV_ID, action="torque",
+    env = gymnasium.make(mjexo.env.ENV_ID, action="torque",
                          settings={"scenario.duration_s": 1.0, "faults.nan_state_at_s": 0.105}).unwrapped
     env.reset(seed=0)
     for t in range(100):

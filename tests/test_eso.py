@@ -4,7 +4,7 @@ block the loop runs, called from Python."""
 import numpy as np
 import pytest
 
-from exosim.control.eso import eso_gains, eso_update
+from mjexo.control.eso import eso_gains, eso_update
 
 H = 1e-3
 

@@ -6,12 +6,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from exosim.controllers import Controller
-from exosim.errors import ConfigError
-from exosim.faults import FaultConfig
-from exosim.safety import SafetyConfig
-from exosim.scenarios import TorqueWindow, paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.controllers import Controller
+from mjexo.errors import ConfigError
+from mjexo.faults import FaultConfig
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import TorqueWindow, paper_scenario
+from mjexo.simulate import Episode, simulate
 
 MONITOR = SafetyConfig(mode="monitor")
 
@@ -109,7 +109,7 @@ def test_bad_faults(arm, fault, needle):
 def test_velocity_from_the_encoder_is_its_filtered_backward_difference():
     """faults.velocity_from_encoder: the measured speed is (theta_k - theta_k-1) / h of the
     quantized angle, through the first-order low-pass of faults.velocity_filter_hz."""
-    from exosim.faults import SENSING, SENSOR, SENSING_COLUMN, sense
+    from mjexo.faults import SENSING, SENSOR, SENSING_COLUMN, sense
     dt, q = 1e-3, 2 * np.pi / 2**16
     for hz in (0.0, 100.0):
         alpha = FaultConfig(velocity_from_encoder=True, velocity_filter_hz=hz).velocity_filter_alpha(dt)

@@ -10,15 +10,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from exosim.anthropometry import CuffConfig, write_coupled_model
-from exosim.arm import load_arm
-from exosim.controllers import Controller, ControllerKind
-from exosim.errors import ConfigError
-from exosim.humans import HumanConfig
-from exosim.paper import comparison_episodes
-from exosim.safety import SafetyConfig
-from exosim.scenarios import TorqueWindow, paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.anthropometry import CuffConfig, write_coupled_model
+from mjexo.arm import load_arm
+from mjexo.controllers import Controller, ControllerKind
+from mjexo.errors import ConfigError
+from mjexo.humans import HumanConfig
+from mjexo.paper import comparison_episodes
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import TorqueWindow, paper_scenario
+from mjexo.simulate import Episode, simulate
 
 MONITOR = SafetyConfig(mode="monitor")
 
@@ -241,7 +241,7 @@ def test_spasticity_is_a_stretch_reflex_of_one_group_past_its_dynamic_threshold(
 
 
 def test_force_velocity_stops_the_person_at_their_maximum_speed(arm):
-    from exosim.humans import force_velocity
+    from mjexo.humans import force_velocity
     assert force_velocity(1.0, 0.0, 10.0) == 1.0 and force_velocity(1.0, 10.0, 10.0) == 0.0
     assert force_velocity(-1.0, -20.0, 10.0) == 0.0 and 0 < force_velocity(1.0, 2.5, 10.0) < 0.5
     assert force_velocity(1.0, -5.0, 10.0) == 1.5   # lengthening: up to 1.5
@@ -301,7 +301,7 @@ def test_bad_human_values_are_refused(arm, human, needle):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "exosim.cli", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "mjexo.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_coupled_run_json_has_the_cuffs(tmp_path):
@@ -346,7 +346,7 @@ def test_human_keys_on_the_command_line_are_checked():
 
 
 def test_a_sweep_over_cuffs_and_patients_reports_the_straps(tmp_path):
-    from exosim.sweep import load_plan, run_sweep
+    from mjexo.sweep import load_plan, run_sweep
     write_coupled_model(tmp_path / "arm.xml", 1.62, 60.0, "female", 3)
     (tmp_path / "s.toml").write_text('''
 models = ["arm.xml"]
@@ -389,8 +389,8 @@ def test_the_person_starts_settled_in_the_straps(coupled):
     """At tick 0 the straps carry the human arm's weight (the person's joints at rest): gravity
     plus the straps' springs balance at the person's joints."""
     arm = coupled["mis"]
-    from exosim.mj import STATE_SPEC
-    from exosim.packing import _initial_state
+    from mjexo.mj import STATE_SPEC
+    from mjexo.packing import _initial_state
     m = arm.model
     state = _initial_state(arm, np.zeros(2), mujoco.mj_stateSize(m, STATE_SPEC))
     d = mujoco.MjData(m)
@@ -404,7 +404,7 @@ def test_the_person_starts_settled_in_the_straps(coupled):
 def test_delay_rings_are_sized_to_the_persons_delays(arm):
     """#22 item 16: a scripted person keeps no delay ring; a volitional one as many slots as its
     delay reads back; a batch mixing them equals each alone, bit for bit."""
-    from exosim.humans import pack
+    from mjexo.humans import pack
     scen = paper_scenario("isotonic")
     assert pack(HumanConfig(), scen, arm.joint_names, 100, 1e-3)[2].shape == (2, 1 + 3)
     assert pack(HumanConfig(model="volitional"), scen, arm.joint_names, 100, 1e-3)[2].shape == (2, 1 + 3 * 151)
@@ -420,8 +420,8 @@ def test_delay_rings_are_sized_to_the_persons_delays(arm):
 
 
 def test_the_limits_are_checked_before_anything_is_allocated(tmp_path, monkeypatch):
-    from exosim import scenarios
-    from exosim.env.core import ExoBatch, EnvConfig
+    from mjexo import scenarios
+    from mjexo.env.core import ExoBatch, EnvConfig
     with pytest.raises(ConfigError, match=r"the number of environments must be an integer in \[1, 100,000\]"):
         ExoBatch(10**6, EnvConfig())
     monkeypatch.setattr(scenarios, "MAX_CSV_ROWS", 50)

@@ -10,14 +10,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from exosim.arm import PAPER_MODEL, arm_from_model, load_arm
-from exosim.controllers import Controller, resolve
-from exosim.errors import ConfigError
-from exosim.faults import FaultConfig
-from exosim.humans import HumanConfig
-from exosim.safety import SafetyConfig
-from exosim.scenarios import TorqueWindow, paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.arm import PAPER_MODEL, arm_from_model, load_arm
+from mjexo.controllers import Controller, resolve
+from mjexo.errors import ConfigError
+from mjexo.faults import FaultConfig
+from mjexo.humans import HumanConfig
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import TorqueWindow, paper_scenario
+from mjexo.simulate import Episode, simulate
 
 MONITOR = SafetyConfig(mode="monitor")
 PASSIVE_MODEL = PAPER_MODEL.parent / "shoulder_elbow_passive_arm.xml"
@@ -129,7 +129,7 @@ def test_rk4_runs_on_mj_step_with_the_controllers_own_data(tmp_path):
 
 
 def test_a_controller_model_missing_a_joint_is_refused(tmp_path):
-    from exosim.errors import ModelError
+    from mjexo.errors import ModelError
     text = PAPER_MODEL.read_text().replace('name="elbow"', 'name="knee"').replace('joint="elbow"', 'joint="knee"')
     (tmp_path / "common").mkdir()
     (tmp_path / "common" / "visual.xml").write_text((PAPER_MODEL.parent / "common" / "visual.xml").read_text())
@@ -151,7 +151,7 @@ def test_a_restart_that_does_not_fit_the_batch_is_refused_before_anything_is_wri
     """A restarted episode needing more than the batch was sized for (a longer delay line wrote past
     its ring and corrupted the heap) or rows that are not the batch's: one ConfigError naming it,
     and the batch runs on exactly as if nothing had been asked."""
-    from exosim.simulate import Batch
+    from mjexo.simulate import Batch
     scenario = dataclasses.replace(paper_scenario("isotonic"), duration_s=0.4)
     episode = Episode(arm, scenario, Controller.of("haipc"), "e")
     with Batch([episode, episode], nthread=1) as untouched:

@@ -1,9 +1,9 @@
-"""The MJCF model against the paper's corrected Eqs. 2-4, and the loop's model terms (exosim.terms) too."""
+"""The MJCF model against the paper's corrected Eqs. 2-4, and the loop's model terms (mjexo.terms) too."""
 
 import mujoco
 import numpy as np
 
-from exosim import analytic
+from mjexo import analytic
 
 TOL = 1e-10  # analytic and MuJoCo evaluate the same closed forms; differences are rounding only
 
@@ -60,7 +60,7 @@ def test_paper_eq2_as_printed_is_not_mujocos(arm):
 
 
 def test_loop_terms_equal_corrected_eqs_and_mujoco(arm, rng):
-    """exosim.terms (the compiled code the loop runs, posing a scratch mjData) against the corrected
+    """mjexo.terms (the compiled code the loop runs, posing a scratch mjData) against the corrected
     Eqs. 2 and 4, and against MuJoCo's own qfrc_bias at zero velocity; M^-1 is M's inverse."""
     q, _ = _random_states(rng)
     p = analytic.TwoLinkParams()
@@ -78,7 +78,7 @@ def test_loop_terms_equal_corrected_eqs_and_mujoco(arm, rng):
 def test_terms_on_the_plants_data_equal_a_posed_second_data(arm, rng):
     """After mj_step1 the plant's own data gives the terms a second mjData posed at the same angles
     gives (the loop's two paths), bit for bit."""
-    from exosim import terms
+    from mjexo import terms
     m = arm.model
     plant, posed = mujoco.MjData(m), mujoco.MjData(m)
     mujoco.mj_forward(m, posed)
@@ -100,12 +100,12 @@ def test_terms_on_the_plants_data_equal_a_posed_second_data(arm, rng):
 
 
 def test_mass_read_from_mujocos_sparse_rows_equals_mj_fullM(arm, rng, tmp_path):
-    """exosim.terms reads M out of MuJoCo's compressed lower triangle (d.M): the entries mj_fullM
+    """mjexo.terms reads M out of MuJoCo's compressed lower triangle (d.M): the entries mj_fullM
     copies, bit for bit, on the paper's arm and on a coupled model (exoskeleton and human arm on
     separate branches: entries off the sparsity pattern are 0)."""
-    from exosim import terms
-    from exosim.anthropometry import write_coupled_model
-    from exosim.arm import load_arm
+    from mjexo import terms
+    from mjexo.anthropometry import write_coupled_model
+    from mjexo.arm import load_arm
     write_coupled_model(tmp_path / "coupled.xml", 1.741, 73.0)
     for model_arm in (arm, load_arm(tmp_path / "coupled.xml")):
         m, d = model_arm.model, mujoco.MjData(model_arm.model)
@@ -134,7 +134,7 @@ def test_torque_limits_and_ranges_from_model(arm):
 def test_collision_stage_off_only_where_nothing_can_collide(arm, tmp_path):
     """The paper's geoms are visual: the contact stage is disabled at load, and the motion is the
     same bit for bit as with it (it could find nothing); a model whose geoms can collide keeps it."""
-    from exosim.arm import can_collide, load_arm
+    from mjexo.arm import can_collide, load_arm
     contact = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     assert not can_collide(arm.model) and arm.model.opt.disableflags & contact
     with_stage = mujoco.MjModel.from_xml_path(str(arm.path))

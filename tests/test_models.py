@@ -6,13 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from exosim.anthropometry import DE_LEVA_1996, arm_links, write_model
-from exosim.arm import PAPER_MODEL, load_arm
-from exosim.controllers import Controller
-from exosim.controllers.hybrid import ControllerConfig, ControllerKind, default_gains
-from exosim.errors import ConfigError, ModelError
-from exosim.scenarios import paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.anthropometry import DE_LEVA_1996, arm_links, write_model
+from mjexo.arm import PAPER_MODEL, load_arm
+from mjexo.controllers import Controller
+from mjexo.controllers.hybrid import ControllerConfig, ControllerKind, default_gains
+from mjexo.errors import ConfigError, ModelError
+from mjexo.scenarios import paper_scenario
+from mjexo.simulate import Episode, simulate
 
 WRIST_MODEL = PAPER_MODEL.parent / "shoulder_elbow_wrist.xml"
 
@@ -105,7 +105,7 @@ def test_default_gains_keep_the_papers_bandwidth(tmp_path):
     m_eff = 1 / np.diag(np.linalg.inv(wrist.rest_mass_matrix))
     paper_m = 1 / np.diag(np.linalg.inv(arm.rest_mass_matrix))
     # every joint the paper's Kp / m_eff, all of them times one factor for the coupled margin
-    from exosim.controllers.hybrid import coupling_scale
+    from mjexo.controllers.hybrid import coupling_scale
     c = coupling_scale(wrist.rest_mass_matrix)
     assert 0.5 < c < 1.0
     np.testing.assert_allclose(kp / m_eff, c * np.array([600 / paper_m[0], 570 / paper_m[1], 570 / paper_m[1]]),
@@ -135,16 +135,16 @@ def _minimal(tmp_path, joint='type="hinge" axis="0 1 0"', mass="1", inertia="0.0
 
 
 @pytest.mark.parametrize("kwargs, needle", [
-    (dict(joint='type="free"'), "a free joint; exosim's motors drive hinge joints only"),
-    (dict(joint='type="ball"'), "a ball joint; exosim's motors drive hinge joints only"),
-    (dict(joint='type="slide" axis="1 0 0"'), "a slide joint; exosim's motors drive hinge joints only"),
+    (dict(joint='type="free"'), "a free joint; mjexo's motors drive hinge joints only"),
+    (dict(joint='type="ball"'), "a ball joint; mjexo's motors drive hinge joints only"),
+    (dict(joint='type="slide" axis="1 0 0"'), "a slide joint; mjexo's motors drive hinge joints only"),
     (dict(actuator=""), "the model has no torque motor"),
     (dict(actuator='<position joint="j" kp="10" ctrlrange="-1 1"/>'), "is not a torque motor"),
     (dict(actuator='<motor joint="j"/>'), "has no ctrlrange"),
     (dict(mass="nan"), "mass and inertia of moving bodies must be larger"),  # MuJoCo's own check
     (dict(mass="0"), "mass and inertia of moving bodies must be larger"),
     (dict(inertia="inf 1 1"), "inertia must satisfy"),
-    (dict(joint='type="hinge" axis="0 nan 0"'), "joint axes has a NaN or infinite value"),  # exosim's
+    (dict(joint='type="hinge" axis="0 nan 0"'), "joint axes has a NaN or infinite value"),  # mjexo's
     (dict(actuator='<motor joint="j" ctrlrange="-5 inf"/>'), "actuator ranges has a NaN or infinite value"),
 ])
 def test_each_refused_model_has_its_own_error(tmp_path, kwargs, needle):
@@ -172,8 +172,8 @@ def test_model_command_rejects_bad_values():
 
 
 def test_impedance_scales_with_effective_inertia_unless_told_not_to():
-    from exosim.controllers import PackContext
-    from exosim.controllers.hybrid import PARAM, coupling_scale, inertia_ratio, pack
+    from mjexo.controllers import PackContext
+    from mjexo.controllers.hybrid import PARAM, coupling_scale, inertia_ratio, pack
     paper, wrist = load_arm(PAPER_MODEL), load_arm(WRIST_MODEL)
 
     def packed(arm, cfg):
@@ -222,8 +222,8 @@ def test_light_coupled_distal_joints_get_gains_inside_the_1khz_margin(tmp_path):
     """The reproduction of issue 14: a generated 1.90 m, 95 kg 3-DOF arm on Case I with HAIPC
     stopped at 0.23 s (wrist above pi rad/s): per-joint scaling left the coupled damping margin
     h max eig(M^-1 (Kd + Di)) at 2.18 > 2. The coupling factor brings it to the paper's 1.36."""
-    from exosim.controllers.hybrid import PAPER_DAMPING, coupling_scale, damping_margin, inertia_ratio
-    from exosim.safety import SafetyConfig
+    from mjexo.controllers.hybrid import PAPER_DAMPING, coupling_scale, damping_margin, inertia_ratio
+    from mjexo.safety import SafetyConfig
     assert coupling_scale(load_arm(PAPER_MODEL).rest_mass_matrix) == 1.0
     write_model(tmp_path / "a.xml", 1.90, 95.0, "male", 3)
     arm = load_arm(tmp_path / "a.xml")
@@ -241,7 +241,7 @@ def test_generated_arms_run_both_exercises_without_a_stop(tmp_path):
     HIPC_SW with its default reading (impedance about theta_d, no admittance reset; docs/claims.md,
     claim 7); about theta_r it is stopped at start-up, and with the reset Case II leaves the 3-DOF
     arms' elbow range."""
-    from exosim.safety import SafetyConfig
+    from mjexo.safety import SafetyConfig
     paper_arm = load_arm()
     eps = [Episode(paper_arm, paper_scenario(s), Controller.of(k.value), f"{s}/{k.value}", SafetyConfig())
            for s in ("isotonic", "active-assistive") for k in ControllerKind]

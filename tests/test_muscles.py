@@ -14,18 +14,18 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from exosim.arm import load_arm
-from exosim.controllers import Controller, ControllerKind, resolve
-from exosim.humans import HumanConfig
-from exosim.muscles import muscle_driven, pack_muscles
-from exosim.muscles.stage import (MUSCLE_FLOAT, TORQUE_WEIGHT, excitation_for, next_activation, solve_activations,
+from mjexo.arm import load_arm
+from mjexo.controllers import Controller, ControllerKind, resolve
+from mjexo.humans import HumanConfig
+from mjexo.muscles import muscle_driven, pack_muscles
+from mjexo.muscles.stage import (MUSCLE_FLOAT, TORQUE_WEIGHT, excitation_for, next_activation, solve_activations,
                                   work_size)
-from exosim.safety import SafetyConfig
-from exosim.scenarios import paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import paper_scenario
+from mjexo.simulate import Episode, simulate
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-EXOSIM = [sys.executable, "-m", "exosim.cli"]
+MJEXO = [sys.executable, "-m", "mjexo.cli"]
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +33,7 @@ def models(tmp_path_factory):
     """The strapped and the unstrapped myoelbow models, written by the CLI as a user would."""
     d = tmp_path_factory.mktemp("myo")
     for name, extra in (("strapped", []), ("alone", ["--unstrapped"])):
-        r = subprocess.run(EXOSIM + ["model", "--human", "myoelbow", "-o", str(d / f"{name}.xml")] + extra,
+        r = subprocess.run(MJEXO + ["model", "--human", "myoelbow", "-o", str(d / f"{name}.xml")] + extra,
                            capture_output=True, text=True, cwd=ROOT)
         assert r.returncode == 0, r.stderr
         assert "warning" not in r.stderr.lower() and "conflict" not in r.stderr.lower(), r.stderr
@@ -68,8 +68,8 @@ def test_the_model_reloads_with_its_muscles_cuffs_and_sensors(arm, models):
 
 def test_without_the_extra_the_command_names_it(tmp_path):
     """No myo-sim installed: --human myoelbow says which extra to install, exit 2."""
-    code = ("import sys, runpy; sys.modules['myo_sim'] = None; sys.argv = ['exosim', 'model', '--human', 'myoelbow', "
-            f"'-o', {str(tmp_path / 'x.xml')!r}]; runpy.run_module('exosim.cli', run_name='__main__')")
+    code = ("import sys, runpy; sys.modules['myo_sim'] = None; sys.argv = ['mjexo', 'model', '--human', 'myoelbow', "
+            f"'-o', {str(tmp_path / 'x.xml')!r}]; runpy.run_module('mjexo.cli', run_name='__main__')")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2
     assert "'muscle' extra" in r.stderr and len(r.stderr.strip().splitlines()) == 1
@@ -83,7 +83,7 @@ def test_without_the_extra_the_command_names_it(tmp_path):
     (["--unstrapped", "--height", "1.8", "--mass", "80"], "give --human myoelbow"),
 ])
 def test_bad_model_options(tmp_path, argv, needle):
-    r = subprocess.run(EXOSIM + ["model", "-o", str(tmp_path / "x.xml")] + argv, capture_output=True, text=True, cwd=ROOT)
+    r = subprocess.run(MJEXO + ["model", "-o", str(tmp_path / "x.xml")] + argv, capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and needle in r.stderr, r.stderr
 
 
@@ -223,7 +223,7 @@ def test_motors_off_the_arm_stays_in_range(arm):
 
 
 def test_run_json_has_the_muscle_metrics(models):
-    r = subprocess.run(EXOSIM + ["run", "--model", str(models["strapped"]), "--scenario", "isotonic", "--controller",
+    r = subprocess.run(MJEXO + ["run", "--model", str(models["strapped"]), "--scenario", "isotonic", "--controller",
                                  "haipc", "--json", "--set", "scenario.duration_s=2.0"],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
@@ -250,7 +250,7 @@ def test_the_recording_shows_the_muscles(arm, tmp_path):
     (equal to the loop's, bit for bit), and the muscles' paths in the 3D view, coloured."""
     from rerun.chunk import RrdReader
 
-    from exosim.recording import MUSCLE_SIGNALS, signals_of, write_recording
+    from mjexo.recording import MUSCLE_SIGNALS, signals_of, write_recording
     ep = _episode(arm, duration=0.5)
     result = simulate([ep])
     path = write_recording(result, 0, ep, tmp_path / "m.rrd")
@@ -269,10 +269,10 @@ def test_the_recording_shows_the_muscles(arm, tmp_path):
 
 
 def test_bench_reports_the_muscle_ratios():
-    """`exosim bench --json` reports the muscle-coupled loop over its open loop and over the
+    """`mjexo bench --json` reports the muscle-coupled loop over its open loop and over the
     torque-driven coupled loop, and HAIPC's step alone (figures only: speed is never asserted by a
     test)."""
-    r = subprocess.run(EXOSIM + ["bench", "--batch-size", "8", "--ticks", "50", "--repeats", "1", "--json"],
+    r = subprocess.run(MJEXO + ["bench", "--batch-size", "8", "--ticks", "50", "--repeats", "1", "--json"],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
@@ -285,7 +285,7 @@ def test_a_sweep_over_weakness_on_the_muscle_model(models, tmp_path):
     """A sweep's rows carry the muscle metrics (per episode and per joint), weakness swept."""
     import csv
 
-    from exosim.sweep import load_plan, run_sweep
+    from mjexo.sweep import load_plan, run_sweep
     sweep = tmp_path / "s.toml"
     sweep.write_text(f'scenarios = ["isotonic"]\ncontrollers = ["haipc"]\nmodels = ["{models["strapped"]}"]\n'
                      '[scenario]\nduration_s = 1.0\n[safety]\nmode = "monitor"\n'
@@ -319,7 +319,7 @@ def test_the_muscle_study_runs_and_writes_its_output(tmp_path):
 def arm_model(tmp_path_factory):
     """MyoSuite's arm (63 muscles, the scapula following the elevation), strapped in."""
     path = tmp_path_factory.mktemp("myoarm") / "arm.xml"
-    r = subprocess.run(EXOSIM + ["model", "--human", "myoarm", "-o", str(path)], capture_output=True, text=True, cwd=ROOT)
+    r = subprocess.run(MJEXO + ["model", "--human", "myoarm", "-o", str(path)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert "notice" not in r.stderr and "warning" not in r.stderr.lower(), r.stderr
     return load_arm(path)
@@ -354,7 +354,7 @@ def test_the_arm_models_static_optimisation_equals_a_reference_solver(arm_model)
         d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, m.key("donning").id)
         d.qpos[a.human_joints.qpos] += rng.uniform(-0.3, 0.6, 2)
-        from exosim.arm import satisfy_joint_equalities
+        from mjexo.arm import satisfy_joint_equalities
         satisfy_joint_equalities(m, d.qpos)
         mujoco.mj_forward(m, d)
         dense = np.zeros((m.nu, m.nv))
@@ -402,7 +402,7 @@ def test_the_arm_model_delivers_the_wanted_torque_at_both_joints(arm_model):
 def test_the_persons_angles_are_in_the_devices_convention(arm):
     """A person's angle keys mean the same pose on every arm: MyoSuite measures elevation from the arm
     hanging, so its neutral pose and reflex threshold are shifted by the donning offset."""
-    from exosim.muscles import person_for_muscles
+    from mjexo.muscles import person_for_muscles
     offset = np.degrees(arm.human_offset)
     assert 85.0 < offset[0] < 92.0 and abs(offset[1]) < 3.0
     p = person_for_muscles(HumanConfig(model="volitional"), arm)

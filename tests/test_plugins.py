@@ -6,12 +6,12 @@ import pathlib
 import numpy as np
 import pytest
 
-from exosim.controllers import Controller, resolve
-from exosim.errors import ConfigError
-from exosim.humans import HumanConfig
-from exosim.safety import SafetyConfig
-from exosim.scenarios import TorqueWindow, paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.controllers import Controller, resolve
+from mjexo.errors import ConfigError
+from mjexo.humans import HumanConfig
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import TorqueWindow, paper_scenario
+from mjexo.simulate import Episode, simulate
 
 MONITOR = SafetyConfig(mode="monitor")
 EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "experiments" / "compliant_pd.py"
@@ -55,7 +55,7 @@ def test_human_torque_csv_reaches_the_joints(arm, tmp_path):
 def test_a_restarted_episode_reads_its_own_tables_not_those_of_the_episode_it_replaces(arm, tmp_path):
     """Batch.restart with a reference and a human torque from other files: the same sums and
     traces as that episode run alone (the tables were once pooled only when the batch was made)."""
-    from exosim.simulate import Batch
+    from mjexo.simulate import Batch
 
     def episode(scale, name):
         t = np.arange(0, 1.0001, 0.01)
@@ -149,11 +149,11 @@ def test_a_controller_file_that_raises_or_is_not_compiled(tmp_path):
     with pytest.raises(ConfigError, match="cannot load: RuntimeError: boom"):
         resolve(f"{tmp_path / 'broken.py'}:X")
     (tmp_path / "plain.py").write_text(
-        "import dataclasses\nfrom exosim.controllers import ControllerSpec\n"
+        "import dataclasses\nfrom mjexo.controllers import ControllerSpec\n"
         "@dataclasses.dataclass(frozen=True)\nclass C:\n    pass\n"
         "def step(*a):\n    pass\n"
         "X = ControllerSpec('plain', C, lambda c, ctx: None, step, step)\n")
-    with pytest.raises(ConfigError, match="must be compiled with exosim.controllers.compiled_step"):
+    with pytest.raises(ConfigError, match="must be compiled with mjexo.controllers.compiled_step"):
         resolve(f"{tmp_path / 'plain.py'}:X")
 
 
@@ -161,7 +161,7 @@ NAN_CONTROLLER = '''
 import dataclasses
 import math
 import numpy as np
-from exosim.controllers import OUT, ControllerSpec, Packed, compiled_commit, compiled_step
+from mjexo.controllers import OUT, ControllerSpec, Packed, compiled_commit, compiled_step
 
 
 @dataclasses.dataclass(frozen=True)
@@ -247,7 +247,7 @@ def test_a_plugin_that_raises_on_several_threads_is_one_error_after_every_thread
     """Batch's threads (the caller and its helpers) take the chunks from one iterator: the plug-in's
     error in any of them is raised once, as one line, after all of them have stopped; the batch
     closes cleanly."""
-    from exosim.simulate import Batch
+    from mjexo.simulate import Batch
     broken = Controller.of(_user_file(tmp_path, "step", "        signals[j, 0] = spring\n",
                                       "        signals[j, 0] = spring\n        if k == 100:\n"
                                       "            raise ValueError('step broke')\n"))
@@ -258,10 +258,10 @@ def test_a_plugin_that_raises_on_several_threads_is_one_error_after_every_thread
             b.advance(b.nstep)
 
 
-def _exosim(*args, cwd=None):
+def _mjexo(*args, cwd=None):
     import subprocess
     import sys
-    return subprocess.run([sys.executable, "-m", "exosim.cli", *args], capture_output=True, text=True, timeout=600,
+    return subprocess.run([sys.executable, "-m", "mjexo.cli", *args], capture_output=True, text=True, timeout=600,
                           cwd=cwd)
 
 
@@ -292,14 +292,14 @@ def test_user_code_that_fails_is_one_line_exit_2_and_leaves_nothing_half_written
     (tmp_path / "exits.py").write_text("import sys\nsys.exit(3)\n")
     cases["exit"] = (f"{tmp_path / 'exits.py'}:X", "exits.py: cannot load: it calls sys.exit(3) when imported")
     for name, (controller, needle) in cases.items():
-        r = _exosim("run", "--scenario", "isotonic", "--controller", controller,
+        r = _mjexo("run", "--scenario", "isotonic", "--controller", controller,
                     "--rerun", str(tmp_path / f"{name}.rrd"))
         assert r.returncode == 2 and "Traceback" not in r.stderr, (name, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1 and needle in r.stderr, (name, r.stderr)
     assert not list(tmp_path.glob("*.partial")) and not list(tmp_path.glob("*.rrd"))
     (tmp_path / "s.toml").write_text(f'scenarios = ["isotonic"]\ncontrollers = ["hipc", "step.py:CompliantPD"]\n'
                                      '[scenario]\nduration_s = 0.5\n')
-    r = _exosim("sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"))
+    r = _mjexo("sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"))
     assert r.returncode == 2 and "step broke" in r.stderr
     import json
     manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
@@ -311,7 +311,7 @@ def test_no_window_warning_when_a_csv_replaces_the_windows(tmp_path):
     """#22 item 15: a 2 s human-torque CSV replaces the paper's windows (7-9 s, 14-16 s): no warning
     that those lie outside the episode."""
     (tmp_path / "push.csv").write_text("time_s,shoulder,elbow\n0,0,0\n2,1,1\n")
-    r = _exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--set",
+    r = _mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--set",
                 f"scenario.human_torque_csv={tmp_path / 'push.csv'}")
     assert r.returncode == 0, r.stderr
     assert "lies outside" not in r.stderr
@@ -320,7 +320,7 @@ def test_no_window_warning_when_a_csv_replaces_the_windows(tmp_path):
 TERMS_PROBE = '''
 import dataclasses
 import numpy as np
-from exosim.controllers import OUT, ControllerSpec, Packed, compiled_commit, compiled_step
+from mjexo.controllers import OUT, ControllerSpec, Packed, compiled_commit, compiled_step
 
 
 @dataclasses.dataclass(frozen=True)
@@ -352,7 +352,7 @@ Probe = ControllerSpec("terms_probe", C, pack, step, commit, signals=("m_jj", "m
 
 def test_a_controller_gets_only_the_model_terms_it_needs(arm, tmp_path):
     """Packed.needs: M and M^-1 are computed for a controller that names them, and read as NaN
-    where it does not (exosim.terms skips reading M / mj_solveM); both equal Arm.terms."""
+    where it does not (mjexo.terms skips reading M / mj_solveM); both equal Arm.terms."""
     (tmp_path / "probe.py").write_text(TERMS_PROBE)
     probe = Controller.of(f"{tmp_path / 'probe.py'}:Probe")
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=0.01)
@@ -372,7 +372,7 @@ def test_an_episode_takes_a_controller_not_a_bare_config(arm):
     """Episode(controller=Controller(spec, config)): the spec chooses, the config sets; a bare
     config (which once chose its spec through a registry) is refused in one line, as is a config of
     another spec's type."""
-    from exosim.controllers import BUILTIN, ControllerConfig
+    from mjexo.controllers import BUILTIN, ControllerConfig
     scen = paper_scenario("isotonic")
     with pytest.raises(ConfigError, match=r"controller must be a Controller\(spec, config\)"):
         Episode(arm, scen, ControllerConfig(), "x")
@@ -389,13 +389,13 @@ def test_an_episode_takes_a_controller_not_a_bare_config(arm):
 
 
 def test_a_record_by_address_reads_every_field_as_the_record_itself():
-    """exosim.record_pointer: a compiled plug-in handed a ControllerInputs by its address (as the
+    """mjexo.record_pointer: a compiled plug-in handed a ControllerInputs by its address (as the
     loop hands it) reads the same values, and writes through its arrays land in the caller's."""
     import numba
 
-    from exosim.controllers.spec import COMMIT_SIGNATURE, ControllerInputs
-    from exosim.plugins import addresses, as_function
-    from exosim.record_pointer import pointer_to
+    from mjexo.controllers.spec import COMMIT_SIGNATURE, ControllerInputs
+    from mjexo.plugins import addresses, as_function
+    from mjexo.record_pointer import pointer_to
 
     @numba.njit(COMMIT_SIGNATURE)
     def read(tau, inputs, params, state):

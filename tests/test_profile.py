@@ -1,4 +1,4 @@
-"""`--profile FILE.toml` (exosim.profile) and `run`/`paper` agreement under the same supervisor."""
+"""`--profile FILE.toml` (mjexo.profile) and `run`/`paper` agreement under the same supervisor."""
 
 import json
 import pathlib
@@ -7,11 +7,11 @@ import sys
 
 import pytest
 
-from exosim.errors import ConfigError
+from mjexo.errors import ConfigError
 
 
-def exosim(*args):
-    return subprocess.run([sys.executable, "-m", "exosim.cli", *args], capture_output=True, text=True, timeout=300)
+def mjexo(*args):
+    return subprocess.run([sys.executable, "-m", "mjexo.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 SHORT = ("--set", "scenario.duration_s=1.5")
@@ -20,17 +20,17 @@ SHORT = ("--set", "scenario.duration_s=1.5")
 def test_run_with_monitor_gives_exactly_the_papers_numbers(tmp_path):
     """The JSON of `run --safety monitor` and of `paper` agree entry by entry; `run`'s default
     (stop) says on stderr and in its JSON that it differs from the paper's supervisor."""
-    paper = exosim("paper", "--json", "--no-figures", "--out", str(tmp_path), *SHORT)
+    paper = mjexo("paper", "--json", "--no-figures", "--out", str(tmp_path), *SHORT)
     assert paper.returncode == 0, paper.stderr
     tables = json.loads(paper.stdout)
     assert tables["safety"] == {"mode": "monitor", "paper_mode": "monitor", "differs_from_paper": False}
     for scenario, ctrls in tables["scenarios"].items():
         for name, entry in ctrls.items():
-            r = exosim("run", "--scenario", scenario, "--controller", name, "--safety", "monitor", "--json", *SHORT)
+            r = mjexo("run", "--scenario", scenario, "--controller", name, "--safety", "monitor", "--json", *SHORT)
             assert r.returncode == 0, r.stderr
             assert json.loads(r.stdout)["scenarios"][scenario][name] == entry
             assert "notice: safety mode" not in r.stderr
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipcsw", "--json", *SHORT,
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipcsw", "--json", *SHORT,
                "--set", "switch_impedance_target=reference")  # the reading that stops at start-up
     data = json.loads(r.stdout)
     assert data["safety"]["differs_from_paper"] is True and data["safety"]["mode"] == "stop"
@@ -48,17 +48,17 @@ def test_a_profile_is_the_same_as_its_settings_and_set_wins(tmp_path):
     profile = _write(tmp_path, 'name = "noisy"\n[controller]\nobserver_bandwidth_rad_s = [6.0, 7.0]\n'
                                '[faults]\nvelocity_noise_rad_s = 0.01\nseed = 3\n[safety]\nmode = "monitor"\n')
     base = ("run", "--scenario", "isotonic", "--controller", "haipc", "--json", *SHORT)
-    with_profile = exosim(*base, "--profile", profile)
-    with_set = exosim(*base, "--safety", "monitor", "--set", "observer_bandwidth_rad_s=6,7",
+    with_profile = mjexo(*base, "--profile", profile)
+    with_set = mjexo(*base, "--safety", "monitor", "--set", "observer_bandwidth_rad_s=6,7",
                       "--set", "faults.velocity_noise_rad_s=0.01", "--set", "faults.seed=3")
-    plain = exosim(*base, "--safety", "monitor")
+    plain = mjexo(*base, "--safety", "monitor")
     assert with_profile.returncode == 0, with_profile.stderr
     a, b = json.loads(with_profile.stdout), json.loads(with_set.stdout)
     assert a["scenarios"] == b["scenarios"] != json.loads(plain.stdout)["scenarios"]
     assert a["profile"]["name"] == "noisy" and a["profile"]["settings"]["faults.seed"] == 3
     assert a["safety"]["mode"] == "monitor"
-    overridden = json.loads(exosim(*base, "--profile", profile, "--set", "faults.velocity_noise_rad_s=0").stdout)
-    noiseless = json.loads(exosim(*base, "--safety", "monitor", "--set", "observer_bandwidth_rad_s=6,7").stdout)
+    overridden = json.loads(mjexo(*base, "--profile", profile, "--set", "faults.velocity_noise_rad_s=0").stdout)
+    noiseless = json.loads(mjexo(*base, "--safety", "monitor", "--set", "observer_bandwidth_rad_s=6,7").stdout)
     assert overridden["scenarios"] == noiseless["scenarios"]
 
 
@@ -70,7 +70,7 @@ def test_a_profile_is_the_same_as_its_settings_and_set_wins(tmp_path):
     ("[controller\n", "not valid TOML"),
 ])
 def test_bad_profiles_are_one_line_and_exit_2(tmp_path, text, needle):
-    r = exosim("run", "--scenario", "isotonic", "--controller", "haipc", "--profile", _write(tmp_path, text))
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "haipc", "--profile", _write(tmp_path, text))
     assert r.returncode == 2 and needle in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
 
@@ -78,11 +78,11 @@ def test_bad_profiles_are_one_line_and_exit_2(tmp_path, text, needle):
 def test_a_controllers_own_table_applies_to_it_alone(tmp_path):
     profile = _write(tmp_path, "[controller]\nrls_forgetting = 0.995\n[controller.hipc]\nimpedance_stiffness = 100.0\n")
     base = ("paper", "--json", "--no-figures", *SHORT)
-    a = json.loads(exosim(*base, "--out", str(tmp_path / "a"), "--profile", profile).stdout)["scenarios"]["isotonic"]
-    b = json.loads(exosim(*base, "--out", str(tmp_path / "b"), "--set", "rls_forgetting=0.995").stdout)["scenarios"]["isotonic"]
+    a = json.loads(mjexo(*base, "--out", str(tmp_path / "a"), "--profile", profile).stdout)["scenarios"]["isotonic"]
+    b = json.loads(mjexo(*base, "--out", str(tmp_path / "b"), "--set", "rls_forgetting=0.995").stdout)["scenarios"]["isotonic"]
     assert a["haipc"] == b["haipc"] and a["hipcsw"] == b["hipcsw"]
     assert a["hipc"]["control_mav_nm"] != b["hipc"]["control_mav_nm"]
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--profile",
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--profile",
                _write(tmp_path, "[controller.hipc]\nkpp = 1\n"))
     assert r.returncode == 2 and "[controller.hipc]: unknown controller key 'kpp'" in r.stderr
 
@@ -97,46 +97,46 @@ def test_the_settings_layer_defects_of_issue_23(tmp_path):
     shutil.copy(root / "experiments" / "compliant_pd.py", tmp_path / "pd.py")
     typo = tmp_path / "typo.toml"
     typo.write_text('[controller.hipc_sw]\nswitch_duty = 0.3\n')
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipcsw", "--profile", str(typo), *SHORT)
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipcsw", "--profile", str(typo), *SHORT)
     assert r.returncode == 2 and "[controller.hipc_sw] names no controller" in r.stderr, r.stderr
     dotted = tmp_path / "dotted.toml"
     dotted.write_text('[controller]\nscenario.duration_s = 0.3\n')
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--profile", str(dotted), *SHORT)
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--profile", str(dotted), *SHORT)
     assert r.returncode == 2 and "belongs in its own table ([scenario])" in r.stderr, r.stderr
     gains = tmp_path / "gains.toml"
     gains.write_text('[controller]\nkp = [500.0, 450.0]\n')
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--profile", str(gains), "--kp", "400,390",
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--profile", str(gains), "--kp", "400,390",
                "--json", *SHORT)
     assert r.returncode == 0, r.stderr
-    flag = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--kp", "400,390", "--json", *SHORT)
+    flag = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--kp", "400,390", "--json", *SHORT)
     key = lambda out: json.loads(out)["scenarios"]["isotonic"]["hipc"]["control_mav_nm"]  # noqa: E731
     assert key(r.stdout) == key(flag.stdout)  # the flag wins over the profile
     mine = tmp_path / "mine.toml"
     mine.write_text('[controller.hipcsw]\n"faults.encoder_noise_rad" = 0.01\n'
                     '[controller.compliant_pd]\n"faults.velocity_noise_rad_s" = 0.02\n')
     out = tmp_path / "out"
-    r = exosim("paper", "--json", "--no-figures", "--out", str(out), "--controller", f"{tmp_path / 'pd.py'}:CompliantPD",
+    r = mjexo("paper", "--json", "--no-figures", "--out", str(out), "--controller", f"{tmp_path / 'pd.py'}:CompliantPD",
                "--profile", str(mine), *SHORT)
     assert r.returncode == 0, r.stderr
     with_profile = json.loads(r.stdout)["scenarios"]["isotonic"]["compliant_pd"]
-    alone = exosim("paper", "--json", "--no-figures", "--out", str(tmp_path / "o2"), "--controller",
+    alone = mjexo("paper", "--json", "--no-figures", "--out", str(tmp_path / "o2"), "--controller",
                    f"{tmp_path / 'pd.py'}:CompliantPD", "--set", "faults.velocity_noise_rad_s=0.02", *SHORT)
     # its own fault applied, HIPC_SW's not: the same as the fault given to it alone
     assert with_profile["control_mav_nm"] == json.loads(alone.stdout)["scenarios"]["isotonic"]["compliant_pd"]["control_mav_nm"]
-    r = exosim("paper", "--json", "--no-figures", "--out", str(tmp_path / "o3"), "--controller",
+    r = mjexo("paper", "--json", "--no-figures", "--out", str(tmp_path / "o3"), "--controller",
                f"{tmp_path / 'pd.py'}:CompliantPD", "--set", "stiffness=[150, 80]", *SHORT)
     assert r.returncode == 0, r.stderr
     (tmp_path / "pd2.py").write_text((tmp_path / "pd.py").read_text())
-    r = exosim("paper", "--no-figures", "--out", str(tmp_path / "o4"), "--controller", f"{tmp_path / 'pd.py'}:CompliantPD",
+    r = mjexo("paper", "--no-figures", "--out", str(tmp_path / "o4"), "--controller", f"{tmp_path / 'pd.py'}:CompliantPD",
                "--controller", f"{tmp_path / 'pd2.py'}:CompliantPD", *SHORT)
     assert r.returncode == 2 and "both name their controller 'compliant_pd'" in r.stderr, r.stderr
 
 
 def test_one_reader_for_sweep_files_and_profiles(tmp_path):
-    """#23: sweep files and profiles share exosim.settings: the same tables, the same errors, the
+    """#23: sweep files and profiles share mjexo.settings: the same tables, the same errors, the
     same [controller.NAME] rule; safety.* keys are keys like the others."""
-    from exosim.profile import load_profile
-    from exosim.sweep import load_plan
+    from mjexo.profile import load_profile
+    from mjexo.sweep import load_plan
     head = 'scenarios = ["isotonic"]\ncontrollers = ["hipc", "haipc"]\n'
     for body, needle in (('[controller]\n"scenario.duration_s" = 1.0\n', "is not a controller key (put it in [scenario]"),
                          ('[controller]\nscenario.duration_s = 1.0\n', "scenario.duration_s belongs in its own table ([scenario])"),
@@ -157,8 +157,8 @@ def test_one_reader_for_sweep_files_and_profiles(tmp_path):
 
 
 def test_a_sweeps_controller_tables_and_safety_keys(tmp_path):
-    from exosim.sweep import load_plan
-    from exosim.sweep import _episode  # the episode of one row, as the sweep runs it
+    from mjexo.sweep import load_plan
+    from mjexo.sweep import _episode  # the episode of one row, as the sweep runs it
     text = ('scenarios = ["isotonic"]\ncontrollers = ["hipc", "haipc"]\n[controller]\nkp = [500, 450]\n'
             '[controller.hipc]\nkp = [300, 250]\n[safety]\nmode = "monitor"\n'
             '[grid]\n"safety.interaction_limit_nm" = [4.0, 6.0]\n')
@@ -172,20 +172,20 @@ def test_a_sweeps_controller_tables_and_safety_keys(tmp_path):
 
 
 def test_set_takes_safety_keys_and_safety_flag_wins(tmp_path):
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--set", "safety.mode=off",
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--set", "safety.mode=off",
                "--set", "safety.interaction_limit_nm=5", *SHORT, "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["safety"]["mode"] == "off"
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--set", "safety.mode=off", "--safety",
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--set", "safety.mode=off", "--safety",
                "monitor", *SHORT, "--json")
     assert r.returncode == 0 and json.loads(r.stdout)["safety"]["mode"] == "monitor", r.stderr
-    r = exosim("run", "--scenario", "isotonic", "--controller", "hipc", "--set", "safety.brake=1", *SHORT)
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--set", "safety.brake=1", *SHORT)
     assert r.returncode == 2 and "unknown safety key 'safety.brake'" in r.stderr
 
 
 def test_the_python_api_exports_what_its_doc_names():
-    """exosim.api in one import, its apply_settings as its module doc shows it."""
-    import exosim.api as api
+    """mjexo.api in one import, its apply_settings as its module doc shows it."""
+    import mjexo.api as api
     for name in api.__all__:
         assert hasattr(api, name), name
     e = api.Episode(api.load_arm(), api.paper_scenario("isotonic"), api.Controller.of("hipc"), "x")

@@ -1,5 +1,5 @@
 """Property-based: mutated sweep files and models give a clean error or a clean run, never a
-traceback (an exception other than exosim's) and never a hang."""
+traceback (an exception other than mjexo's) and never a hang."""
 
 import dataclasses
 import math
@@ -10,14 +10,14 @@ import pathlib
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from exosim.arm import PAPER_MODEL, load_arm
-from exosim.config import all_keys
-from exosim.controllers import Controller
-from exosim.errors import ExosimError
-from exosim.safety import SafetyConfig
-from exosim.scenarios import paper_scenario
-from exosim.simulate import Episode, simulate
-from exosim.sweep import load_plan, run_sweep
+from mjexo.arm import PAPER_MODEL, load_arm
+from mjexo.config import all_keys
+from mjexo.controllers import Controller
+from mjexo.errors import MjexoError
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import paper_scenario
+from mjexo.simulate import Episode, simulate
+from mjexo.sweep import load_plan, run_sweep
 
 numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64), st.integers(-10**6, 10**6))
 values = st.one_of(numbers, st.booleans(), st.text(max_size=5),
@@ -57,14 +57,14 @@ def test_mutated_sweep_files(section, entries):
         path.write_text(text)
         try:
             plan = load_plan(path)
-        except ExosimError as exc:
+        except MjexoError as exc:
             assert str(exc) and "\n" not in str(exc)
             return
         # keep the run short whatever the file asked for
         plan = dataclasses.replace(plan, episodes=plan.episodes[:4])
         try:
             run_sweep(plan, pathlib.Path(tmp) / "out")
-        except ExosimError as exc:
+        except MjexoError as exc:
             assert str(exc) and "\n" not in str(exc)
 
 
@@ -89,32 +89,32 @@ def test_mutated_models(data):
         (folder / "m.xml").write_text(text)
         try:
             arm = load_arm(folder / "m.xml", notify=lambda msg: None)
-        except ExosimError as exc:
+        except MjexoError as exc:
             assert str(exc) and "\n" not in str(exc)
             return
         scen = dataclasses.replace(paper_scenario("isotonic", arm.ndof), duration_s=0.05)
         try:
             r = simulate([Episode(arm, scen, Controller.of("haipc"), "x", SafetyConfig())], record=False)
-        except ExosimError as exc:
+        except MjexoError as exc:
             assert str(exc) and "\n" not in str(exc)
             return
         assert len(r.diverged) == 1  # a clean run: finite, or diverged and said so
 
 
 def test_every_bounded_key_refuses_values_outside_its_metadata():
-    """#23: a key's range is its field's metadata (exosim.bounds), the one place it is checked:
+    """#23: a key's range is its field's metadata (mjexo.bounds), the one place it is checked:
     for every bounded field of every settings dataclass, NaN and a value just past each finite end
     are refused naming the key, and its default is accepted."""
     import dataclasses
     import math
 
-    from exosim.bounds import check_fields
-    from exosim.controllers import ControllerConfig
-    from exosim.errors import ConfigError
-    from exosim.faults import FaultConfig
-    from exosim.humans import HumanConfig
-    from exosim.safety import SafetyConfig
-    from exosim.scenarios import Scenario
+    from mjexo.bounds import check_fields
+    from mjexo.controllers import ControllerConfig
+    from mjexo.errors import ConfigError
+    from mjexo.faults import FaultConfig
+    from mjexo.humans import HumanConfig
+    from mjexo.safety import SafetyConfig
+    from mjexo.scenarios import Scenario
     checked = 0
     for cls, prefix, base in ((ControllerConfig, "", ControllerConfig()), (FaultConfig, "faults.", FaultConfig()),
                               (HumanConfig, "human.", HumanConfig()), (SafetyConfig, "safety.", SafetyConfig()),

@@ -6,9 +6,9 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from exosim.arm import load_arm  # noqa: E402
-from exosim.sweep import load_plan, run_sweep  # noqa: E402
-from exosim.tune import TuneSettings, tune  # noqa: E402
+from mjexo.arm import load_arm  # noqa: E402
+from mjexo.sweep import load_plan, run_sweep  # noqa: E402
+from mjexo.tune import TuneSettings, tune  # noqa: E402
 
 SWEEP = """
 seed = 1

@@ -48,15 +48,15 @@ def _sweep(tmp_path, duration, samples):
     return path
 
 
-def _exosim(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "exosim.cli", *args], capture_output=True, text=True, timeout=600, **kw)
+def _mjexo(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "mjexo.cli", *args], capture_output=True, text=True, timeout=600, **kw)
 
 
 def test_a_user_controller_runs_on_a_two_node_cluster_as_locally(cluster, tmp_path):
     sweep = _sweep(tmp_path, 0.5, 3)
-    local = _exosim("sweep", str(sweep), "--out", str(tmp_path / "local"))
+    local = _mjexo("sweep", str(sweep), "--out", str(tmp_path / "local"))
     assert local.returncode == 0, local.stderr
-    remote = _exosim("sweep", str(sweep), "--out", str(tmp_path / "ray"), "--backend", "ray", "--address", cluster)
+    remote = _mjexo("sweep", str(sweep), "--out", str(tmp_path / "ray"), "--backend", "ray", "--address", cluster)
     assert remote.returncode == 0 and "Traceback" not in remote.stderr, remote.stderr
     assert (tmp_path / "ray" / "results.csv").read_bytes() == (tmp_path / "local" / "results.csv").read_bytes()
     assert json.loads((tmp_path / "ray" / "manifest.json").read_text())["status"] == "complete"
@@ -65,7 +65,7 @@ def test_a_user_controller_runs_on_a_two_node_cluster_as_locally(cluster, tmp_pa
 def test_sigterm_to_a_ray_driver_keeps_what_finished(cluster, tmp_path):
     sweep = _sweep(tmp_path, 20.0, 12)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "exosim.cli", "sweep", str(sweep), "--out", str(out), "--backend", "ray",
+    cmd = [sys.executable, "-m", "mjexo.cli", "sweep", str(sweep), "--out", str(out), "--backend", "ray",
            "--address", cluster]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 300

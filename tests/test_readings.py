@@ -5,13 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from exosim.control.eso import eso_gains
-from exosim.controllers import Controller, ControllerConfig, ControllerKind, PackContext
-from exosim.controllers.hybrid import PARAM, pack
-from exosim.errors import ConfigError
-from exosim.safety import SafetyConfig
-from exosim.scenarios import TorqueWindow, paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.control.eso import eso_gains
+from mjexo.controllers import Controller, ControllerConfig, ControllerKind, PackContext
+from mjexo.controllers.hybrid import PARAM, pack
+from mjexo.errors import ConfigError
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import TorqueWindow, paper_scenario
+from mjexo.simulate import Episode, simulate
 
 MONITOR = SafetyConfig(mode="monitor")
 
@@ -120,8 +120,8 @@ def test_stability_condition_uses_the_impedance_inertia(arm):
 
 def test_config_annotations_are_enforced():
     """#22: a tuple[int, ...] field refuses 1.5, a tuple[float, float] field refuses three values."""
-    from exosim.config import coerce
-    from exosim.errors import ConfigError
+    from mjexo.config import coerce
+    from mjexo.errors import ConfigError
 
     assert coerce([1, 2.0], tuple[int, ...], "ticks", "--set") == (1, 2)
     with pytest.raises(ConfigError, match="ticks must be an integer, got 1.5"):

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from exosim.controllers import Controller
-from exosim.controllers.hybrid import ControllerKind
-from exosim.recording import signals_of, SIGNALS, recording_id, write_recording
-from exosim.scenarios import TorqueWindow, paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.controllers import Controller
+from mjexo.controllers.hybrid import ControllerKind
+from mjexo.recording import signals_of, SIGNALS, recording_id, write_recording
+from mjexo.scenarios import TorqueWindow, paper_scenario
+from mjexo.simulate import Episode, simulate
 
 NTICK = 1500
 
@@ -159,9 +159,9 @@ def test_file_size_of_a_20s_episode_under_10mb(arm, tmp_path):
 
 
 def test_a_coupled_recording_shows_the_human_arm_and_the_cuff_forces(tmp_path):
-    from exosim.anthropometry import CuffConfig, write_coupled_model
-    from exosim.arm import load_arm
-    from exosim.safety import SafetyConfig
+    from mjexo.anthropometry import CuffConfig, write_coupled_model
+    from mjexo.arm import load_arm
+    from mjexo.safety import SafetyConfig
     write_coupled_model(tmp_path / "c.xml", 1.741, 73.0, cuffs=CuffConfig(misalignment_mm=(10.0, 0.0, 0.0)))
     arm = load_arm(tmp_path / "c.xml")
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=0.5, human_torque=(TorqueWindow(0.2, 0.4, 3.0),))
@@ -194,7 +194,7 @@ def test_a_streamed_recording_holds_the_same_data_as_a_held_one(recorded, tmp_pa
     """record_episodes streams the traces window by window (memory: one window, issue 14): with a
     window of 400 ticks the 1500-tick episode's recording has every signal, pose and event of the
     one written from held traces, and the same metrics."""
-    from exosim.recording import signals_of, record_episodes
+    from mjexo.recording import signals_of, record_episodes
     ep, result, path = recorded
     streamed_result = record_episodes([ep], [tmp_path / "s.rrd"], window=400)
     assert streamed_result.traces is None
@@ -211,7 +211,7 @@ def test_a_streamed_recording_holds_the_same_data_as_a_held_one(recorded, tmp_pa
 
 def test_a_long_recording_streams_in_bounded_memory(arm):
     """The trace window, not the episode, sets the traces' memory."""
-    from exosim.simulate import Batch
+    from mjexo.simulate import Batch
     scen = dataclasses.replace(paper_scenario("isotonic"), duration_s=30.0)
     ep = Episode(arm, scen, Controller.of("haipc"), "isotonic/haipc")
     windows = []

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from exosim.control.rls import rls_update
+from mjexo.control.rls import rls_update
 
 
 def _batch_minimizer(phis, ys, p, q, beta0, sigma_init, prior):

@@ -5,11 +5,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from exosim.controllers import Controller
-from exosim.errors import ConfigError
-from exosim.safety import SafetyConfig
-from exosim.scenarios import TorqueWindow, paper_scenario
-from exosim.simulate import Episode, simulate
+from mjexo.controllers import Controller
+from mjexo.errors import ConfigError
+from mjexo.safety import SafetyConfig
+from mjexo.scenarios import TorqueWindow, paper_scenario
+from mjexo.simulate import Episode, simulate
 
 
 def _push(torque, start=2.0, end=2.6, duration=4.0):
@@ -62,8 +62,8 @@ def test_range_of_motion_breach_stops(arm):
 def test_the_hold_keeps_every_joint_in_range_whatever_the_person_does(arm, tmp_path):
     """A stop at start-up, then the largest human torque of the scenarios (3 Nm, Case I) pushing
     each way for seconds: the hold keeps the arm where it stopped, every joint inside its range."""
-    from exosim.anthropometry import write_model
-    from exosim.arm import load_arm
+    from mjexo.anthropometry import write_model
+    from mjexo.arm import load_arm
     write_model(tmp_path / "a.xml", 1.90, 95.0, "male", 3)
     for model in (arm, load_arm(tmp_path / "a.xml")):
         n = model.ndof
@@ -77,7 +77,7 @@ def test_the_hold_keeps_every_joint_in_range_whatever_the_person_does(arm, tmp_p
             assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
             k = int(round(r.safety_stop_time_s[0] * 1000))
             # held where it stopped: the 3 Nm push deflects each joint by about 3 Nm / its hold stiffness
-            from exosim.controllers.hybrid import default_gains
+            from mjexo.controllers.hybrid import default_gains
             kp = default_gains("kp", model.rest_mass_matrix)
             assert np.all(np.abs(q[5000] - q[k]) < 1.5 * 3.0 / kp + 1e-3)
 
@@ -122,8 +122,8 @@ def test_bad_range(arm):
 
 def test_a_stopped_episodes_metrics_cover_only_the_ticks_before_the_stop(arm):
     """HIPC_SW about theta_r stops at 8 ms in Case I under the default supervisor: its metrics must
-    not look better for the 20 s of protective hold that follow (exosim run once reported 0.0009 deg)."""
-    from exosim.paper import result_json
+    not look better for the 20 s of protective hold that follow (mjexo run once reported 0.0009 deg)."""
+    from mjexo.paper import result_json
     ep = Episode(arm, paper_scenario("isotonic"),
                  Controller.of("hipcsw", switch_impedance_target="reference", switch_reset=True),
                  "isotonic/hipcsw", SafetyConfig())
@@ -139,7 +139,7 @@ def test_a_stopped_episodes_metrics_cover_only_the_ticks_before_the_stop(arm):
 
 
 def test_tune_cost_penalizes_a_stop_like_a_divergence():
-    from exosim.tune import TuneSettings, episode_cost
+    from mjexo.tune import TuneSettings, episode_cost
     metrics = {k: np.zeros((2, 2)) for k in ("position_mae_deg", "control_mav_nm", "saturation_fraction")}
     cost = episode_cost(metrics, np.array([False, False]), TuneSettings(), np.array([False, True]))
     assert cost.tolist() == [0.0, 1000.0]

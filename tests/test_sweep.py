@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from exosim.errors import ConfigError
-from exosim.sweep import load_plan, run_sweep
+from mjexo.errors import ConfigError
+from mjexo.sweep import load_plan, run_sweep
 
 SMALL = """
 name = "t"
@@ -95,7 +95,7 @@ def test_sigterm_then_same_command_completes(tmp_path):
     text = text.replace("samples = 2", "samples = 8")
     sweep = _write(tmp_path, text)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "exosim.cli", "sweep", str(sweep), "--out", str(out)]
+    cmd = [sys.executable, "-m", "mjexo.cli", "sweep", str(sweep), "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while not list((out / "parts").glob("batch-*.csv")) if (out / "parts").exists() else True:
@@ -136,7 +136,7 @@ def test_bad_sweep_files_name_the_key(tmp_path, text, needle):
 
 
 def test_cli_error_is_one_line_exit_2(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "exosim.cli", "sweep", str(_write(tmp_path, "[grid]\nkq = [1]"))],
+    r = subprocess.run([sys.executable, "-m", "mjexo.cli", "sweep", str(_write(tmp_path, "[grid]\nkq = [1]"))],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "kq" in r.stderr
 
@@ -212,7 +212,7 @@ def test_a_resume_with_other_inputs_is_refused_naming_what_changed(tmp_path):
         run_sweep(load_plan(sweep, gains=g2), tmp_path / "out")
     # a model file the sweep uses, changed between two runs
     import shutil
-    from exosim.arm import PAPER_MODEL
+    from mjexo.arm import PAPER_MODEL
     shutil.copytree(PAPER_MODEL.parent, tmp_path / "models")
     text = SMALL + '\nmodels = ["models/shoulder_elbow.xml"]\n'
     text = 'models = ["models/shoulder_elbow.xml"]\n' + SMALL

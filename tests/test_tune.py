@@ -1,4 +1,4 @@
-"""exosim tune: reproducible, never worse than the start, clear errors; its file feeds --gains."""
+"""mjexo tune: reproducible, never worse than the start, clear errors; its file feeds --gains."""
 
 import json
 import subprocess
@@ -6,9 +6,9 @@ import sys
 
 import pytest
 
-from exosim.errors import ConfigError
-from exosim.gains import read_gains, write_gains
-from exosim.tune import TuneSettings, tune
+from mjexo.errors import ConfigError
+from mjexo.gains import read_gains, write_gains
+from mjexo.tune import TuneSettings, tune
 
 SMALL = TuneSettings(population=6, generations=2, seed=5)
 
@@ -51,7 +51,7 @@ def test_gains_file_feeds_run(arm, tmp_path):
     path = tmp_path / "g.toml"
     write_gains(path, tune(arm, SMALL))
     kp, kd = read_gains(path, 2)
-    base = [sys.executable, "-m", "exosim.cli", "run", "--scenario", "isotonic", "--controller", "hipc",
+    base = [sys.executable, "-m", "mjexo.cli", "run", "--scenario", "isotonic", "--controller", "hipc",
             "--json", "--set", "scenario.duration_s=0.5"]
     via_file = subprocess.run(base + ["--gains", str(path)], capture_output=True, text=True, timeout=300)
     direct = subprocess.run(base + ["--kp", ",".join(map(repr, kp)), "--kd", ",".join(map(repr, kd))],

@@ -1,4 +1,4 @@
-<!-- Shared look of the exosim models: materials, light, a floor-less backdrop. Included by each model. -->
+<!-- Shared look of the mjexo models: materials, light, a floor-less backdrop. Included by each model. -->
 <mujoco>
   <visual>
     <headlight ambient="0.4 0.4 0.4" diffuse="0.6 0.6 0.6"/>

@@ -1,0 +1,184 @@
+"""`run_chunk`: the episodes [e0, e1) of a packed batch through the ticks [k0, k1), without
+returning to Python. The stages and their order: mjexo.loop."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+from mjexo import humans, references
+from mjexo.actuation import actuate
+from mjexo.controllers.spec import ACT_SIGNATURE, COMMIT_SIGNATURE, MEAS, STEP_SIGNATURE
+from mjexo.drive import account as drive_account
+from mjexo.drive import stribeck, transmission_torque
+from mjexo.faults import sense
+from mjexo.loop.check import check_state
+from mjexo.loop.columns import (DRIVE_COMPLIANT, EPISODE_FLOAT, EPISODE_INT, JOINT_FLOAT, JOINT_INT, PLUGIN, R_NONE,
+                                 R_OUTPUT, R_TORQUE, STATUS)
+from mjexo.loop.record import record_cuff, record_tick
+from mjexo.loop.records import episode_rows, tick_buffers, tick_record
+from mjexo.metrics import account, accumulate_cuff, cuff_reading
+from mjexo.muscles.stage import account as muscle_account
+from mjexo.muscles.stage import drive as muscle_drive
+from mjexo.muscles.stage import muscle_buffers, muscle_tick
+from mjexo.mj import STATE_SPEC, mj_getState, mj_setState, mj_step, mj_step1, mj_step2
+from mjexo.plugins import as_function, run_plugins
+from mjexo.safety import supervise
+from mjexo.terms import NEED_MASS, NEED_MASS_INV, controller_terms, mass_positions
+
+_step = as_function(STEP_SIGNATURE)
+_commit = as_function(COMMIT_SIGNATURE)
+_act = as_function(ACT_SIGNATURE)
+_reference = as_function(references.SIGNATURE)
+_human = as_function(humans.SIGNATURE)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _read_state(e, w, split_step):
+    """The true state of the controller's and the person's joints, the angle the encoder reads (the
+    link's, or a compliant drive's rotor), the transmission's torque into w.meas (MEAS.
+    tau_transmission, NaN without a compliant drive; sense fills the other columns), and the
+    straps' torque: the passive force at the exoskeleton's joints after mj_step1 (0 without a split
+    step), less that transmission torque (mjexo.drive.transmission_torque)."""
+    compliant = e.ep[EPISODE_INT.drive] == DRIVE_COMPLIANT
+    for j in range(w.q.shape[0]):
+        w.q[j], w.qd[j] = e.qpos[w.pq[j]], e.qvel[w.pdof[j]]
+        w.qh[j], w.qdh[j] = e.qpos[e.ji[j, JOINT_INT.human_qpos]], e.qvel[e.ji[j, JOINT_INT.human_dof]]
+        w.qs[j], w.qds[j] = w.q[j], w.qd[j]
+        w.tau_strap[j] = e.passive[w.pdof[j]] if split_step else 0.0
+        w.meas[j, MEAS.tau_transmission] = math.nan
+        if compliant:
+            rq, rd = e.qpos[e.ji[j, JOINT_INT.rotor_qpos]], e.qvel[e.ji[j, JOINT_INT.rotor_dof]]
+            if e.jf[j, JOINT_FLOAT.drive_motor_encoder] != 0.0:
+                w.qs[j], w.qds[j] = rq, rd
+            w.meas[j, MEAS.tau_transmission] = transmission_torque(rq - w.q[j], rd - w.qd[j], e.jf, j)
+            if split_step:
+                w.tau_strap[j] -= w.meas[j, MEAS.tau_transmission]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _unread_terms(w, needs):
+    """NaN in the model terms this episode's controller does not read (mjexo.terms: not computed)."""
+    for a in range(w.mass.shape[0]):
+        for c in range(w.mass.shape[1]):
+            if not needs & NEED_MASS:
+                w.mass[a, c] = math.nan
+            if not needs & NEED_MASS_INV:
+                w.mass_inv[a, c] = math.nan
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _tick(k, n, row, rec, dt, speed_limit, e, w, mt, step, commit, reference, human):
+    """One 1 ms tick of one episode, stage by stage (mjexo.loop). Returns R_NONE, or why the
+    episode ends here (mjexo.loop.columns: R_OUTPUT, R_TORQUE before anything is applied;
+    R_STATE, R_SPEED after the step)."""
+    ep = e.ep
+    split_step = ep[EPISODE_INT.split_step] != 0
+    if split_step:
+        mj_step1(e.m_ptr, e.d_ptr)
+    _read_state(e, w, split_step)
+    sense(k, n, w.qs, w.qds, e.jf, JOINT_FLOAT.encoder_noise, dt, e.noise, e.uniform[n] < e.ef[EPISODE_FLOAT.dropout],
+          ep[EPISODE_INT.sensor_delay], e.hist, e.measured, w.meas)
+    for j in range(w.q.shape[0]):
+        w.q_measured[j] = w.meas[j, 0]
+    controller_terms(e, w, ep[EPISODE_INT.own_terms] != 0, split_step, ep[EPISODE_INT.nv], ep[EPISODE_INT.controller_nv],
+                     ep[EPISODE_INT.terms_needed])
+    if not run_plugins(k, e, w, reference, human, step):
+        return R_OUTPUT
+    humans.carry_own_weight(e, w)
+    stopped = supervise(k, e, w, ep[EPISODE_INT.safety], commit)
+    if not actuate(k, e, w):
+        return R_TORQUE
+    if ep[EPISODE_INT.drive] != 0:
+        stribeck(e, w)
+    if ep[EPISODE_INT.nmuscle] > 0:
+        muscle_drive(k, e, w, mt, dt)
+    account(e, w, stopped)
+    if rec:
+        record_tick(row, e, w)
+    if split_step:
+        mj_step2(e.m_ptr, e.d_ptr)
+    else:
+        mj_step(e.m_ptr, e.d_ptr)
+    for c in range(ep[EPISODE_INT.ncuff]):  # the straps' force sensors, computed inside this step
+        if stopped and not rec:
+            break
+        reading = cuff_reading(e, c)
+        if not stopped:  # like the other metrics: the ticks before a protective stop
+            accumulate_cuff(e.cuff_sum, c, reading)
+        if rec:
+            record_cuff(row, e, c, reading)
+    if ep[EPISODE_INT.drive] != 0:
+        drive_account(e, w, row, rec, stopped, dt)
+    if ep[EPISODE_INT.nmuscle] > 0:
+        muscle_account(e, w, mt, row, rec, stopped, dt)
+    return check_state(k, e, w, speed_limit)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt, step, commit, reference, human):
+    """Episode e through the batch ticks [k0, k1) (its own ticks: minus its start), its state in
+    the chunk's mjData from the first tick to the last: set once, read back once."""
+    ep, status = e.ep, e.status
+    start, nstep = ep[EPISODE_INT.start], ep[EPISODE_INT.nstep]
+    if status[STATUS.diverged] != 0 or k0 - start < 0 or k0 - start >= nstep:
+        return
+    for x in range(3):
+        w.g_plant[x] = e.ef[EPISODE_FLOAT.gravity_x + x]
+        w.g_ctrl[x] = e.ef[EPISODE_FLOAT.controller_gravity_x + x]
+    for j in range(w.q.shape[0]):
+        w.pj[j], w.pb[j], w.pq[j], w.pdof[j] = (e.ji[j, JOINT_INT.joint], e.ji[j, JOINT_INT.body],
+                                                e.ji[j, JOINT_INT.qpos], e.ji[j, JOINT_INT.dof])
+        w.cj[j], w.cb[j] = e.ji[j, JOINT_INT.controller_joint], e.ji[j, JOINT_INT.controller_body]
+        w.cq[j], w.cdof[j] = e.ji[j, JOINT_INT.controller_qpos], e.ji[j, JOINT_INT.controller_dof]
+    _unread_terms(w, ep[EPISODE_INT.terms_needed])
+    if ep[EPISODE_INT.terms_needed] & NEED_MASS:  # the model's sparsity pattern: the same every tick
+        from_plant = ep[EPISODE_INT.own_terms] != 0
+        mass_positions(e.paddr if from_plant else e.caddr, w.pdof if from_plant else w.cdof, w.mass_at)
+    mj_setState(e.m_ptr, e.d_ptr, e.state.ctypes.data, STATE_SPEC)
+    for tick in range(k0, k1):
+        k = tick - start  # the episode's own tick
+        if k >= nstep:
+            break
+        row = k - trace_k0  # its row in the trace window
+        reason = _tick(k, tick - k0, row, record and 0 <= row < e.traces.shape[0], dt, speed_limit, e, w, mt,
+                       step, commit, reference, human)
+        if reason != R_NONE:
+            status[STATUS.diverged], status[STATUS.reason] = 1, reason
+            status[STATUS.diverged_step] = k if reason == R_OUTPUT or reason == R_TORQUE else k + 1
+            return  # the state row keeps the last one saved: MuJoCo never steps this episode again
+    mj_getState(e.m_ptr, e.d_ptr, e.state.ctypes.data, STATE_SPEC)
+
+
+@numba.njit(cache=True, nogil=True)
+def run_chunk(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    """Advance episodes [e0, e1) through batch ticks [k0, k1).
+
+    Args:
+      trace_k0: the episode tick of the trace window's first row; record: write traces.
+      dt: s; speed_limit: rad/s above which an episode has diverged; nv_max: the batch's most dofs.
+      layout, plugins, device, outputs: the packed batch (mjexo.loop.records: Layout, PluginData,
+        DeviceData, Outputs); a pending action (STATUS.action_pending) is applied first, by the
+        controller's `act` plug-in.
+    """
+    ndof, fn = layout.joint_int.shape[1], layout.plugin
+    nsig = max(1, layout.signal_column.shape[1])
+    floats, ints = tick_buffers(ndof, nsig, nv_max)
+    w = tick_record(floats, ints, ndof, nsig, nv_max, dt)
+    nm = layout.muscle_int.shape[1]
+    mfloats = muscle_buffers(ndof, nm)
+    mt = muscle_tick(mfloats, ndof, nm)
+    for i in range(e0, e1):
+        e = episode_rows(i, layout, plugins, device, outputs, record)
+        if e.status[STATUS.action_pending] != 0:
+            _act(fn[i, PLUGIN.act], fn[i, PLUGIN.act_jit])(e.action, e.cp, e.cs)
+            e.status[STATUS.action_pending] = 0
+        _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt,
+                     _step(fn[i, PLUGIN.step], fn[i, PLUGIN.step_jit]),
+                     _commit(fn[i, PLUGIN.commit], fn[i, PLUGIN.commit_jit]),
+                     _reference(fn[i, PLUGIN.reference], fn[i, PLUGIN.reference_jit]),
+                     _human(fn[i, PLUGIN.human], fn[i, PLUGIN.human_jit]))
+    # the work buffers are used through raw views only: this last use keeps numba from freeing
+    # them while the views are live
+    floats[0] = floats[0] + float(ints[0]) + mfloats[0]
