@@ -26,7 +26,7 @@ The Python API is `mjexo.api` (README, "Python API"):
     result.traces["tau_hat"]              # (nbatch, nstep, ndof)
 """
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 
 def _numba_cache_dir() -> None:

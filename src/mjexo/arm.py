@@ -20,8 +20,9 @@ import mujoco
 import numpy as np
 
 from mjexo.errors import ConfigError, ModelError
+from mjexo.resources import models_dir
 
-PAPER_MODEL = pathlib.Path(__file__).resolve().parents[2] / "exo_mjcf" / "shoulder_elbow.xml"
+PAPER_MODEL = models_dir() / "shoulder_elbow.xml"
 """The paper's 2-DOF shoulder-elbow exoskeleton (Table 2)."""
 
 CONTROL_TIMESTEP_S = 0.001

@@ -18,6 +18,7 @@ import pathlib
 import sys
 import time
 
+from mjexo import __version__
 from mjexo.errors import ConfigError, MjexoError
 
 EXIT_USAGE = 2
@@ -191,6 +192,7 @@ def _add_model_parser(sub) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mjexo", description="MuJoCo simulation of HAIPC/HIPC/HIPC_SW exoskeleton control")
+    parser.add_argument("--version", action="version", version=f"mjexo {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="simulate one episode and print its metrics")
     run.add_argument("--scenario", required=True, help="isotonic or active-assistive")
@@ -310,14 +312,11 @@ def _check_rk4(arm) -> None:
 
 
 def _progress(total: int, desc: str):
-    from tqdm import tqdm
-    bar = tqdm(total=total, desc=desc, unit="tick", disable=None, file=sys.stderr, leave=False)
-    state = {"done": 0}
-
-    def update(done: int):
-        bar.update(done - state["done"])
-        state["done"] = done
-    return bar, update
+    """A progress display of ticks (a bar on a terminal, a line every few seconds elsewhere) and
+    its update(done)."""
+    from mjexo.progress import Progress
+    bar = Progress(total, desc, "ticks")
+    return bar, bar.update
 
 
 PAPER_SAFETY_MODE = "monitor"  # the paper's simulations had no supervisor: breaches counted, nothing stopped
@@ -491,7 +490,7 @@ def _user_controller(args, ndof, spec):
 
 
 def cmd_tune(args) -> int:
-    from tqdm import tqdm
+    from mjexo.progress import Progress
 
     from mjexo.arm import PAPER_MODEL, load_arm
     from mjexo.gains import write_gains
@@ -510,11 +509,11 @@ def cmd_tune(args) -> int:
     settings.validate()
     _check_output(args.out, "file", "--out")
     arm = load_arm(args.model or PAPER_MODEL)
-    bar = tqdm(total=settings.generations, unit="gen", desc="tune", file=sys.stderr, disable=None)
+    bar = Progress(settings.generations, "tune", "generations")
 
     def progress(gen, best):
-        bar.set_postfix(best_cost=f"{best:.5f}")
-        bar.update(1)
+        bar.set_postfix(f"best cost {best:.5f}")
+        bar.advance(1)
     t0 = time.perf_counter()
     summary = tune(arm, settings, progress=progress, backend=args.backend, address=args.address,
                    num_cpus=args.num_cpus)
@@ -614,6 +613,8 @@ def _muscle_model(args) -> int:
                  "applied as a torque (muscle_residual_nm)"))
     print(f"wrote {args.output.with_name(args.output.stem + '.controller.xml')}: the controller's nominal model "
           "(the exoskeleton and the segments' masses on its links), named by the first")
+    from mjexo.muscles.model import notice_path
+    print(f"wrote {notice_path(args.output)}: myo-sim's Apache-2.0 licence notice for both")
     return 0
 
 
@@ -667,7 +668,7 @@ def _generate_model(args, output) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from tqdm import tqdm
+    from mjexo.progress import Progress
 
     from mjexo.sweep import load_plan, run_sweep
 
@@ -676,11 +677,10 @@ def cmd_sweep(args) -> int:
     out = args.out or pathlib.Path("results/sweeps") / args.file.stem
     _check_output(out, "dir", "--out")
     plan = load_plan(args.file, gains=args.gains)
-    bar = tqdm(total=len(plan.episodes), unit="episode", desc=args.file.stem, file=sys.stderr, disable=None,
-               bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} [{elapsed}<{remaining}]")
+    bar = Progress(len(plan.episodes), args.file.stem, "episodes")
     t0 = time.perf_counter()
     try:
-        manifest = run_sweep(plan, out, progress=bar.update, backend=args.backend, address=args.address,
+        manifest = run_sweep(plan, out, progress=bar.advance, backend=args.backend, address=args.address,
                              num_cpus=args.num_cpus)
     except KeyboardInterrupt as exc:
         from mjexo.sweep import Terminated

@@ -43,10 +43,11 @@ from mjexo.anthropometry import MAX_OMEGA_H  # the bound the cuffs' modes are he
 from mjexo.bounds import bounded, check_fields, choice
 from mjexo.errors import ConfigError
 from mjexo.files import write_atomic
+from mjexo.resources import models_dir
 from mjexo.loop.columns import DRIVE_COMPLIANT, EPISODE_INT, JOINT_FLOAT, JOINT_INT
 from mjexo.metrics import ACC
 
-DRIVES_DIR = pathlib.Path(__file__).resolve().parents[2] / "exo_mjcf" / "drives"
+DRIVES_DIR = models_dir() / "drives"
 MAX_BANDWIDTH_HZ = 1e5
 
 

@@ -225,7 +225,7 @@ def _involuntary(k, dt, q, qd, params, state, j):
     return tau
 
 
-@numba.njit(SIGNATURE, cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True)  # compiled for SIGNATURE when a batch first uses it (plugins.addresses)
 def scripted_torque(k, inputs, params, table, state, out):
     """The windows' torques (times the weakness), plus the involuntary torques."""
     dt, q, qd = inputs.dt, inputs.q, inputs.qd
@@ -234,7 +234,7 @@ def scripted_torque(k, inputs, params, table, state, out):
         out[j] = params[j, HUMAN_PARAM.weakness] * tau + _involuntary(k, dt, q, qd, params, state, j)
 
 
-@numba.njit(SIGNATURE, cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True)  # compiled for SIGNATURE when a batch first uses it (plugins.addresses)
 def table_torque(k, inputs, params, table, state, out):
     """Row k of the 1 kHz table (the last row after its end), times the weakness, plus the
     involuntary torques."""
@@ -244,7 +244,7 @@ def table_torque(k, inputs, params, table, state, out):
         out[j] = params[j, HUMAN_PARAM.weakness] * table[row, j, 0] + _involuntary(k, dt, q, qd, params, state, j)
 
 
-@numba.njit(SIGNATURE, cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True)  # compiled for SIGNATURE when a batch first uses it (plugins.addresses)
 def spring_torque(k, inputs, params, table, state, out):
     """In a window: K (theta_int - theta) - D theta', capped at +-|window torque| x weakness."""
     dt, q, qd = inputs.dt, inputs.q, inputs.qd
@@ -258,7 +258,7 @@ def spring_torque(k, inputs, params, table, state, out):
         out[j] = voluntary + _involuntary(k, dt, q, qd, params, state, j)
 
 
-@numba.njit(SIGNATURE, cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True)  # compiled for SIGNATURE when a batch first uses it (plugins.addresses)
 def volitional_torque(k, inputs, params, table, state, out):
     """The torque generator of the module doc, plus the involuntary torques."""
     dt, q, qd, ref = inputs.dt, inputs.q, inputs.qd, inputs.ref

@@ -25,6 +25,7 @@ from mjexo.loop.columns import (ADDRESS, CUFF_SENSOR, CUFF_SUM, DRIVE_COMPLIANT,
                                  EPISODE_FLOAT, EPISODE_INT, JOINT_FLOAT, JOINT_INT, MAX_CUFFS, OBSERVED,
                                  PLATFORM_SIGNALS, PLUGIN, STATUS)
 from mjexo.muscles.stage import MUSCLE_FLOAT, MUSCLE_INT, MUSCLE_SIGNALS, MUSCLE_SUM
+from mjexo.loop import kinds
 from mjexo.loop.records import DeviceData, Layout, Outputs, PluginData
 from mjexo.metrics import ACC
 from mjexo.mj import STATE_SPEC
@@ -200,6 +201,12 @@ def prepare(episodes: Sequence["Episode"], dt: float) -> list[Prepared]:
     return out
 
 
+def kernel_kind(p: Prepared) -> int:
+    """The optional stages of the loop episode `p` needs (mjexo.loop.kinds)."""
+    arm = p.episode.arm
+    return kinds.kind_of(_drive_kind(arm) != DRIVE_NONE, p.muscles is not None, len(arm.cuffs) > 0)
+
+
 def _drive_kind(arm: Arm) -> int:
     """EPISODE_INT.drive: none, rigid, or compliant (a rotor joint per motor)."""
     if arm.drive is None:
@@ -237,6 +244,9 @@ class PackedBatch:
 
     def __init__(self, prepared: Sequence[Prepared], dt: float, record: bool, nchunk: int, window: int):
         self.prepared, self.dt, self.window, self.record = list(prepared), dt, window, record
+        self.kind = 0  # the loop's kernel: the optional stages any of its episodes has (mjexo.loop.kinds)
+        for p in self.prepared:
+            self.kind |= kernel_kind(p)
         nbatch = self.nbatch = len(prepared)
         ndof = self.ndof = prepared[0].episode.arm.ndof
         self.nstep = max(p.nstep for p in prepared)
@@ -321,6 +331,9 @@ class PackedBatch:
         arm, carm, f, dev, pl, lay = p.episode.arm, p.controller_arm, p.episode.faults, self.device, self.plugins, self.layout
         if arm.ndof != self.ndof:
             return f"its arm has {arm.ndof} motorized joints, the batch's {self.ndof}"
+        missing = kernel_kind(p) & ~self.kind
+        if missing:
+            return f"it has {' and '.join(kinds.names(missing))}, which none of the batch's episodes has"
         sizes = [("sensor delay (ticks)", f.sensor_delay_ticks, dev.sensor_hist.shape[1] - 1),
                  ("actuator delay (ticks)", f.actuator_delay_ticks, dev.act_hist.shape[1] - 1),
                  ("MuJoCo state size", len(p.state), dev.state.shape[1]),

@@ -146,6 +146,8 @@ def comparison_text(comparison: dict) -> str:
     lines = [f"Distance to Tables 3-4 (mjexo / paper, {c['ncells']} cells): mean |ln ratio| "
              f"{c['mean_abs_log_ratio']:.2f} (a factor of {c['mean_factor']:.1f}), max {c['max_abs_log_ratio']:.2f} "
              f"(x{c['max_factor']:.1f}); within 1.5x: {c['within_1_5x']}, within 2x: {c['within_2x']}"]
+    joints = list(dict.fromkeys(cell["joint"] for cell in c["cells"]))
+    lines.append(f"  ratio mjexo / paper per cell, one per joint: {' / '.join(joints)}")
     head = f"  {'scenario':17s} {'controller':10s}" + "".join(f" {METRIC_TITLES[m]:>20s}" for m in METRICS)
     lines.append(head)
     rows: dict = {}

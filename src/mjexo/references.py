@@ -28,7 +28,7 @@ PROFILE = fields("step", "half_amplitude", "omega")
 TABLE = fields("rows")
 
 
-@numba.njit(SIGNATURE, cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True)  # compiled for SIGNATURE when a batch first uses it (plugins.addresses)
 def profile_reference(k, inputs, params, table, state, out):
     """theta_r = step + (A/2)(1 - cos(w t)), theta_r' = (A/2) w sin(w t), t = k dt (joints that
     share a phase, as the exercises' do, share one sine and cosine)."""
@@ -43,7 +43,7 @@ def profile_reference(k, inputs, params, table, state, out):
         out[j, REF.theta_dot] = half * omega * sin_phase
 
 
-@numba.njit(SIGNATURE, cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True)  # compiled for SIGNATURE when a batch first uses it (plugins.addresses)
 def table_reference(k, inputs, params, table, state, out):
     """Row k of the 1 kHz table (the last row after the table's end)."""
     row = min(k, int(params[0, TABLE.rows]) - 1)

@@ -336,7 +336,7 @@ class Batch:
     def _run(self, c, k0, k1, device):
         pk = self.packed
         try:
-            run_chunk(k0, k1, pk.chunk_start[c], pk.chunk_start[c + 1], self.trace_k0, self.record, self.dt,
+            run_chunk(pk.kind, k0, k1, pk.chunk_start[c], pk.chunk_start[c + 1], self.trace_k0, self.record, self.dt,
                       DIVERGENCE_SPEED, pk.nv_max, pk.layout, pk.plugins, device, pk.outputs)
         except MjexoError:
             raise

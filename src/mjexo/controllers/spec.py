@@ -83,20 +83,21 @@ def _check_arguments(fn, what: str, expected: str) -> None:
 
 
 def compiled_step(fn):
-    """Compile a controller's step for the loop (numba, `STEP_SIGNATURE`, cached, no GIL)."""
+    """A controller's step for the loop (numba, cached, no GIL), compiled for `STEP_SIGNATURE` when a
+    batch first uses it (plugins.addresses): only what a batch runs is compiled."""
     _check_arguments(fn, "step", "k, inputs, params, state, out, signals")
-    return numba.njit(STEP_SIGNATURE, cache=True, nogil=True)(fn)
+    return numba.njit(cache=True, nogil=True)(fn)  # compiled for STEP_SIGNATURE when a batch first uses it
 
 
 def compiled_commit(fn):
     """Compile a controller's commit for the loop (numba, `COMMIT_SIGNATURE`, cached, no GIL)."""
     _check_arguments(fn, "commit", "tau, inputs, params, state")
-    return numba.njit(COMMIT_SIGNATURE, cache=True, nogil=True)(fn)
+    return numba.njit(cache=True, nogil=True)(fn)  # compiled for COMMIT_SIGNATURE when first used
 
 
 def compiled_act(fn):
     """Compile an action port's `apply` for the loop (numba, `ACT_SIGNATURE`, cached, no GIL)."""
-    return numba.njit(ACT_SIGNATURE, cache=True, nogil=True)(fn)
+    return numba.njit(cache=True, nogil=True)(fn)  # compiled for ACT_SIGNATURE when first used
 
 
 @compiled_act

@@ -13,6 +13,7 @@ from mjexo.controllers.spec import ACT_SIGNATURE, COMMIT_SIGNATURE, MEAS, STEP_S
 from mjexo.drive import account as drive_account
 from mjexo.drive import stribeck, transmission_torque
 from mjexo.faults import sense
+from mjexo.loop import kinds
 from mjexo.loop.check import check_state
 from mjexo.loop.columns import (DRIVE_COMPLIANT, EPISODE_FLOAT, EPISODE_INT, JOINT_FLOAT, JOINT_INT, PLUGIN, R_NONE,
                                  R_OUTPUT, R_TORQUE, STATUS)
@@ -69,7 +70,56 @@ def _unread_terms(w, needs):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _tick(k, n, row, rec, dt, speed_limit, e, w, mt, step, commit, reference, human):
+def _drive_before_step(e, w):
+    """A drive's friction (mjexo.drive.stribeck), for an episode with a drive."""
+    if e.ep[EPISODE_INT.drive] != 0:
+        stribeck(e, w)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _drive_after_step(e, w, row, rec, stopped, dt):
+    """A drive's accounting (mjexo.drive.account), for an episode with a drive."""
+    if e.ep[EPISODE_INT.drive] != 0:
+        drive_account(e, w, row, rec, stopped, dt)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _muscles_before_step(k, e, w, mt, dt):
+    """The muscle stage (mjexo.muscles.stage.drive), for a muscle-driven person."""
+    if e.ep[EPISODE_INT.nmuscle] > 0:
+        muscle_drive(k, e, w, mt, dt)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _muscles_after_step(e, w, mt, row, rec, stopped, dt):
+    """The muscles' accounting (mjexo.muscles.stage.account), for a muscle-driven person."""
+    if e.ep[EPISODE_INT.nmuscle] > 0:
+        muscle_account(e, w, mt, row, rec, stopped, dt)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cuffs_after_step(e, row, rec, stopped):
+    """The straps' force sensors, computed inside the step: their sums (like the other metrics,
+    the ticks before a protective stop) and traces."""
+    for c in range(e.ep[EPISODE_INT.ncuff]):
+        if stopped and not rec:
+            break
+        reading = cuff_reading(e, c)
+        if not stopped:
+            accumulate_cuff(e.cuff_sum, c, reading)
+        if rec:
+            record_cuff(row, e, c, reading)
+
+
+_drive_before = kinds.optional_stage(kinds.DRIVE, _drive_before_step)
+_drive_after = kinds.optional_stage(kinds.DRIVE, _drive_after_step)
+_muscles_before = kinds.optional_stage(kinds.MUSCLES, _muscles_before_step)
+_muscles_after = kinds.optional_stage(kinds.MUSCLES, _muscles_after_step)
+_cuffs_after = kinds.optional_stage(kinds.CUFFS, _cuffs_after_step)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _tick(kind, k, n, row, rec, dt, speed_limit, e, w, mt, step, commit, reference, human):
     """One 1 ms tick of one episode, stage by stage (mjexo.loop). Returns R_NONE, or why the
     episode ends here (mjexo.loop.columns: R_OUTPUT, R_TORQUE before anything is applied;
     R_STATE, R_SPEED after the step)."""
@@ -90,10 +140,8 @@ def _tick(k, n, row, rec, dt, speed_limit, e, w, mt, step, commit, reference, hu
     stopped = supervise(k, e, w, ep[EPISODE_INT.safety], commit)
     if not actuate(k, e, w):
         return R_TORQUE
-    if ep[EPISODE_INT.drive] != 0:
-        stribeck(e, w)
-    if ep[EPISODE_INT.nmuscle] > 0:
-        muscle_drive(k, e, w, mt, dt)
+    _drive_before(kind, e, w)
+    _muscles_before(kind, k, e, w, mt, dt)
     account(e, w, stopped)
     if rec:
         record_tick(row, e, w)
@@ -101,23 +149,14 @@ def _tick(k, n, row, rec, dt, speed_limit, e, w, mt, step, commit, reference, hu
         mj_step2(e.m_ptr, e.d_ptr)
     else:
         mj_step(e.m_ptr, e.d_ptr)
-    for c in range(ep[EPISODE_INT.ncuff]):  # the straps' force sensors, computed inside this step
-        if stopped and not rec:
-            break
-        reading = cuff_reading(e, c)
-        if not stopped:  # like the other metrics: the ticks before a protective stop
-            accumulate_cuff(e.cuff_sum, c, reading)
-        if rec:
-            record_cuff(row, e, c, reading)
-    if ep[EPISODE_INT.drive] != 0:
-        drive_account(e, w, row, rec, stopped, dt)
-    if ep[EPISODE_INT.nmuscle] > 0:
-        muscle_account(e, w, mt, row, rec, stopped, dt)
+    _cuffs_after(kind, e, row, rec, stopped)
+    _drive_after(kind, e, w, row, rec, stopped, dt)
+    _muscles_after(kind, e, w, mt, row, rec, stopped, dt)
     return check_state(k, e, w, speed_limit)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt, step, commit, reference, human):
+def _run_episode(kind, k0, k1, trace_k0, record, dt, speed_limit, e, w, mt, step, commit, reference, human):
     """Episode e through the batch ticks [k0, k1) (its own ticks: minus its start), its state in
     the chunk's mjData from the first tick to the last: set once, read back once."""
     ep, status = e.ep, e.status
@@ -142,7 +181,7 @@ def _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt, step, comm
         if k >= nstep:
             break
         row = k - trace_k0  # its row in the trace window
-        reason = _tick(k, tick - k0, row, record and 0 <= row < e.traces.shape[0], dt, speed_limit, e, w, mt,
+        reason = _tick(kind, k, tick - k0, row, record and 0 <= row < e.traces.shape[0], dt, speed_limit, e, w, mt,
                        step, commit, reference, human)
         if reason != R_NONE:
             status[STATUS.diverged], status[STATUS.reason] = 1, reason
@@ -152,8 +191,10 @@ def _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt, step, comm
 
 
 @numba.njit(cache=True, nogil=True)
-def run_chunk(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
-    """Advance episodes [e0, e1) through batch ticks [k0, k1).
+def run_chunk(kind, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    """Advance episodes [e0, e1) through batch ticks [k0, k1) in the kernel of `kind`
+    (mjexo.loop.kinds: the optional stages the batch has, a compile-time constant: each kind
+    compiled once, when first run).
 
     Args:
       trace_k0: the episode tick of the trace window's first row; record: write traces.
@@ -162,6 +203,13 @@ def run_chunk(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout,
         DeviceData, Outputs); a pending action (STATUS.action_pending) is applied first, by the
         controller's `act` plug-in.
     """
+    numba.literally(kind)
+    _run_chunk(kind, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
+
+
+@numba.njit(cache=True, nogil=True)
+def _run_chunk(kind, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    """run_chunk's body, compiled per (literal) kind."""
     ndof, fn = layout.joint_int.shape[1], layout.plugin
     nsig = max(1, layout.signal_column.shape[1])
     floats, ints = tick_buffers(ndof, nsig, nv_max)
@@ -174,7 +222,7 @@ def run_chunk(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout,
         if e.status[STATUS.action_pending] != 0:
             _act(fn[i, PLUGIN.act], fn[i, PLUGIN.act_jit])(e.action, e.cp, e.cs)
             e.status[STATUS.action_pending] = 0
-        _run_episode(k0, k1, trace_k0, record, dt, speed_limit, e, w, mt,
+        _run_episode(kind, k0, k1, trace_k0, record, dt, speed_limit, e, w, mt,
                      _step(fn[i, PLUGIN.step], fn[i, PLUGIN.step_jit]),
                      _commit(fn[i, PLUGIN.commit], fn[i, PLUGIN.commit_jit]),
                      _reference(fn[i, PLUGIN.reference], fn[i, PLUGIN.reference_jit]),

@@ -25,6 +25,7 @@ from mjexo.anthropometry import (DEFAULT_EXO_LINK_MASS_KG, EXO_ARMATURE_KG_M2, J
                                   _donning_qpos, build_spec, close_cuffs, cuff_layout, fit_device, write_with_nominal)
 from mjexo.arm import satisfy_joint_equalities
 from mjexo.errors import ConfigError
+from mjexo.files import write_atomic
 
 @dataclasses.dataclass(frozen=True)
 class MyoModel:
@@ -77,7 +78,7 @@ def myo_sim_path(name: str) -> pathlib.Path:
         import myo_sim
     except ImportError:
         raise ConfigError(f"--human {name} needs MyoSuite's models: install mjexo's 'muscle' extra "
-                          "(pip install -e '.[muscle]', which brings myo-sim==0.2.3)") from None
+                          "(pip install 'mjexo[muscle]', which brings myo-sim)") from None
     return pathlib.Path(myo_sim.__file__).resolve().parent
 
 
@@ -347,4 +348,30 @@ def write_muscle_model(path: pathlib.Path, name: str, cuffs: CuffConfig = CuffCo
             (link.mass_kg, link.com_m, link.inertia_flexion, link.inertia_sagittal, link.inertia_longitudinal),
             (s.mass_kg, s.com_m, s.inertia_flexion, s.inertia_sagittal, s.inertia_longitudinal)])))
     omega = write_with_nominal(path, spec, lumped, armature, f"nominal_{name}", cuffs)
+    write_myo_sim_notice(path, name)
     return exo, segments, omega, donning
+
+
+def notice_path(path: pathlib.Path) -> pathlib.Path:
+    """Where the licence notice of a model written from myo-sim lies: FILE.myo-sim-NOTICE.txt."""
+    path = pathlib.Path(path)
+    return path.with_name(path.stem + ".myo-sim-NOTICE.txt")
+
+
+def write_myo_sim_notice(path: pathlib.Path, name: str) -> pathlib.Path:
+    """Write beside a model made from myo-sim its Apache-2.0 notice (Section 4 of the licence: a
+    derived work carries the licence and says what was changed) and the licence's text from the
+    installed myo-sim distribution."""
+    from importlib import metadata
+    dist = metadata.distribution("myo-sim")
+    licence = next((f for f in dist.files or () if f.name.upper().startswith("LICENSE")), None)
+    text = (f"{pathlib.Path(path).name} and its controller model contain parts of MyoSuite's {name} model\n"
+            f"(myo-sim {dist.version}, {MUSCLE_MODELS[name].source}; MyoSuite: Caggiano, Wang, Durandau, Sartori\n"
+            "& Kumar 2022, doi:10.48550/ARXIV.2205.13600), licensed under the Apache License, Version 2.0.\n"
+            "mjexo changed them: the model is turned into the exoskeleton's frame, strapped to the device by\n"
+            "cuffs, given a donning keyframe, and written with absolute mesh paths into one file.\n"
+            "The licence's text, as myo-sim ships it, follows.\n\n")
+    body = licence.read_text() if licence is not None else "https://www.apache.org/licenses/LICENSE-2.0\n"
+    target = notice_path(path)
+    write_atomic(target, text + body)
+    return target
