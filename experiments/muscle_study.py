@@ -169,7 +169,7 @@ def main(argv=None) -> int:
     if args.seeds < 1:
         print("muscle_study: error: --seeds must be at least 1", file=sys.stderr)
         return 2
-    args.out = args.out or ROOT / "results" / "muscle_study" / args.human
+    args.out = args.out or pathlib.Path("results") / "muscle_study" / args.human  # under the folder it runs from
     args.out.mkdir(parents=True, exist_ok=True)
     write_muscle_model(args.out / "strapped.xml", args.human)
     write_muscle_model(args.out / "alone.xml", args.human, strapped=False)

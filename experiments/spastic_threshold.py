@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     if args.seeds < 1:
         print("spastic_threshold: error: --seeds must be at least 1", file=sys.stderr)
         return 2
-    out = args.out or muscle_study.ROOT / "results" / "muscle_study" / args.human
+    out = args.out or pathlib.Path("results") / "muscle_study" / args.human  # under the folder it runs from
     out.mkdir(parents=True, exist_ok=True)
     write_muscle_model(out / "strapped.xml", args.human)
     arm = load_arm(out / "strapped.xml")

@@ -272,13 +272,14 @@ def test_bench_reports_the_muscle_ratios():
     """`mjexo bench --json` reports the muscle-coupled loop over its open loop and over the
     torque-driven coupled loop, and HAIPC's step alone (figures only: speed is never asserted by a
     test)."""
-    r = subprocess.run(MJEXO + ["bench", "--batch-size", "8", "--ticks", "50", "--repeats", "1", "--json"],
+    r = subprocess.run(MJEXO + ["bench", "--batch-size", "8", "--ticks", "50", "--repeats", "1", "--json", "--no-cold-start"],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     for key in ("muscle_closed_over_open", "muscle_over_coupled", "controller_share"):
         assert isinstance(out[key], float) and out[key] > 0 and len(out[f"{key}_range"]) == 2
     assert out["muscle_batch_size"] >= 2 and out["controller_ns_per_tick"] > 0
+    assert "cold_start_cpu_s" in out and out["cold_start_cpu_s"] is None  # measured by tests/test_package.py's way
 
 
 def test_a_sweep_over_weakness_on_the_muscle_model(models, tmp_path):

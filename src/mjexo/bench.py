@@ -476,6 +476,26 @@ def _report(arm, rows, batch_size, ticks, nsteps, nthread, repeats, nmuscle_batc
     }
 
 
+def cold_start_cpu_s(argv=None, env=None, cwd=None) -> float:
+    """CPU seconds (user + system) of a first mjexo command on an empty compile cache: a subprocess
+    with NUMBA_CACHE_DIR a new empty folder, so every kernel it runs is compiled (the packaging
+    issue's budget: 30 s on the 2-core machine). By default `mjexo run --scenario isotonic
+    --controller haipc` of 1 s; `env` adds to the environment, `cwd` is where it runs."""
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+    argv = argv or ["run", "--scenario", "isotonic", "--controller", "haipc", "--set", "scenario.duration_s=1"]
+    with tempfile.TemporaryDirectory() as cache:
+        full = {**os.environ, **(env or {}), "NUMBA_CACHE_DIR": cache}
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        r = subprocess.run([sys.executable, "-m", "mjexo.cli", *argv], env=full, cwd=cwd, capture_output=True, text=True)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if r.returncode != 0:
+        raise RuntimeError(f"the cold-start run failed: {r.stderr.strip()[-300:]}")
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
 def format_bench(r: dict) -> str:
     n = r["batch_size"]
 
@@ -514,4 +534,7 @@ def format_bench(r: dict) -> str:
         f"closed loop {r['muscle_closed_loop_us_per_env_step'] or 0:.3f} us/env-step",
         line("muscle_closed_over_open", "", 1.5),
         line("muscle_over_coupled", "over the torque-driven coupled loop", 3),
+        "  (z) cold start: a first `mjexo run` on an empty compile cache  "
+        + ("not measured (--no-cold-start)" if r.get("cold_start_cpu_s") is None
+           else f"{r['cold_start_cpu_s']:.1f} s of CPU (target <= 30)"),
     ])

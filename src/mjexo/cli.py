@@ -198,6 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--scenario", required=True, help="isotonic or active-assistive")
     run.add_argument("--controller", required=True,
                      help="haipc, hipc, hipcsw, or FILE.py:NAME for your own (README: Write your own controller)")
+    run.add_argument("--export-sto", type=pathlib.Path, default=None, metavar="DIR",
+                     help="write OpenSim Storage files: kinematics (.mot), muscle activations, cuff forces")
     run.add_argument("--rerun", type=pathlib.Path, default=None, metavar="FILE.rrd",
                      help="write a Rerun recording of the episode (open it with `rerun FILE.rrd`)")
     _add_common(run)
@@ -217,6 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--gains", type=pathlib.Path, default=None, metavar="FILE.toml",
                        help="PD gains from `mjexo tune --out` for every episode (the file's kp/kd keys win)")
     sweep.add_argument("--backend", default="local", help="local (this machine) or ray (mjexo[ray])")
+    sweep.add_argument("--no-figures", action="store_true", help="skip the figures of the metrics over the grid")
     sweep.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
     sweep.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray (default: all)")
     tune = sub.add_parser("tune", help="evolutionary tuning of the PD gains (the paper's GA_PD)")
@@ -244,6 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--ticks", type=int, default=2000, help="closed-loop ticks per batch run")
     bench.add_argument("--repeats", type=int, default=5, help="interleaved rounds (median reported)")
     bench.add_argument("--json", action="store_true", help="print the figures as JSON")
+    bench.add_argument("--no-cold-start", action="store_true",
+                       help="skip cold_start_cpu_s (a first run on an empty compile cache, about a minute of CPU)")
     return parser
 
 
@@ -331,6 +336,33 @@ def _describe_run(data: dict, args, safety) -> None:
         data["profile"] = profile.summary()
 
 
+SUMMARY_FIRST = ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction", "stability_fraction",
+                 "no_impedance_fraction", "range_breach_fraction", "speed_breach_fraction", "interaction_breach_fraction")
+_NOT_METRICS = ("joints", "cuffs", "diverged", "diverged_time_s", "diverged_reason", "safety_stop", "safety_stop_time_s",
+                "safety_stop_reason", "metrics_until_s")
+
+
+def summary_lines(entry: dict) -> list[str]:
+    """`run`'s summary of one episode's JSON entry: the paper's metrics and the supervisor's first,
+    then every other metric the episode has (the person's, the cuffs', a drive's, the muscles'),
+    per joint, per cuff or as one number."""
+    def number(v):
+        return "nan" if v is None else f"{v:.4f}"
+    joints, cuffs = entry["joints"], entry.get("cuffs", [])
+    keys = [k for k in SUMMARY_FIRST if k in entry]
+    keys += [k for k in entry if k not in keys and k not in _NOT_METRICS]
+    lines = []
+    for key in keys:
+        value = entry[key]
+        if isinstance(value, list) and cuffs and len(value) == len(cuffs) and key.startswith("cuff_"):
+            lines.append(f"  {key:22s} " + ", ".join(f"{c} {number(v)}" for c, v in zip(cuffs, value)))
+        elif isinstance(value, list) and len(value) == len(joints):
+            lines.append(f"  {key:22s} " + ", ".join(f"{j} {number(v)}" for j, v in zip(joints, value)))
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            lines.append(f"  {key:22s} {number(float(value))}")
+    return lines
+
+
 def cmd_run(args) -> int:
     from mjexo.controllers import Controller, resolve
     from mjexo.paper import result_json
@@ -351,6 +383,9 @@ def cmd_run(args) -> int:
     if args.rerun is not None and args.rerun.suffix != ".rrd":
         raise ConfigError(f"--rerun takes a file name ending in .rrd, got '{args.rerun}'")
     _check_output(args.rerun, "file", "--rerun")
+    if args.export_sto is not None and args.rerun is not None:
+        raise ConfigError("--export-sto keeps the traces in memory and --rerun streams them: give one per run")
+    _check_output(args.export_sto, "dir", "--export-sto")
     scenario.validate(arm.ndof, arm.joint_names, arm.joint_ranges)
     for w in scenario.windows_outside():
         print(f"warning: the human-torque window [{w.start_s:g}, {w.end_s:g}) s lies outside the {scenario.duration():g} s "
@@ -361,8 +396,12 @@ def cmd_run(args) -> int:
         from mjexo.recording import record_episodes
         result = record_episodes([ep], [args.rerun], progress=update)
     else:
-        result = simulate([ep], record=False, progress=update)
+        result = simulate([ep], record=args.export_sto is not None, progress=update)
     bar.close()
+    if args.export_sto is not None:
+        from mjexo.opensim import export_episode
+        for path in export_episode(result, 0, arm, args.export_sto, ep.name.replace("/", "_")):
+            print(f"wrote {path}", file=sys.stderr)
     wall = time.perf_counter() - t0
     data = result_json(result)
     _describe_run(data, args, safety)
@@ -375,11 +414,8 @@ def cmd_run(args) -> int:
     else:
         entry = data["scenarios"][scenario_name.value][spec.name]
         print(f"{ep.name} on {arm.path.name}: {scenario.duration():g} s simulated in {wall:.2f} s")
-        for key in ("position_mae_deg", "torque_mae_nm", "control_mav_nm", "saturation_fraction",
-                    "stability_fraction", "no_impedance_fraction", "range_breach_fraction", "speed_breach_fraction",
-                    "interaction_breach_fraction"):
-            vals = ", ".join(f"{j} {'nan' if v is None else f'{v:.4f}'}" for j, v in zip(entry["joints"], entry[key]))
-            print(f"  {key:22s} {vals}")
+        for line in summary_lines(entry):
+            print(line)
         if entry["diverged"]:
             print(f"  DIVERGED at {entry['diverged_time_s']:.3f} s: {entry['diverged_reason']}")
         if entry["safety_stop"]:
@@ -510,8 +546,10 @@ def cmd_tune(args) -> int:
     _check_output(args.out, "file", "--out")
     arm = load_arm(args.model or PAPER_MODEL)
     bar = Progress(settings.generations, "tune", "generations")
+    history = []
 
     def progress(gen, best):
+        history.append((gen, best))
         bar.set_postfix(f"best cost {best:.5f}")
         bar.advance(1)
     t0 = time.perf_counter()
@@ -520,6 +558,10 @@ def cmd_tune(args) -> int:
     bar.close()
     wall = time.perf_counter() - t0
     write_gains(args.out, summary)
+    plot = None
+    if history:
+        from mjexo.figures import tune_convergence
+        plot = tune_convergence(history, summary["tuning"]["start_cost"], args.out.with_suffix(".convergence.png"))
     if args.json:
         print(json.dumps({**summary, "wall_s": wall}, indent=2))
     else:
@@ -537,7 +579,7 @@ def cmd_tune(args) -> int:
             if summary["stopped"][which]:
                 print(f"  warning: the {which} gains' episode diverged or was stopped by the safety supervisor; "
                       "its metrics cover only the ticks before that", file=sys.stderr)
-        print(f"wrote {args.out} (use it with --gains)")
+        print(f"wrote {args.out} (use it with --gains)" + (f" and {plot} (the cost per generation)" if plot else ""))
     return 0
 
 
@@ -692,6 +734,11 @@ def cmd_sweep(args) -> int:
     bar.close()
     print(f"{manifest['episodes']} episodes in {manifest['batches']} batches, this run {time.perf_counter() - t0:.1f} s: "
           f"{out / 'results.csv'}, {out / 'manifest.json'}")
+    if not args.no_figures:
+        from mjexo.figures import sweep_figures
+        figures = sweep_figures(out / "results.csv", [key for key, _ in plan.episodes.grid], out)
+        if figures:
+            print(f"wrote {len(figures)} figures of the metrics over the grid in {out / 'figures'}")
     import csv as _csv
     with open(out / "results.csv", newline="") as f:
         rows = list(_csv.DictReader(f))
@@ -709,7 +756,9 @@ def cmd_bench(args) -> int:
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')} must be at least 1")
     arm = load_arm(args.model or PAPER_MODEL)
+    from mjexo.bench import cold_start_cpu_s
     result = run_bench(arm, batch_size=args.batch_size, closed_loop_ticks=args.ticks, repeats=args.repeats)
+    result["cold_start_cpu_s"] = None if args.no_cold_start else cold_start_cpu_s()
     print(json.dumps(result, indent=2) if args.json else format_bench(result))
     return 0
 

@@ -133,3 +133,115 @@ def write_figures(result: BatchResult, out_dir: pathlib.Path) -> list[pathlib.Pa
             plt.close(fig)
             written.append(path)
     return written
+
+
+def sweep_figures(results_csv: pathlib.Path, grid_keys: list[str], out: pathlib.Path) -> list[pathlib.Path]:
+    """A figure of each per-joint metric of a sweep over its grid, written into `out/figures/`.
+
+    One grid key: the metric against the key's values, a line per scenario x controller, a panel
+    per joint. Two or more: a heat map over the first two keys per scenario x controller (rows) and
+    joint (columns). Each point is the mean over the episodes that share it (random draws, seeds,
+    the other grid keys); a vector value (kp = [600, 570]) is one category, shown as written.
+    Returns the PNGs written (none for a sweep without a grid).
+    """
+    import csv
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not grid_keys:
+        return []
+    with open(results_csv, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return []
+    header = list(rows[0])
+    joints = [c[len("position_mae_deg_"):] for c in header if c.startswith("position_mae_deg_")]
+    metrics = [c[:-len(joints[0]) - 1] for c in header if joints and c.endswith("_" + joints[0])
+               and all(c[:-len(joints[0])] + j in header for j in joints)]
+
+    def value(row, key):
+        cols = [key] if key in row else [f"{key}_{j}" for j in joints if f"{key}_{j}" in row]
+        return ", ".join(row[c] for c in cols)
+    axes_values = {k: list(dict.fromkeys(value(r, k) for r in rows)) for k in grid_keys[:2]}
+    groups = list(dict.fromkeys((r["scenario"], r["controller"]) for r in rows))
+    folder = out / "figures"
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for metric in metrics:
+        if metric in ("metrics_until",):
+            continue
+        cells: dict = {}
+        for r in rows:
+            coord = tuple(value(r, k) for k in grid_keys[:2])
+            for j in joints:
+                text = r.get(f"{metric}_{j}", "")
+                try:
+                    v = float(text)
+                except ValueError:
+                    continue
+                cells.setdefault((r["scenario"], r["controller"], j, coord), []).append(v)
+        if not cells:
+            continue
+        mean = {k: float(np.nanmean(v)) if np.isfinite(v).any() else np.nan for k, v in cells.items()}
+        if len(grid_keys) == 1:
+            fig, axs = plt.subplots(1, len(joints), figsize=(5 * len(joints), 3.6), squeeze=False)
+            xs = axes_values[grid_keys[0]]
+            for a, j in zip(axs[0], joints):
+                for scenario, ctrl in groups:
+                    ys = [mean.get((scenario, ctrl, j, (x,)), np.nan) for x in xs]
+                    a.plot(range(len(xs)), ys, marker="o", label=f"{scenario} / {LABELS.get(ctrl, ctrl)}",
+                           color=COLORS.get(ctrl))
+                a.set_xticks(range(len(xs)), xs, rotation=20)
+                a.set_xlabel(grid_keys[0])
+                a.set_ylabel(metric)
+                a.set_title(j)
+                a.grid(alpha=0.3)
+            axs[0][-1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+        else:
+            xs, ys = axes_values[grid_keys[0]], axes_values[grid_keys[1]]
+            fig, axs = plt.subplots(len(groups), len(joints), figsize=(4.2 * len(joints), 3.2 * len(groups)),
+                                    squeeze=False)
+            for gi, (scenario, ctrl) in enumerate(groups):
+                for ji, j in enumerate(joints):
+                    a = axs[gi][ji]
+                    img = np.array([[mean.get((scenario, ctrl, j, (x, y)), np.nan) for x in xs] for y in ys])
+                    im = a.imshow(img, origin="lower", aspect="auto", cmap="viridis")
+                    a.set_xticks(range(len(xs)), xs, rotation=20, fontsize=7)
+                    a.set_yticks(range(len(ys)), ys, fontsize=7)
+                    a.set_xlabel(grid_keys[0])
+                    a.set_ylabel(grid_keys[1])
+                    a.set_title(f"{scenario} / {LABELS.get(ctrl, ctrl)}, {j}", fontsize=9)
+                    fig.colorbar(im, ax=a, label=metric)
+            if len(grid_keys) > 2:
+                fig.text(0.01, 0.005, f"mean over {', '.join(grid_keys[2:])} and draws", fontsize=8)
+        fig.suptitle(f"{metric} over the sweep's grid")
+        fig.tight_layout()
+        path = folder / f"{metric}.png"
+        _save_atomic(fig, path)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def tune_convergence(history: list[tuple[int, float]], start_cost: float, path: pathlib.Path) -> pathlib.Path:
+    """The tuning's best cost per generation (and the starting gains' cost) as a PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    gens = [g for g, _ in history]
+    ax.plot(gens, [c for _, c in history], marker="o", label="best so far")
+    ax.axhline(start_cost, color="0.5", ls="--", label="starting gains")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("cost J")
+    ax.set_yscale("log" if min(c for _, c in history) > 0 else "linear")
+    ax.set_title("mjexo tune: convergence")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    _save_atomic(fig, path)
+    plt.close(fig)
+    return path

@@ -36,6 +36,7 @@ from mjexo.errors import ConfigError, MjexoError
 from mjexo.faults import SENSOR, FaultConfig, FaultNoise
 from mjexo.humans import HumanConfig
 from mjexo.loop.columns import MAX_CUFFS, OBSERVED, STATUS
+from mjexo.loop import kinds
 from mjexo.loop.run import run_chunk
 from mjexo.metrics import ACC, cuff_metrics_from_sums, drive_metrics_from_acc, metrics_from_acc
 from mjexo.muscles import metrics_from_sums as muscle_metrics_from_sums
@@ -283,6 +284,9 @@ class Batch:
 
     def advance(self, k1: int, progress: Callable[[int], None] | None = None) -> None:
         """Run every episode from the batch's tick `k` to `k1` (blocks of BLOCK_TICKS)."""
+        first = self.packed.kind not in kinds.READY and self.k < k1
+        if first:
+            kinds.announce_compile(self.packed.kind)
         while self.k < k1:
             k0, k_end = self.k, min(k1, self.k + BLOCK_TICKS)
             noise, uniform = self.noise_source.block(k_end - k0)
@@ -291,6 +295,9 @@ class Batch:
                 self._run(0, k0, k_end, device)
             else:
                 self._run_chunks(k0, k_end, device)
+            if first:
+                kinds.compiled(self.packed.kind)
+                first = False
             self.k = k_end
             if progress is not None:
                 progress(k_end)

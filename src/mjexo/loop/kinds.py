@@ -10,6 +10,8 @@ once, when a batch of it first runs, and cached on disk like the rest.
 
 from __future__ import annotations
 
+import inspect
+
 from numba import types
 from numba.extending import overload
 
@@ -34,16 +36,63 @@ def names(kind: int) -> list[str]:
 
 def optional_stage(flag: int, stage):
     """`call(kind, *args)`: `stage(*args)` in a kernel whose (literal) kind has `flag`, nothing in
-    one whose kind lacks it. A kind that is not a compile-time constant keeps the stage."""
+    one whose kind lacks it. A kind that is not a compile-time constant keeps
+    the stage."""
+    params = ", ".join(inspect.signature(stage.py_func).parameters)
+    scope = {"stage": stage, "__name__": __name__}
+    # numba's inliner takes no *args: every body is written out with the stage's own arguments
+    exec(f"def run(kind, {params}):\n    stage({params})\n"
+         f"def skip(kind, {params}):\n    return None\n"
+         f"def call(kind, {params}):\n    raise NotImplementedError('optional stages run in compiled code only')\n"
+         f"def choose(kind, {params}):\n    return chosen(kind)\n", scope)
+    call, run, skip = scope["call"], scope["run"], scope["skip"]
 
-    def call(kind, *args):  # pragma: no cover - only its compiled overload runs
-        raise NotImplementedError("optional stages run in compiled code only")
-
-    @overload(call, prefer_literal=True, inline="always")
-    def _call(kind, *args):
+    def chosen(kind):
         if isinstance(kind, types.IntegerLiteral) and not kind.literal_value & flag:
-            return lambda kind, *args: None
-        return lambda kind, *args: stage(*args)
-
+            return skip
+        return run
+    scope["chosen"] = chosen
+    overload(call, prefer_literal=True)(scope["choose"])  # not inline="always": numba then mis-compiled the loop (it stood still)
     call.__name__ = call.__qualname__ = f"optional_{stage.__name__}"
     return call
+
+
+READY: set = set()
+"""The kinds whose kernel this process has run (or found announced as cached)."""
+
+
+def announce_compile(kind: int, stream=None) -> None:
+    """Say, once, that the kernel of `kind` is about to be compiled when it is not in the disk cache
+    yet (a marker file beside numba's cache, written by `compiled(kind)` after its first run)."""
+    import sys
+    if kind in READY:
+        return
+    marker = _marker(kind)
+    if marker is not None and marker.exists():
+        READY.add(kind)
+        return
+    stages = names(kind)
+    print("mjexo: compiling the simulation kernels once" + (f" (with {', '.join(stages)})" if stages else "")
+          + ", about 1-3 min of CPU on a 2-core machine; later runs start in about 2 s",
+          file=stream if stream is not None else sys.stderr, flush=True)
+
+
+def compiled(kind: int) -> None:
+    """Mark the kernel of `kind` as compiled and cached (announce_compile stays silent for it)."""
+    if kind in READY:
+        return
+    READY.add(kind)
+    marker = _marker(kind)
+    if marker is not None:
+        try:
+            marker.touch()
+        except OSError:
+            pass
+
+
+def _marker(kind: int):
+    import pathlib
+
+    import numba
+    folder = numba.config.CACHE_DIR
+    return pathlib.Path(folder) / f"mjexo-kernel-{kind}.compiled" if folder else None

@@ -190,26 +190,25 @@ def _run_episode(kind, k0, k1, trace_k0, record, dt, speed_limit, e, w, mt, step
     mj_getState(e.m_ptr, e.d_ptr, e.state.ctypes.data, STATE_SPEC)
 
 
-@numba.njit(cache=True, nogil=True)
 def run_chunk(kind, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
     """Advance episodes [e0, e1) through batch ticks [k0, k1) in the kernel of `kind`
-    (mjexo.loop.kinds: the optional stages the batch has, a compile-time constant: each kind
-    compiled once, when first run).
+    (mjexo.loop.kinds: the optional stages the batch has; each kind's kernel is compiled once,
+    when first run, and cached).
 
     Args:
+      kind: the batch's kind (mjexo.loop.kinds), 0 to kinds.ALL.
       trace_k0: the episode tick of the trace window's first row; record: write traces.
       dt: s; speed_limit: rad/s above which an episode has diverged; nv_max: the batch's most dofs.
       layout, plugins, device, outputs: the packed batch (mjexo.loop.records: Layout, PluginData,
         DeviceData, Outputs); a pending action (STATUS.action_pending) is applied first, by the
         controller's `act` plug-in.
     """
-    numba.literally(kind)
-    _run_chunk(kind, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
+    KERNELS[kind](k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
 
 
 @numba.njit(cache=True, nogil=True)
 def _run_chunk(kind, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
-    """run_chunk's body, compiled per (literal) kind."""
+    """run_chunk's body, compiled for each kind as a constant (its optional stages chosen then)."""
     ndof, fn = layout.joint_int.shape[1], layout.plugin
     nsig = max(1, layout.signal_column.shape[1])
     floats, ints = tick_buffers(ndof, nsig, nv_max)
@@ -230,3 +229,47 @@ def _run_chunk(kind, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, 
     # the work buffers are used through raw views only: this last use keeps numba from freeing
     # them while the views are live
     floats[0] = floats[0] + float(ints[0]) + mfloats[0]
+
+
+# One kernel per kind: the kind a constant, so _run_chunk is compiled (and cached) for each.
+@numba.njit(cache=True, nogil=True)
+def _kernel_0(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    _run_chunk(0, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
+
+
+@numba.njit(cache=True, nogil=True)
+def _kernel_1(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    _run_chunk(1, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
+
+
+@numba.njit(cache=True, nogil=True)
+def _kernel_2(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    _run_chunk(2, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
+
+
+@numba.njit(cache=True, nogil=True)
+def _kernel_3(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    _run_chunk(3, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
+
+
+@numba.njit(cache=True, nogil=True)
+def _kernel_4(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    _run_chunk(4, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
+
+
+@numba.njit(cache=True, nogil=True)
+def _kernel_5(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    _run_chunk(5, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
+
+
+@numba.njit(cache=True, nogil=True)
+def _kernel_6(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    _run_chunk(6, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
+
+
+@numba.njit(cache=True, nogil=True)
+def _kernel_7(k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs):
+    _run_chunk(7, k0, k1, e0, e1, trace_k0, record, dt, speed_limit, nv_max, layout, plugins, device, outputs)
+
+
+KERNELS = (_kernel_0, _kernel_1, _kernel_2, _kernel_3, _kernel_4, _kernel_5, _kernel_6, _kernel_7)
