@@ -206,3 +206,21 @@ def test_plans_too_large_are_refused_before_any_work(tmp_path):
     big.write_text('scenarios = ["isotonic"]\n[random]\nsamples = 1000000000000\n[random.uniform]\nkp = [[100, 100], [200, 200]]\n')
     r = mjexo("sweep", str(big), "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "samples must be at most 100,000,000" in r.stderr
+
+
+def test_set_wins_over_the_safety_flag():
+    """One precedence for every key: --set last (issue 34, item 8)."""
+    r = mjexo("run", "--scenario", "isotonic", "--controller", "haipc", "--safety", "off", "--set", "safety.mode=stop",
+              "--set", "scenario.duration_s=0.1", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["safety"]["mode"] == "stop"
+
+
+def test_a_reader_that_leaves_early_gets_no_traceback():
+    """`mjexo run --json | head -1` (issue 34, item 15): no BrokenPipeError traceback, exit 141. The
+    reader here leaves before the run prints (head -c 0), so the write always meets a closed pipe."""
+    r = subprocess.run(["bash", "-c", f"{sys.executable} -m mjexo.cli run --scenario isotonic --controller haipc --json "
+                        "--set scenario.duration_s=0.1 | head -c 0; echo ${PIPESTATUS[0]}"],
+                       capture_output=True, text=True, timeout=300)
+    assert "Traceback" not in r.stderr and "BrokenPipeError" not in r.stderr, r.stderr
+    assert r.stdout.strip() == "141"

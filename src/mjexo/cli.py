@@ -70,7 +70,7 @@ def _settings(settings: list[str]) -> dict:
 def _apply_settings(args, episode, command_specs=None):
     """The episode with the settings applied in one precedence: defaults < the --profile file
     ([controller] and the other tables, then its [controller.NAME] for this controller only) <
-    --gains < --kp/--kd < --set < --safety (mjexo.settings).
+    --gains < --kp/--kd < --safety < --set (mjexo.settings): --set wins, for every key.
 
     command_specs: name -> spec of every controller of the command (default: this one's). A key of
     [controller] or --set must belong to at least one of them (else an error naming the known
@@ -96,9 +96,10 @@ def _apply_settings(args, episode, command_specs=None):
         layers += [(shared(profile.settings.values, str(profile.path)), str(profile.path)),
                    (profile.settings.per_controller.get(spec.name, {}), f"{profile.path} [controller.{spec.name}]")]
     gains = {k: v for k, v in getattr(args, "_gains", {}).items() if k in own_keys}  # as _base_config read them
-    layers += [(gains, "--gains/--kp/--kd"), (shared(_settings(args.set), "--set"), "--set")]
+    layers.append((gains, "--gains/--kp/--kd"))
     if getattr(args, "safety", None) is not None:
         layers.append(({"safety.mode": args.safety}, "--safety"))
+    layers.append((shared(_settings(args.set), "--set"), "--set"))  # --set last: it wins over every flag
     for values, where in layers:
         episode = apply_settings(episode, values, where)
     return episode
@@ -797,7 +798,9 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
         _log_mujoco_warnings()
         handler = {"run": cmd_run, "paper": cmd_paper, "bench": cmd_bench, "sweep": cmd_sweep, "model": cmd_model, "tune": cmd_tune}[args.command]
-        return handler(args)
+        rc = handler(args)
+        sys.stdout.flush()  # a closed pipe fails here, inside the try, not at the interpreter's exit
+        return rc
     except MjexoError as exc:
         print(f"mjexo: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -805,6 +808,11 @@ def main(argv=None) -> int:
         from mjexo.sweep import Terminated
         print("mjexo: interrupted", file=sys.stderr)
         return 143 if isinstance(exc, Terminated) else 130
+    except BrokenPipeError:  # `mjexo run --json | head -1`: the reader left; no traceback
+        import os
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python's own flush at exit would fail again
+        return 141  # 128 + SIGPIPE, as a shell reports it
 
 
 if __name__ == "__main__":

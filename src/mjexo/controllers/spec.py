@@ -86,18 +86,28 @@ def compiled_step(fn):
     """A controller's step for the loop (numba, cached, no GIL), compiled for `STEP_SIGNATURE` when a
     batch first uses it (plugins.addresses): only what a batch runs is compiled."""
     _check_arguments(fn, "step", "k, inputs, params, state, out, signals")
-    return numba.njit(cache=True, nogil=True)(fn)  # compiled for STEP_SIGNATURE when a batch first uses it
+    return _for_signature(fn, STEP_SIGNATURE)
 
 
 def compiled_commit(fn):
-    """Compile a controller's commit for the loop (numba, `COMMIT_SIGNATURE`, cached, no GIL)."""
+    """A controller's commit for the loop (numba, cached, no GIL), compiled for `COMMIT_SIGNATURE`
+    when a batch first uses it."""
     _check_arguments(fn, "commit", "tau, inputs, params, state")
-    return numba.njit(cache=True, nogil=True)(fn)  # compiled for COMMIT_SIGNATURE when first used
+    return _for_signature(fn, COMMIT_SIGNATURE)
 
 
 def compiled_act(fn):
-    """Compile an action port's `apply` for the loop (numba, `ACT_SIGNATURE`, cached, no GIL)."""
-    return numba.njit(cache=True, nogil=True)(fn)  # compiled for ACT_SIGNATURE when first used
+    """An action port's `apply` for the loop (numba, cached, no GIL), compiled for `ACT_SIGNATURE`
+    when a batch first uses it."""
+    return _for_signature(fn, ACT_SIGNATURE)
+
+
+def _for_signature(fn, signature):
+    """A numba dispatcher of `fn` for the loop, marked with the signature it is compiled for
+    (plugins.addresses compiles it then: only what a batch runs is compiled)."""
+    dispatcher = numba.njit(cache=True, nogil=True)(fn)
+    dispatcher.loop_signature = signature
+    return dispatcher
 
 
 @compiled_act
@@ -210,15 +220,13 @@ class ControllerSpec:
     def check(self) -> None:
         """Raise TypeError naming what does not fit the loop."""
         for what, fn, sig in (("step", self.step, STEP_SIGNATURE), ("commit", self.commit, COMMIT_SIGNATURE)):
-            sigs = getattr(fn, "signatures", None)
-            if not sigs or tuple(sigs[0]) != tuple(sig.args) or len(sigs) != 1:
+            if getattr(fn, "loop_signature", None) is not sig:
                 raise TypeError(f"controller '{self.name}': {what} must be compiled with "
                                 f"mjexo.controllers.compiled_{what} (signature {sig})")
         if not dataclasses.is_dataclass(self.config_type):
             raise TypeError(f"controller '{self.name}': config_type must be a dataclass")
         for port in self.actions:
-            sigs = getattr(port.apply, "signatures", None)
-            if not isinstance(port, ActionPort) or not sigs or tuple(sigs[0]) != tuple(ACT_SIGNATURE.args):
+            if not isinstance(port, ActionPort) or getattr(port.apply, "loop_signature", None) is not ACT_SIGNATURE:
                 raise TypeError(f"controller '{self.name}': actions must be ActionPorts whose apply is compiled "
                                 f"with mjexo.controllers.compiled_act (signature {ACT_SIGNATURE})")
         unknown = [x for x in self.observations if x not in self.signals]
