@@ -95,7 +95,7 @@ def test_a_sweep_draws_a_figure_of_each_metric_over_its_grid(tmp_path):
 
 
 def test_tune_draws_its_convergence(tmp_path):
-    r = subprocess.run(MJEXO + ["tune", "--population", "4", "--generations", "2", "--seed", "1", "--out",
+    r = subprocess.run(MJEXO + ["tune", "--population", "5", "--generations", "2", "--seed", "1", "--out",
                                 str(tmp_path / "g.toml")], capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     plot = tmp_path / "g.convergence.png"

@@ -55,7 +55,7 @@ def export_episode(result, i: int, arm, folder: pathlib.Path, stem: str) -> list
     labels, cols = [], []
     labels += joints
     cols.append(np.degrees(result.traces["q"][i, :n]))
-    if "q_human" in result.traces and np.isfinite(result.traces["q_human"][i, :n]).all():
+    if arm.cuffs and "q_human" in result.traces:  # a coupled model: the person's own joints
         labels += [f"human_{j}" for j in joints]
         cols.append(np.degrees(result.traces["q_human"][i, :n]))
     written.append(write_storage(folder / f"{stem}_kinematics.mot", f"{stem} kinematics", labels, t,
