@@ -171,14 +171,15 @@ def test_a_sweeps_controller_tables_and_safety_keys(tmp_path):
     assert {e.safety.mode for e in eps} == {"monitor"}
 
 
-def test_set_takes_safety_keys_and_safety_flag_wins(tmp_path):
+def test_set_takes_safety_keys_and_wins_over_the_safety_flag(tmp_path):
+    """One precedence for every key, --set last (issue 34, item 8: it was --safety's before)."""
     r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--set", "safety.mode=off",
                "--set", "safety.interaction_limit_nm=5", *SHORT, "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["safety"]["mode"] == "off"
     r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--set", "safety.mode=off", "--safety",
                "monitor", *SHORT, "--json")
-    assert r.returncode == 0 and json.loads(r.stdout)["safety"]["mode"] == "monitor", r.stderr
+    assert r.returncode == 0 and json.loads(r.stdout)["safety"]["mode"] == "off", r.stderr
     r = mjexo("run", "--scenario", "isotonic", "--controller", "hipc", "--set", "safety.brake=1", *SHORT)
     assert r.returncode == 2 and "unknown safety key 'safety.brake'" in r.stderr
 
