@@ -34,6 +34,14 @@ def _shade(ax, t, tau_human):
         ax.axvspan(t[a], t[b - 1], color="0.9", zorder=0, label="human torque on" if n == 0 else None)
 
 
+def _pyplot():
+    """matplotlib's pyplot on the Agg backend (files only, no display)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
 def _save_atomic(fig, path: pathlib.Path) -> None:
     tmp = path.with_name(path.name + ".partial")
     fig.savefig(tmp, dpi=110, format="png")
@@ -42,9 +50,7 @@ def _save_atomic(fig, path: pathlib.Path) -> None:
 
 def write_figures(result: BatchResult, out_dir: pathlib.Path) -> list[pathlib.Path]:
     """Write all figures for every scenario of a recorded comparison batch; returns the paths."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     if result.traces is None:
         raise ValueError("figures need a batch run with record=True")
@@ -146,9 +152,7 @@ def sweep_figures(results_csv: pathlib.Path, grid_keys: list[str], out: pathlib.
     """
     import csv
 
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     if not grid_keys:
         return []
@@ -170,8 +174,6 @@ def sweep_figures(results_csv: pathlib.Path, grid_keys: list[str], out: pathlib.
     folder.mkdir(parents=True, exist_ok=True)
     written = []
     for metric in metrics:
-        if metric in ("metrics_until",):
-            continue
         cells: dict = {}
         for r in rows:
             coord = tuple(value(r, k) for k in grid_keys[:2])
@@ -227,9 +229,7 @@ def sweep_figures(results_csv: pathlib.Path, grid_keys: list[str], out: pathlib.
 
 def tune_convergence(history: list[tuple[int, float]], start_cost: float, path: pathlib.Path) -> pathlib.Path:
     """The tuning's best cost per generation (and the starting gains' cost) as a PNG."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
     gens = [g for g, _ in history]

@@ -51,12 +51,10 @@ def export_episode(result, i: int, arm, folder: pathlib.Path, stem: str) -> list
     n = result.nstep
     t = result.time_s[:n]
     written = []
-    joints = list(result.joint_names)
-    labels, cols = [], []
-    labels += joints
-    cols.append(np.degrees(result.traces["q"][i, :n]))
+    labels = list(result.joint_names)
+    cols = [np.degrees(result.traces["q"][i, :n])]
     if arm.cuffs and "q_human" in result.traces:  # a coupled model: the person's own joints
-        labels += [f"human_{j}" for j in joints]
+        labels += [f"human_{j}" for j in result.joint_names]
         cols.append(np.degrees(result.traces["q_human"][i, :n]))
     written.append(write_storage(folder / f"{stem}_kinematics.mot", f"{stem} kinematics", labels, t,
                                  np.concatenate(cols, axis=1), in_degrees=True))

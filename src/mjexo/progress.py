@@ -18,6 +18,7 @@ class Progress:
         self.total, self.desc, self.unit, self.every_s = int(total), desc, unit, every_s
         self.stream = stream if stream is not None else sys.stderr
         self.done = 0
+        self.postfix = ""
         self._start = self._last = time.monotonic()
         self._bar = None
         self._closed = False
@@ -56,7 +57,7 @@ class Progress:
 
     def _line(self, done: int, now: float) -> None:
         share = f" ({100.0 * done / self.total:.0f} %)" if self.total else ""
-        extra = f", {self.postfix}" if getattr(self, "postfix", "") else ""
+        extra = f", {self.postfix}" if self.postfix else ""
         print(f"mjexo: {self.desc}: {done:.0f}/{self.total} {self.unit}{share}, {now - self._start:.0f} s{extra}",
               file=self.stream, flush=True)
 

@@ -1,8 +1,9 @@
 """Kernels specialised per kind of batch: only the stages a batch can use are compiled.
 
 A batch's kind is a bit set of the optional stages its episodes have (`kind_of`): a drive train,
-a muscle-driven person, cuffs. `run_chunk` takes it as a compile-time constant (numba's
-`literally`), and each optional stage is called through `optional_stage(flag, stage)`: in a kernel
+a muscle-driven person, cuffs. `run_chunk` runs the batch in the kernel of its kind
+(mjexo.loop.run.KERNELS, each calling the loop's body with the kind as a constant, which numba
+types as a literal), and each optional stage is called through `optional_stage(flag, stage)`: in a kernel
 whose kind lacks `flag` the call is compiled as nothing, so a plain batch (the paper's arm) never
 compiles the muscle stage's static optimisation or the drive's friction. Each kind is compiled
 once, when a batch of it first runs, and cached on disk like the rest.
